@@ -1,0 +1,44 @@
+# One job of `python -m sabench.run`; sweep any key with `-m key=a,b,c`.
+# Schema: sabench.config.RunConfig (types and unknown keys are checked against it).
+defaults:
+  - base_config
+  # The world: obstacles, x-agents, rewards (conf/env/).
+  - env: grid
+  # Who decides when an x-agent is observed or estimated (conf/controller/).
+  - controller: dijkstra
+  # What the o-agent believes about a hidden x-agent (conf/estimator/).
+  - estimator: none
+  - _self_
+
+# Master seed: episode i of seed s is the same world for every controller, estimator and radius.
+seed: 0
+# Episodes per job.
+episodes: 100
+# Grid side L (cells); SPEC.md default max_steps is 4 * size.
+size: 15
+# Observation radius r: the o-agent sees the (2r+1) x (2r+1) window around it; 0 = blind.
+radius: 3
+# Steps after the last sighting during which the estimator's prediction is acted on.
+trust_horizon: 7
+# Also write steps.csv (one row per step: branch, action, collisions).
+record_steps: false
+# torch threads per job (set and recorded in metadata.json).
+torch_threads: 1
+# Progress bar over episodes (shown only on a terminal).
+progress: true
+
+hydra:
+  job:
+    # Jobs keep the launch directory; run.py passes the job folder down explicitly.
+    chdir: false
+    config:
+      override_dirname:
+        kv_sep: "="
+        item_sep: ","
+  run:
+    # A single run.
+    dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    # A multirun (-m): one subfolder per job, named from its overrides (radius=3,size=20).
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${sabench_job_dir:${hydra.job.override_dirname}}

@@ -1,0 +1,23 @@
+# The paper's grid world (SPEC.md, "World", "x-agents"); size and radius are top-level keys.
+# Schema: sabench.config.EnvConfig.
+defaults:
+  - base_grid
+
+# Fraction of cells that are static obstacles, in [0, 1).
+obstacle_density: 0.1
+# Number of x-agents (the paper studies 1).
+n_xagents: 1
+# Probability of a random legal move instead of the x-agent's policy move.
+epsilon: 0.1
+# Step limit; null means 4 * size.
+max_steps: null
+# x-agent behaviour: epsilon_shortest (SPEC default), patrol or random_walk.
+xagent_policy: epsilon_shortest
+# Reward per step of shortest-path distance gained.
+reward_progress: 1.0
+# Cost of every step.
+reward_step: 0.1
+# Cost of every collision (the paper's chi).
+reward_collision: 10.0
+# Bonus for reaching the goal.
+reward_goal: 10.0

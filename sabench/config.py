@@ -1,0 +1,167 @@
+"""Typed schemas of the Hydra configuration and their validation.
+
+The YAML files under ``conf/`` name these schemas in their defaults lists (``base_config``,
+``base_grid``, ``base_<controller>``, ``base_<estimator>``); Hydra checks types and unknown keys
+against them, and :func:`validate` checks ranges. :func:`to_run_config` is the boundary: past it
+only plain dataclasses exist, no ``DictConfig`` reaches the env, torch or SB3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from sabench.controllers import CONTROLLERS, ControllerConfig
+from sabench.envs import GridWorldEnv, check_env_args
+from sabench.errors import ConfigError
+from sabench.estimators import ESTIMATORS, EstimatorConfig
+
+
+@dataclass
+class EnvConfig:
+    """Schema of the ``env`` group (``conf/env/grid.yaml``): the world besides size and radius."""
+
+    #: Fraction of cells that are static obstacles, in [0, 1).
+    obstacle_density: float = 0.1
+    #: Number of x-agents (0 or more).
+    n_xagents: int = 1
+    #: Probability that an x-agent takes a random legal move instead of its policy's move.
+    epsilon: float = 0.1
+    #: Step limit of an episode; null means 4 * size.
+    max_steps: int | None = None
+    #: x-agent behaviour, a key of sabench.envs.XAGENT_POLICIES.
+    xagent_policy: str = "epsilon_shortest"
+    #: Reward per step of shortest-path distance gained.
+    reward_progress: float = 1.0
+    #: Cost of every step.
+    reward_step: float = 0.1
+    #: Cost of every collision (the paper's chi).
+    reward_collision: float = 10.0
+    #: Bonus for reaching the goal.
+    reward_goal: float = 10.0
+
+    def build(self, size: int, radius: int) -> GridWorldEnv:
+        """The environment for grid side ``size`` and observation radius ``radius``."""
+        return GridWorldEnv(
+            size=size,
+            radius=radius,
+            obstacle_density=self.obstacle_density,
+            n_xagents=self.n_xagents,
+            epsilon=self.epsilon,
+            max_steps=self.max_steps,
+            xagent_policy=self.xagent_policy,
+            reward_progress=self.reward_progress,
+            reward_step=self.reward_step,
+            reward_collision=self.reward_collision,
+            reward_goal=self.reward_goal,
+        )
+
+
+@dataclass
+class RunConfig:
+    """Schema of ``conf/config.yaml``: one job of ``python -m sabench.run``."""
+
+    #: Master seed; episode i of seed s is the same world for every controller, estimator, radius.
+    seed: int = 0
+    #: Episodes per job.
+    episodes: int = 100
+    #: Grid side L.
+    size: int = 15
+    #: Observation radius r (0 = blind: always the shortest path).
+    radius: int = 3
+    #: Steps after the last sighting during which the estimator's prediction is acted on.
+    trust_horizon: int = 7
+    #: Also write steps.csv with every step's branch, action and collisions.
+    record_steps: bool = False
+    #: torch threads of the job (set and recorded; parallel jobs must not fight over cores).
+    torch_threads: int = 1
+    #: Show a progress bar over episodes (only ever on a terminal).
+    progress: bool = True
+    env: EnvConfig = field(default_factory=EnvConfig)
+    controller: Any = MISSING
+    estimator: Any = MISSING
+
+
+def register_configs() -> None:
+    """Store every schema in Hydra's ConfigStore (idempotent)."""
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=RunConfig)
+    cs.store(group="env", name="base_grid", node=EnvConfig)
+    for name, schema in CONTROLLERS.items():
+        cs.store(group="controller", name=f"base_{name}", node=schema)
+    for name, schema in ESTIMATORS.items():
+        cs.store(group="estimator", name=f"base_{name}", node=schema)
+
+
+def to_run_config(cfg: DictConfig) -> RunConfig:
+    """Convert a composed config into plain dataclasses and validate it.
+
+    Raises:
+        ConfigError: on any out-of-range value.
+    """
+    plain = OmegaConf.to_object(cfg)
+    if not isinstance(plain, RunConfig):
+        raise ConfigError(f"the config is not a RunConfig (got {type(plain).__name__})")
+    validate(plain)
+    return plain
+
+
+def _int(key: str, value: object, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"'{key}' must be an integer (got {value!r})")
+    if value < minimum:
+        raise ConfigError(f"'{key}' must be >= {minimum} (got {value})")
+
+
+def validate(cfg: RunConfig) -> None:
+    """Check every range of a run config; the message names the key, the value and the rule.
+
+    Raises:
+        ConfigError: on the first bad value.
+    """
+    _int("seed", cfg.seed, 0)
+    _int("episodes", cfg.episodes, 1)
+    _int("trust_horizon", cfg.trust_horizon, 0)
+    _int("torch_threads", cfg.torch_threads, 1)
+    try:
+        check_env_args(
+            cfg.size,
+            cfg.radius,
+            cfg.env.obstacle_density,
+            cfg.env.n_xagents,
+            cfg.env.epsilon,
+            cfg.env.max_steps,
+            cfg.env.xagent_policy,
+        )
+    except ConfigError as err:
+        # Name the key as the user types it: size and radius are top level, the rest under env.
+        message = str(err)
+        for key in ("obstacle_density", "n_xagents", "epsilon", "max_steps", "xagent_policy"):
+            message = message.replace(f"'{key}'", f"'env.{key}'")
+        raise ConfigError(message) from None
+    for group, registry, choice in (
+        ("controller", CONTROLLERS, cfg.controller),
+        ("estimator", ESTIMATORS, cfg.estimator),
+    ):
+        name = getattr(choice, "name", None)
+        if name not in registry:
+            raise ConfigError(f"'{group}' must be one of {sorted(registry)} (got {name!r})")
+        if not isinstance(choice, registry[name]):
+            raise ConfigError(
+                f"'{group}.name' is {name!r} but its keys are those of "
+                f"{type(choice).__name__}; choose the option with {group}={name}"
+            )
+        choice.validate()
+
+
+def controller_config(cfg: RunConfig) -> ControllerConfig:
+    """The run's controller schema, typed."""
+    return cfg.controller  # type: ignore[no-any-return]
+
+
+def estimator_config(cfg: RunConfig) -> EstimatorConfig:
+    """The run's estimator schema, typed."""
+    return cfg.estimator  # type: ignore[no-any-return]

@@ -1,0 +1,34 @@
+"""Controllers of the o-agent and the decision flow that chooses between them.
+
+:data:`CONTROLLERS` is the one registry: the key is the option of the ``controller`` config group
+(``conf/controller/<key>.yaml``), the value the schema dataclass whose ``build()`` makes it.
+"""
+
+from __future__ import annotations
+
+from sabench.controllers.base import (
+    Briefing,
+    Controller,
+    ControllerConfig,
+    Percept,
+    XAgentBelief,
+)
+from sabench.controllers.dijkstra import DijkstraConfig, DijkstraController
+from sabench.controllers.flow import BRANCH_NAMES, Branch, SituationalAgent
+
+#: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius)``).
+CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig}
+
+__all__ = [
+    "BRANCH_NAMES",
+    "CONTROLLERS",
+    "Branch",
+    "Briefing",
+    "Controller",
+    "ControllerConfig",
+    "DijkstraConfig",
+    "DijkstraController",
+    "Percept",
+    "SituationalAgent",
+    "XAgentBelief",
+]

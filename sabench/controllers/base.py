@@ -1,0 +1,104 @@
+"""The controller interface and what the o-agent knows when it decides."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import ClassVar, Protocol
+
+from sabench.envs.maps import GridMap, NextHopField
+from sabench.types import Cell, ObsArray
+
+
+@dataclass(frozen=True)
+class Briefing:
+    """What the o-agent is told before an episode: the static map, its start and its goal.
+
+    The static map is known a priori (the paper's Dijkstra plans on it); x-agents are not.
+
+    Attributes:
+        map: The static map.
+        start: The o-agent's start cell.
+        goal: The o-agent's goal cell.
+        radius: The observation radius ``r``.
+    """
+
+    map: GridMap
+    start: Cell
+    goal: Cell
+    radius: int
+
+    @property
+    def size(self) -> int:
+        """Grid side ``L``."""
+        return self.map.size
+
+
+@dataclass(frozen=True)
+class Percept:
+    """What the o-agent perceives at one step.
+
+    Attributes:
+        t: Steps taken so far in the episode.
+        obs: The observation vector ``((2r+1)**2 + 2,)`` of the env.
+        pos: The o-agent's own cell.
+        visible: The x-agents observed now: index -> cell.
+    """
+
+    t: int
+    obs: ObsArray
+    pos: Cell
+    visible: Mapping[int, Cell]
+
+
+@dataclass(frozen=True)
+class XAgentBelief:
+    """The o-agent's belief about one x-agent, handed to a controller.
+
+    Attributes:
+        index: The x-agent's index.
+        cell: Its cell if observed this step, else None (estimated).
+        steps_since_seen: 0 when observed now.
+        next_cells: Predicted distribution of its next cell (empty: the estimator knows nothing).
+    """
+
+    index: int
+    cell: Cell | None
+    steps_since_seen: int
+    next_cells: Mapping[Cell, float]
+
+
+class Controller(ABC):
+    """Chooses the o-agent's action when the decision flow hands it the decision.
+
+    The flow (:class:`sabench.controllers.flow.SituationalAgent`) calls :meth:`act` only in its
+    *observed* and *estimating* branches; the *shortest-path* branch never reaches a controller.
+    """
+
+    name: ClassVar[str]
+
+    @abstractmethod
+    def reset(self, briefing: Briefing, path: NextHopField) -> None:
+        """Start an episode; ``path`` is the static shortest-path field to the goal."""
+
+    @abstractmethod
+    def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
+        """The action id (0 up, 1 left, 2 down, 3 right) for this step."""
+
+    def memory_bytes(self) -> int:
+        """Bytes of state this controller holds (tables, weights); 0 if none."""
+        return 0
+
+
+class ControllerConfig(Protocol):
+    """What every schema of the ``controller`` config group provides (a dataclass per option)."""
+
+    #: Registry key (``sabench/controllers/__init__.py``).
+    name: str
+
+    def validate(self) -> None:
+        """Raise :class:`~sabench.errors.ConfigError` on an out-of-range value."""
+
+    def build(self, radius: int) -> Controller:
+        """The controller this config describes, for observation radius ``radius``."""

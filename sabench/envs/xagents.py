@@ -1,0 +1,128 @@
+"""x-agent behaviours: fixed policies that never react to the o-agent (paper, Sec. III-B).
+
+Every policy moves one cell per step (no wait action, so an x-agent never stops) and never into
+a wall or an obstacle. Its randomness comes only from the :class:`UniformStream` it is given,
+which no other part of the world draws from: the x-agent's trajectory is a pure function of the
+episode seed, whatever the o-agent does (SPEC.md, "Measured per episode", pairing).
+
+The registry :data:`XAGENT_POLICIES` is the one place to add a behaviour; the env's
+``xagent_policy`` argument names one of its keys.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+from sabench.envs.maps import GridMap, NextHopField, UniformStream
+
+
+class XAgentPolicy(ABC):
+    """A fixed x-agent behaviour on one map.
+
+    Args:
+        world: The static map.
+        stream: The x-agent's own uniform draws.
+        epsilon: Probability of a uniformly random legal move instead of the policy's own move.
+        start: Flat start cell.
+        goal: Flat goal cell.
+        path: Next-hop field to ``goal`` (already computed when the world was drawn).
+    """
+
+    name: ClassVar[str]
+
+    def __init__(
+        self,
+        world: GridMap,
+        stream: UniformStream,
+        epsilon: float,
+        start: int,
+        goal: int,
+        path: NextHopField,
+    ) -> None:
+        self.world = world
+        self.stream = stream
+        self.epsilon = epsilon
+        self.start = start
+        self.goal = goal
+        self.path = path
+        self._width = world.size + 2
+        # Flat offsets of the four moves in the padded ``blocked`` layout, in action order.
+        w = self._width
+        self._pad_offsets = (-w, -1, w, 1)
+        self._flat_offsets = (-world.size, -1, world.size, 1)
+
+    def random_move(self, cell: int) -> int:
+        """A uniformly random legal move from flat ``cell``: the flat cell it leads to."""
+        size = self.world.size
+        r, c = divmod(cell, size)
+        p = (r + 1) * self._width + c + 1
+        blocked = self.world.blocked
+        legal = [
+            cell + flat
+            for pad, flat in zip(self._pad_offsets, self._flat_offsets, strict=True)
+            if not blocked[p + pad]
+        ]
+        return legal[self.stream.index(len(legal))]
+
+    @abstractmethod
+    def move(self, cell: int) -> int:
+        """The x-agent's next flat cell from flat ``cell``."""
+
+
+class EpsilonShortest(XAgentPolicy):
+    """SPEC.md's default: with probability ``1 - epsilon`` a step along a shortest path to the
+    x-agent's goal (ties in a fixed order), else a uniformly random legal move. On reaching its
+    goal it draws a new one among the cells it can reach, so it never stagnates."""
+
+    name = "epsilon_shortest"
+
+    def move(self, cell: int) -> int:
+        nxt = self.random_move(cell) if self.stream() < self.epsilon else int(self.path.pred[cell])
+        if nxt == self.goal:
+            self._new_goal(nxt)
+        return nxt
+
+    def _new_goal(self, cell: int) -> None:
+        free = self.world.free
+        n = free.shape[0]
+        while True:
+            goal = int(free[self.stream.index(n)])
+            if goal == cell:
+                continue
+            path = self.world.field_to(goal)
+            if path.reachable(cell):
+                self.goal, self.path = goal, path
+                return
+
+
+class Patrol(EpsilonShortest):
+    """Shuttles between its start and its goal along shortest paths (with ``epsilon`` noise)."""
+
+    name = "patrol"
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._fields = {self.goal: self.path}
+        self._other = self.start
+
+    def _new_goal(self, cell: int) -> None:
+        goal, self._other = self._other, self.goal
+        if goal not in self._fields:
+            self._fields[goal] = self.world.field_to(goal)
+        self.goal, self.path = goal, self._fields[goal]
+
+
+class RandomWalk(XAgentPolicy):
+    """A uniformly random legal move every step (ignores ``epsilon`` and its goal)."""
+
+    name = "random_walk"
+
+    def move(self, cell: int) -> int:
+        return self.random_move(cell)
+
+
+#: Name -> class of every x-agent behaviour.
+XAGENT_POLICIES: dict[str, type[XAgentPolicy]] = {
+    cls.name: cls for cls in (EpsilonShortest, Patrol, RandomWalk)
+}

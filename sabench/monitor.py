@@ -1,0 +1,70 @@
+"""Resource measurement: psutil figures of the process and CPU timers of components.
+
+What each figure is, since they are easy to confuse:
+
+- ``decision_cpu_s``: CPU seconds of this thread spent inside the o-agent's decisions (reset and
+  every ``act``), from ``time.thread_time``; simulating the world is not in it.
+- ``episode_cpu_s``: process CPU seconds (user + system) of the whole episode, world included.
+- ``cpu_percent``: psutil's ``Process.cpu_percent`` over the episode, as the paper reports it
+  (100 = one core busy). psutil samples in clock ticks, so on episodes shorter than about 100 ms
+  it is noise; aggregate it over whole jobs (metadata.json holds the job's figure).
+- ``rss_mb``: psutil's resident set size of the process at the end of the episode.
+- ``rss_peak_mb``: the process's peak resident set size so far (``getrusage`` ``ru_maxrss``), a
+  high-water mark of the whole process, not of one episode.
+- ``decision_mem_kb``: bytes held by the o-agent's decision state as its components count them
+  (plan, buffers, weights), a model of its own memory rather than a process reading.
+"""
+
+from __future__ import annotations
+
+import resource
+import sys
+import time
+from dataclasses import dataclass
+
+import psutil
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far, in MiB."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # Linux reports KiB, macOS bytes.
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
+@dataclass
+class Sample:
+    """Process figures over one measured span."""
+
+    cpu_s: float
+    wall_s: float
+    cpu_percent: float
+    rss_mb: float
+    rss_peak_mb: float
+
+
+class ProcessMonitor:
+    """Measures spans of the current process with psutil (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self._proc = psutil.Process()
+        self._cpu0 = 0.0
+        self._wall0 = 0.0
+
+    def start(self) -> None:
+        """Begin a span."""
+        self._proc.cpu_percent(None)
+        self._cpu0 = time.process_time()
+        self._wall0 = time.perf_counter()
+
+    def stop(self) -> Sample:
+        """End the span started last and return its figures."""
+        wall = time.perf_counter() - self._wall0
+        cpu = time.process_time() - self._cpu0
+        return Sample(
+            cpu_s=cpu,
+            wall_s=wall,
+            cpu_percent=self._proc.cpu_percent(None),
+            rss_mb=self._proc.memory_info().rss / 2**20,
+            rss_peak_mb=peak_rss_mb(),
+        )

@@ -1,0 +1,112 @@
+"""Aggregate episodes per cell: count, mean, standard deviation and a bootstrap 95% CI."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+#: Columns that define a cell of the summary, always present.
+CELL_KEYS: tuple[str, ...] = ("controller", "estimator", "size", "radius")
+#: Further config columns that split cells when they vary within a report.
+OPTIONAL_KEYS: tuple[str, ...] = (
+    "n_xagents",
+    "obstacle_density",
+    "epsilon",
+    "xagent_policy",
+    "trust_horizon",
+)
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A column of the summary and how to read it."""
+
+    column: str
+    label: str
+    note: str = ""
+
+
+#: The metrics of the summary, in the order of its columns.
+METRICS: tuple[Metric, ...] = (
+    Metric("time_to_destination", "time to destination (steps)", "successful episodes only"),
+    Metric("success", "success rate", "reached the goal within max_steps"),
+    Metric("steps", "steps", "all episodes; a truncated one counts max_steps"),
+    Metric("collisions", "collisions (all kinds)"),
+    Metric("collisions_agent", "agent collisions"),
+    Metric("collisions_obstacle", "obstacle collisions"),
+    Metric("collisions_wall", "wall collisions"),
+    Metric("detour", "detour (steps)", "steps minus the static shortest path; successes only"),
+    Metric("route_changes", "route changes"),
+    Metric("decision_cpu_us_per_step", "decision CPU (µs/step)", "thread CPU of the o-agent"),
+    Metric("decision_mem_kb", "decision memory (KiB)", "held by the o-agent's components"),
+    Metric("rss_peak_mb", "peak RSS (MiB)", "psutil/getrusage, whole process"),
+)
+
+
+def bootstrap_ci(
+    values: npt.ArrayLike, rng: np.random.Generator, n_boot: int = 2000, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean.
+
+    Args:
+        values: Observations; NaNs are dropped.
+        rng: Generator of the resamples (seeded by the caller for reproducible reports).
+        n_boot: Number of resamples.
+        level: Coverage of the interval.
+
+    Returns:
+        ``(lo, hi)``; NaNs for no observations, the value itself for one.
+    """
+    x = np.asarray(values, dtype=float)
+    x = x[~np.isnan(x)]
+    if x.size == 0:
+        return float("nan"), float("nan")
+    if x.size == 1 or np.all(x == x[0]):
+        return float(x[0]), float(x[0])
+    means = x[rng.integers(0, x.size, size=(n_boot, x.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
+    return float(lo), float(hi)
+
+
+def cell_keys(episodes: pd.DataFrame) -> list[str]:
+    """The columns that define a cell: :data:`CELL_KEYS` plus the optional ones that vary."""
+    keys = [k for k in CELL_KEYS if k in episodes.columns]
+    keys += [k for k in OPTIONAL_KEYS if k in episodes.columns and episodes[k].nunique() > 1]
+    return keys
+
+
+def summarize(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.DataFrame:
+    """One row per cell with ``episodes``, ``jobs`` and ``<metric>_{mean,std,lo,hi}``.
+
+    Args:
+        episodes: Rows of episodes.csv from one or more jobs (with a ``job`` column).
+        seed: Seed of the bootstrap, so the same results give the same report.
+        n_boot: Bootstrap resamples per interval.
+    """
+    episodes = episodes.copy()
+    episodes["success"] = episodes["success"].astype(float)
+    episodes["time_to_destination"] = episodes["steps"].where(episodes["success"] > 0)
+    keys = cell_keys(episodes)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for cell, group in episodes.groupby(keys, sort=True):
+        row: dict[str, object] = dict(zip(keys, cell, strict=True))
+        row["episodes"] = len(group)
+        row["jobs"] = group["job"].nunique() if "job" in group else 1
+        for metric in METRICS:
+            if metric.column not in group:
+                continue
+            x = group[metric.column].to_numpy(dtype=float)
+            lo, hi = bootstrap_ci(x, rng, n_boot)
+            valid = x[~np.isnan(x)]
+            row[f"{metric.column}_n"] = valid.size
+            row[f"{metric.column}_mean"] = valid.mean() if valid.size else float("nan")
+            row[f"{metric.column}_std"] = valid.std(ddof=1) if valid.size > 1 else float("nan")
+            row[f"{metric.column}_lo"] = lo
+            row[f"{metric.column}_hi"] = hi
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,174 @@
+"""Find the jobs under a run or sweep folder, check them, and load their episodes.
+
+A job folder is one with a ``status.json`` (written by sabench when the job starts) or a
+``.hydra/`` folder (written by Hydra when it launches the job). A sweep folder's
+``multirun.yaml`` names the sweep, from which the jobs that should exist are known, so a job
+that never started is reported as *missing* rather than silently absent.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from sabench.errors import ResultsError
+from sabench.runner.io import sha256
+
+#: Columns that identify one paired episode within a cell; a duplicate is refused.
+EPISODE_KEY: tuple[str, ...] = (
+    "controller",
+    "estimator",
+    "size",
+    "radius",
+    "n_xagents",
+    "obstacle_density",
+    "epsilon",
+    "xagent_policy",
+    "trust_horizon",
+    "seed",
+    "episode",
+)
+
+
+@dataclass
+class Job:
+    """One job folder and what state it is in.
+
+    Attributes:
+        path: The folder (None for a job of the sweep that has no folder).
+        status: ``complete``, ``failed``, ``running`` (started, never finished), ``corrupt``
+            (checksums do not match) or ``missing``.
+        overrides: The job's command-line overrides.
+        error: Why it is not complete.
+        config: The job's composed config, when one was written.
+    """
+
+    path: Path | None
+    status: str
+    overrides: list[str] = field(default_factory=list)
+    error: str = ""
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        """The job's overrides joined, or its folder name."""
+        if self.overrides:
+            return ",".join(self.overrides)
+        return self.path.name if self.path else "?"
+
+
+def _read_yaml(path: Path) -> Any:
+    return OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+
+
+def _job(path: Path) -> Job:
+    overrides_file = path / ".hydra" / "overrides.yaml"
+    overrides = list(_read_yaml(overrides_file) or []) if overrides_file.exists() else []
+    config_file = path / ".hydra" / "config.yaml"
+    config = _read_yaml(config_file) if config_file.exists() else {}
+    status_file = path / "status.json"
+    if not status_file.exists():
+        return Job(path, "running", overrides, "no status.json: the job never started", config)
+    try:
+        status = json.loads(status_file.read_text())
+    except json.JSONDecodeError as err:
+        return Job(path, "corrupt", overrides, f"status.json unreadable: {err}", config)
+    state = status.get("status")
+    if state == "failed":
+        return Job(path, "failed", overrides, str(status.get("error", "")), config)
+    if state != "complete":
+        return Job(path, "running", overrides, "started but never finished", config)
+    for name, digest in status.get("files", {}).items():
+        file = path / name
+        if not file.exists():
+            return Job(path, "corrupt", overrides, f"{name} is missing", config)
+        if sha256(file) != digest:
+            return Job(path, "corrupt", overrides, f"{name} does not match its checksum", config)
+    return Job(path, "complete", overrides, "", config)
+
+
+def _expected(sweep_dir: Path) -> list[list[str]] | None:
+    """The override lists of every job of the sweep in ``sweep_dir`` (None: not a sweep)."""
+    manifest = sweep_dir / "multirun.yaml"
+    if not manifest.exists():
+        return None
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    task = (_read_yaml(manifest) or {}).get("hydra", {}).get("overrides", {}).get("task", [])
+    parsed = OverridesParser.create().parse_overrides(list(task))
+    return [list(point) for point in BasicSweeper.split_arguments(parsed, None)[0]]
+
+
+def find_jobs(root: Path) -> list[Job]:
+    """Every job under ``root`` (a job folder, a sweep folder or a folder of sweeps).
+
+    Raises:
+        ResultsError: if ``root`` does not exist or holds no job.
+    """
+    if not root.exists():
+        raise ResultsError(f"{root} does not exist")
+    dirs = sorted(
+        {p.parent for p in root.rglob("status.json")}
+        | {p.parent.parent for p in root.rglob(".hydra/overrides.yaml")}
+    )
+    jobs = [_job(d) for d in dirs]
+    sweep_dirs = sorted({p.parent for p in root.rglob("multirun.yaml")})
+    if (root / "multirun.yaml").exists() and root not in sweep_dirs:
+        sweep_dirs.append(root)
+    for sweep in sweep_dirs:
+        expected = _expected(sweep) or []
+        found = {
+            tuple(sorted(j.overrides)) for j in jobs if j.path is not None and sweep in j.path.parents
+        }
+        for point in expected:
+            if tuple(sorted(point)) not in found:
+                jobs.append(Job(None, "missing", point, f"no job folder in {sweep}"))
+    if not jobs:
+        raise ResultsError(f"no sabench job under {root} (no status.json nor .hydra/ folder)")
+    return jobs
+
+
+def load_episodes(jobs: list[Job]) -> pd.DataFrame:
+    """The episodes of every complete job as one table, with a ``job`` column.
+
+    Raises:
+        ResultsError: if the jobs' schemas or columns differ, or an episode appears twice.
+    """
+    frames = []
+    schemas: dict[tuple[str, tuple[str, ...]], list[str]] = {}
+    for job in jobs:
+        if job.status != "complete" or job.path is None:
+            continue
+        meta = json.loads((job.path / "metadata.json").read_text())
+        table = pd.read_csv(job.path / "episodes.csv")
+        signature = (str(meta.get("schema")), tuple(table.columns))
+        schemas.setdefault(signature, []).append(job.name)
+        table.insert(0, "job", job.name)
+        frames.append(table)
+    if len(schemas) > 1:
+        parts = [
+            f"{schema} with {len(cols)} columns in {names[0]}"
+            + (f" (+{len(names) - 1} more)" if len(names) > 1 else "")
+            for (schema, cols), names in schemas.items()
+        ]
+        raise ResultsError("mixed result schemas: " + "; ".join(parts) + "; report them apart")
+    if not frames:
+        return pd.DataFrame()
+    episodes = pd.concat(frames, ignore_index=True)
+    key = [k for k in EPISODE_KEY if k in episodes.columns]
+    dup = episodes.duplicated(subset=key, keep=False)
+    if dup.any():
+        first = episodes[dup].sort_values(key).head(2)
+        where = " and ".join(sorted(set(first["job"])))
+        raise ResultsError(
+            f"{int(dup.sum())} duplicate episodes (same {', '.join(key)}), e.g. episode "
+            f"{int(first['episode'].iloc[0])} of seed {int(first['seed'].iloc[0])} in {where}; "
+            "report each run separately or give the runs different seeds"
+        )
+    return episodes

@@ -1,0 +1,93 @@
+"""Write the summary as CSV and as a Markdown page."""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from sabench.report.aggregate import METRICS, cell_keys
+from sabench.report.collect import Job
+from sabench.runner.io import atomic_write_text
+
+
+def _num(x: object, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}" if abs(x) < 1e4 else f"{x:.0f}"
+    return str(x)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_num(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _cell(row: pd.Series, column: str) -> str:
+    mean = row.get(f"{column}_mean")
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return "–"
+    return f"{_num(mean)} [{_num(row[f'{column}_lo'])}, {_num(row[f'{column}_hi'])}]"
+
+
+def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path) -> str:
+    """The page: provenance, the table of means with 95% CIs, the jobs left out, the notes."""
+    complete = [j for j in jobs if j.status == "complete"]
+    bad = [j for j in jobs if j.status != "complete"]
+    out = io.StringIO()
+    out.write("# sabench summary\n\n")
+    out.write(f"Source: `{source}`; {len(complete)} complete job(s)")
+    out.write(f", {len(bad)} not complete.\n\n" if bad else ".\n\n")
+    if bad:
+        out.write("## Jobs not in the tables\n\n")
+        out.write("These jobs failed, never finished or are missing; their cells below are ")
+        out.write("marked and none of their numbers is averaged in.\n\n")
+        out.write(
+            markdown_table(
+                ["job", "status", "why"], [[j.name, j.status, j.error or "–"] for j in bad]
+            )
+        )
+        out.write("\n")
+    if summary.empty:
+        out.write("No complete job: nothing to summarise.\n")
+        return out.getvalue()
+    keys = [k for k in cell_keys(summary) if k in summary.columns]
+    shown = [m for m in METRICS if f"{m.column}_mean" in summary.columns]
+    out.write("## Results\n\n")
+    out.write("Each cell: mean [95% bootstrap CI] over episodes.\n\n")
+    header = [*keys, "episodes", "status", *[m.label for m in shown]]
+    rows = [
+        [
+            *[row[k] for k in keys],
+            row["episodes"],
+            row.get("status", "ok"),
+            *[_cell(row, m.column) for m in shown],
+        ]
+        for _, row in summary.iterrows()
+    ]
+    out.write(markdown_table(header, rows))
+    out.write("\n## What the columns are\n\n")
+    for metric in shown:
+        note = f": {metric.note}" if metric.note else ""
+        out.write(f"- **{metric.label}** (`{metric.column}`){note}.\n")
+    out.write(
+        "- Standard deviations and the CI bounds are in `summary.csv` "
+        "(`<metric>_std`, `<metric>_lo`, `<metric>_hi`).\n"
+        "- psutil's `cpu_percent` per episode is left out here: it moves in clock ticks and is "
+        "noise on short episodes; each job's `metadata.json` holds it over the whole job.\n"
+    )
+    return out.getvalue()
+
+
+def write_summary(summary: pd.DataFrame, jobs: list[Job], source: Path, out_dir: Path) -> None:
+    """Write ``summary.csv`` and ``summary.md`` into ``out_dir`` (atomically)."""
+    buf = io.StringIO()
+    summary.to_csv(buf, index=False, float_format="%.6g")
+    atomic_write_text(out_dir / "summary.csv", buf.getvalue())
+    atomic_write_text(out_dir / "summary.md", summary_markdown(summary, jobs, source))

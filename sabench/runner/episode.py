@@ -1,0 +1,127 @@
+"""One episode: the env simulates, the o-agent decides, and each is measured on its own."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from sabench.controllers import BRANCH_NAMES, Briefing, Percept, SituationalAgent
+from sabench.envs import COLLISION_KINDS, GridWorldEnv
+from sabench.monitor import ProcessMonitor
+from sabench.runner.seeding import episode_seed
+
+#: Columns of episodes.csv that measure time or memory: they vary between identical runs and
+#: are left out when two runs are compared for reproducibility.
+TIMING_COLUMNS: tuple[str, ...] = (
+    "decision_cpu_s",
+    "decision_cpu_us_per_step",
+    "env_cpu_s",
+    "episode_cpu_s",
+    "cpu_percent",
+    "rss_mb",
+    "rss_peak_mb",
+    "wall_s",
+)
+
+
+@dataclass(frozen=True)
+class EpisodeLabels:
+    """The config columns every episode row carries, so a row stands on its own."""
+
+    controller: str
+    estimator: str
+    size: int
+    radius: int
+    n_xagents: int
+    obstacle_density: float
+    epsilon: float
+    xagent_policy: str
+    trust_horizon: int
+
+
+def run_episode(
+    env: GridWorldEnv,
+    agent: SituationalAgent,
+    seed: int,
+    episode: int,
+    labels: EpisodeLabels,
+    monitor: ProcessMonitor,
+    steps_log: list[dict[str, Any]] | None = None,
+) -> dict[str, Any]:
+    """Run episode ``episode`` of master seed ``seed`` and return its row of episodes.csv.
+
+    The o-agent's decision CPU (``agent.reset`` and every ``agent.act``) is timed with the
+    thread CPU clock apart from the env's work; ``env_cpu_s`` is the rest of the episode.
+
+    Args:
+        env: The environment (reset here with the episode's seed).
+        agent: The o-agent.
+        seed: Master seed.
+        episode: Episode index.
+        labels: Config columns of the row.
+        monitor: Process monitor measuring the episode.
+        steps_log: If given, one dict per step is appended (branch, action, collisions).
+    """
+    clock = time.thread_time
+    monitor.start()
+    obs, info = env.reset(seed=episode_seed(seed, episode))
+    shortest = int(info["shortest_path"])
+    briefing = Briefing(env.grid_map, env.agent_pos, env.goal, env.radius)
+    t0 = clock()
+    agent.reset(briefing)
+    decision_s = clock() - t0
+    counts = dict.fromkeys(COLLISION_KINDS, 0)
+    map_id = str(info["map_id"])
+    t = 0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        # Only the observed x-agents reach the o-agent; the others stay hidden from it.
+        percept = Percept(t, obs, env.agent_pos, env.observed_cells())
+        t0 = clock()
+        action, branch = agent.act(percept)
+        decision_s += clock() - t0
+        obs, _reward, terminated, truncated, info = env.step(action)
+        for kind in info["collisions"]:
+            counts[kind] += 1
+        if steps_log is not None:
+            steps_log.append(
+                {
+                    "episode": episode,
+                    "t": t,
+                    "branch": BRANCH_NAMES[branch],
+                    "action": action,
+                    "row": env.agent_pos[0],
+                    "col": env.agent_pos[1],
+                    "collisions": "+".join(info["collisions"]),
+                    "observed": len(info["observed"]),
+                }
+            )
+        t += 1
+    sample = monitor.stop()
+    success = bool(terminated)
+    row: dict[str, Any] = {
+        "episode": episode,
+        "seed": seed,
+        "map_id": map_id,
+        **labels.__dict__,
+        "success": success,
+        "steps": t,
+        "shortest_path": shortest,
+        "detour": t - shortest if success else float("nan"),
+        "collisions": sum(counts.values()),
+        **{f"collisions_{kind}": counts[kind] for kind in COLLISION_KINDS},
+        "route_changes": agent.route_changes,
+        **{f"steps_{name}": agent.branch_counts[i] for i, name in enumerate(BRANCH_NAMES)},
+        "estimator_calls": agent.estimator_calls,
+        "decision_mem_kb": agent.memory_bytes() / 1024,
+        "decision_cpu_s": decision_s,
+        "decision_cpu_us_per_step": 1e6 * decision_s / max(t, 1),
+        "env_cpu_s": max(sample.cpu_s - decision_s, 0.0),
+        "episode_cpu_s": sample.cpu_s,
+        "cpu_percent": sample.cpu_percent,
+        "rss_mb": sample.rss_mb,
+        "rss_peak_mb": sample.rss_peak_mb,
+        "wall_s": sample.wall_s,
+    }
+    return row

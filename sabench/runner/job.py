@@ -1,0 +1,195 @@
+"""One job: build the pieces from a validated config, run its episodes, write its folder.
+
+A job folder holds, once complete:
+
+- ``episodes.csv``: one row per episode (columns in ``docs`` of the README);
+- ``metadata.json``: resolved config, overrides, git commit and dirty flag, package versions,
+  torch threads, machine, and the job's own psutil figures;
+- ``status.json``: ``{"status": "complete", "files": {name: sha256}}``, written last. While the
+  job runs it says ``running``; a job that raised says ``failed`` with the traceback.
+
+Every file is written atomically, so a killed job never leaves a file that looks complete.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import io
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from tqdm import tqdm
+
+from sabench.config import RunConfig, controller_config, estimator_config
+from sabench.controllers import SituationalAgent
+from sabench.errors import ResultsError
+from sabench.monitor import ProcessMonitor
+from sabench.runner.episode import EpisodeLabels, run_episode
+from sabench.runner.io import atomic_write_json, atomic_write_text, sha256
+from sabench.runner.provenance import git_info, machine_info, package_versions
+
+#: Version of the result files' layout; the report refuses to mix versions.
+RESULT_SCHEMA = "sabench.navigate/1"
+#: Files of a complete navigation job, checksummed in status.json.
+RESULT_FILES: tuple[str, ...] = ("episodes.csv", "metadata.json")
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+
+def check_job_dir(out_dir: Path) -> None:
+    """Refuse a folder that already holds results, so none is silently overwritten.
+
+    Raises:
+        ResultsError: if ``out_dir`` holds a status.json or episodes.csv.
+    """
+    for name in ("status.json", "episodes.csv"):
+        if (out_dir / name).exists():
+            raise ResultsError(
+                f"{out_dir} already holds results ({name}); choose another output folder "
+                f"(hydra.run.dir / hydra.sweep.dir) or remove it"
+            )
+
+
+def set_torch_threads(n: int) -> int:
+    """Set torch's intra-op thread count and return what torch reports."""
+    import torch  # lazy: importing torch costs about a second and only this needs it here
+
+    torch.set_num_threads(n)
+    return int(torch.get_num_threads())
+
+
+def run_job(
+    cfg: RunConfig,
+    out_dir: Path,
+    *,
+    resolved: dict[str, Any] | None = None,
+    overrides: list[str] | None = None,
+) -> pd.DataFrame:
+    """Run every episode of ``cfg`` and write the job folder ``out_dir``.
+
+    Args:
+        cfg: A validated run config.
+        out_dir: The job folder (created; must not hold results yet).
+        resolved: The resolved config as plain containers, for metadata.json.
+        overrides: The command-line overrides of this job, for metadata.json.
+
+    Returns:
+        The episodes table that was written.
+
+    Raises:
+        ResultsError: if ``out_dir`` already holds results.
+    """
+    check_job_dir(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    started = _now()
+    atomic_write_json(out_dir / "status.json", {"status": "running", "started": started})
+    try:
+        table = _run(cfg, out_dir, resolved or {}, overrides or [], started)
+    except BaseException as err:
+        atomic_write_json(
+            out_dir / "status.json",
+            {
+                "status": "failed",
+                "started": started,
+                "ended": _now(),
+                "error": f"{type(err).__name__}: {err}",
+                "traceback": traceback.format_exc(),
+            },
+        )
+        raise
+    return table
+
+
+def _run(
+    cfg: RunConfig,
+    out_dir: Path,
+    resolved: dict[str, Any],
+    overrides: list[str],
+    started: str,
+) -> pd.DataFrame:
+    threads = set_torch_threads(cfg.torch_threads)
+    env = cfg.env.build(cfg.size, cfg.radius)
+    controller_cfg = controller_config(cfg)
+    estimator_cfg = estimator_config(cfg)
+    agent = SituationalAgent(
+        controller_cfg.build(cfg.radius), estimator_cfg.build(), cfg.trust_horizon
+    )
+    labels = EpisodeLabels(
+        controller=controller_cfg.name,
+        estimator=estimator_cfg.name,
+        size=cfg.size,
+        radius=cfg.radius,
+        n_xagents=cfg.env.n_xagents,
+        obstacle_density=cfg.env.obstacle_density,
+        epsilon=cfg.env.epsilon,
+        xagent_policy=cfg.env.xagent_policy,
+        trust_horizon=cfg.trust_horizon,
+    )
+    monitor = ProcessMonitor()
+    job_monitor = ProcessMonitor()
+    job_monitor.start()
+    steps_log: list[dict[str, Any]] | None = [] if cfg.record_steps else None
+    rows = []
+    name = ",".join(overrides) or out_dir.name
+    bar = tqdm(
+        range(cfg.episodes),
+        desc=name,
+        unit="ep",
+        disable=not (cfg.progress and sys.stderr.isatty()),
+        leave=False,
+    )
+    for episode in bar:
+        rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log))
+    job = job_monitor.stop()
+    table = pd.DataFrame(rows)
+    atomic_write_text(out_dir / "episodes.csv", _csv(table))
+    if steps_log is not None:
+        atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
+    metadata = {
+        "schema": RESULT_SCHEMA,
+        "config": resolved,
+        "overrides": overrides,
+        "git": git_info(),
+        "packages": package_versions(),
+        "torch_threads": threads,
+        "machine": machine_info(),
+        "started": started,
+        "ended": _now(),
+        "episodes": len(rows),
+        "columns": list(table.columns),
+        "job": {
+            "wall_s": job.wall_s,
+            "process_cpu_s": job.cpu_s,
+            "cpu_percent_psutil": job.cpu_percent,
+            "rss_mb_end": job.rss_mb,
+            "rss_peak_mb": job.rss_peak_mb,
+            "decision_cpu_s": float(table["decision_cpu_s"].sum()),
+            "steps": int(table["steps"].sum()),
+            "note": "cpu_percent_psutil is psutil.Process.cpu_percent over the whole job "
+            "(100 = one core); rss_peak_mb is the process high-water mark (ru_maxrss).",
+        },
+        "time_unix": time.time(),
+    }
+    atomic_write_json(out_dir / "metadata.json", metadata)
+    atomic_write_json(
+        out_dir / "status.json",
+        {
+            "status": "complete",
+            "started": started,
+            "ended": _now(),
+            "files": {f: sha256(out_dir / f) for f in RESULT_FILES},
+        },
+    )
+    return table
+
+
+def _csv(table: pd.DataFrame) -> str:
+    buf = io.StringIO()
+    table.to_csv(buf, index=False, float_format="%.9g")
+    return buf.getvalue()

@@ -1,0 +1,20 @@
+"""Type aliases shared across sabench."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+#: A grid cell as ``(row, col)``; row 0 is the top row (SPEC.md, "World").
+Cell = tuple[int, int]
+#: A boolean array of shape ``(size, size)``.
+BoolGrid = npt.NDArray[np.bool_]
+#: A float32 observation vector of shape ``((2r+1)**2 + 2,)``.
+ObsArray = npt.NDArray[np.float32]
+#: An int array.
+IntArray = npt.NDArray[np.int64]
+
+#: Action ids of the paper (Sec. III-C): 0 up, 1 left, 2 down, 3 right.
+ACTION_NAMES: tuple[str, ...] = ("up", "left", "down", "right")
+#: ``(d_row, d_col)`` per action id.
+MOVES: tuple[Cell, ...] = ((-1, 0), (0, -1), (1, 0), (0, 1))
