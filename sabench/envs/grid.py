@@ -83,8 +83,8 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
 
     ## Rewards
     ``reward_progress * (d_before - d_after) - reward_step - reward_collision * n_collisions
-    + reward_goal * reached``, where ``d`` is the o-agent's static shortest-path distance to its goal
-    and ``n_collisions`` counts every collision of the step. Defaults 1, 0.1, 10 (the paper's
+    + reward_goal * reached``, where ``d`` is the o-agent's static shortest-path distance to its
+    goal and ``n_collisions`` counts every collision of the step. Defaults 1, 0.1, 10 (the paper's
     ``chi``), 10.
 
     ## Starting state
@@ -253,7 +253,9 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         stream = UniformStream(np.random.default_rng(rng.integers(2**63)))
         policy_cls = XAGENT_POLICIES[self.xagent_policy]
         self._xpolicies = [
-            policy_cls(world.map, stream, self.epsilon, world.starts[i], world.goals[i], world.fields[i])
+            policy_cls(
+                world.map, stream, self.epsilon, world.starts[i], world.goals[i], world.fields[i]
+            )
             for i in range(1, self.n_xagents + 1)
         ]
         size = self.size
@@ -349,7 +351,7 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         return obs
 
     def render(self) -> Any:
-        """An RGB array ``(H, W, 3)`` (``rgb_array``) or a string (``ansi``), per ``render_mode``."""
+        """An RGB array ``(H, W, 3)`` (``rgb_array``) or a string (``ansi``) per ``render_mode``."""
         if self.render_mode == "rgb_array":
             return render.rgb(self)
         if self.render_mode == "ansi":

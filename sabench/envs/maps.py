@@ -25,7 +25,9 @@ NO_PRED = -9999
 
 
 @lru_cache(maxsize=64)
-def _full_grid_edges(size: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], npt.NDArray[np.int32]]:
+def _full_grid_edges(
+    size: int,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int32], npt.NDArray[np.int32]]:
     """Edges of the obstacle-free ``size x size`` grid, grouped by source in action order.
 
     Returns:
@@ -70,7 +72,9 @@ class GridMap:
     def __post_init__(self) -> None:
         self.obstacles = np.asarray(self.obstacles, dtype=bool)
         if self.obstacles.ndim != 2 or self.obstacles.shape[0] != self.obstacles.shape[1]:
-            raise ValueError(f"obstacles must be a square 2-D array (got shape {self.obstacles.shape})")
+            raise ValueError(
+                f"obstacles must be a square 2-D array (got shape {self.obstacles.shape})"
+            )
         self.obstacles.setflags(write=False)
         size = self.size = int(self.obstacles.shape[0])
         flat_free = ~self.obstacles.ravel()

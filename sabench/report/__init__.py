@@ -61,7 +61,9 @@ def compile_report(source: Path, out_dir: Path, seed: int = 0, n_boot: int = 200
     """
     jobs = find_jobs(source)
     episodes = load_episodes(jobs)
-    summary = summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
+    summary = (
+        summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
+    )
     if not summary.empty:
         summary = mark_incomplete(summary, jobs)
     write_summary(summary, jobs, source, out_dir)

@@ -21,7 +21,9 @@ def latest_run(outputs: Path) -> Path:
     Raises:
         ResultsError: if there is none.
     """
-    candidates = [p for kind in ("multirun", "run") for p in (outputs / kind).glob("*") if p.is_dir()]
+    candidates = [
+        p for kind in ("multirun", "run") for p in (outputs / kind).glob("*") if p.is_dir()
+    ]
     if not candidates:
         raise ResultsError(
             f"no run under {outputs}/ (run `python -m sabench.run` first, or give a PATH)"

@@ -101,7 +101,7 @@ def _expected(sweep_dir: Path) -> list[list[str]] | None:
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     task = (_read_yaml(manifest) or {}).get("hydra", {}).get("overrides", {}).get("task", [])
-    parsed = OverridesParser.create().parse_overrides(list(task))
+    parsed = OverridesParser.create().parse_overrides([str(t) for t in task])
     return [list(point) for point in BasicSweeper.split_arguments(parsed, None)[0]]
 
 
@@ -124,7 +124,9 @@ def find_jobs(root: Path) -> list[Job]:
     for sweep in sweep_dirs:
         expected = _expected(sweep) or []
         found = {
-            tuple(sorted(j.overrides)) for j in jobs if j.path is not None and sweep in j.path.parents
+            tuple(sorted(j.overrides))
+            for j in jobs
+            if j.path is not None and sweep in j.path.parents
         }
         for point in expected:
             if tuple(sorted(point)) not in found:

@@ -1,0 +1,250 @@
+"""``python -m sabench.bench``: how fast the env and the runner are, as tables.
+
+A benchmark, not a test: nothing here asserts a time. Machines are noisy, so every table also
+gives a ratio to a reference measured in the same run (a bare numpy grid step with no x-agent
+and no line of sight, the floor any grid env in Python pays).
+
+Examples:
+    python -m sabench.bench            # all tables, about a minute
+    python -m sabench.bench --quick    # shorter runs, for a smoke check
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sabench.controllers import DijkstraController, SituationalAgent
+from sabench.envs import GridWorldEnv
+from sabench.envs.maps import GridMap, draw_obstacles
+from sabench.estimators import NoEstimator
+from sabench.monitor import ProcessMonitor
+from sabench.report.render import markdown_table
+from sabench.runner.episode import EpisodeLabels, run_episode
+
+
+@dataclass(frozen=True)
+class EnvCase:
+    """One row of the env table."""
+
+    size: int
+    radius: int
+    density: float
+    n_xagents: int
+
+
+#: The headline case of the foundation issue first (size 64, radius 5, 20% obstacles, 1 x-agent).
+ENV_CASES: tuple[EnvCase, ...] = (
+    EnvCase(64, 5, 0.2, 1),
+    EnvCase(15, 3, 0.1, 1),
+    EnvCase(32, 3, 0.1, 1),
+    EnvCase(64, 0, 0.2, 1),
+    EnvCase(64, 5, 0.2, 0),
+    EnvCase(64, 5, 0.2, 4),
+    EnvCase(100, 7, 0.1, 1),
+)
+
+
+class BareGrid:
+    """The reference floor: a numpy grid with moves, walls and a window slice, nothing else."""
+
+    def __init__(self, size: int, radius: int, density: float, seed: int = 0) -> None:
+        rng = np.random.default_rng(seed)
+        self.size, self.radius = size, radius
+        w = 2 * radius + 1
+        self.w = w
+        occ = np.ones((size + 2 * radius, size + 2 * radius), dtype=np.float32)
+        occ[radius : radius + size, radius : radius + size] = draw_obstacles(rng, size, density)
+        self.occ = occ
+        self.pos = (size // 2, size // 2)
+
+    def step(self, action: int) -> np.ndarray:
+        r, c = self.pos
+        dr, dc = ((-1, 0), (0, -1), (1, 0), (0, 1))[action]
+        nr, nc = r + dr, c + dc
+        if (
+            0 <= nr < self.size
+            and 0 <= nc < self.size
+            and not self.occ[nr + self.radius, nc + self.radius]
+        ):
+            self.pos = (nr, nc)
+        r, c = self.pos
+        obs = np.empty(self.w * self.w + 2, dtype=np.float32)
+        obs[: self.w * self.w] = self.occ[r : r + self.w, c : c + self.w].ravel()
+        return obs
+
+
+def _timed(fn: Callable[[], object], seconds: float) -> tuple[int, float]:
+    n = 0
+    t0 = time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        elapsed = time.perf_counter() - t0
+        if elapsed >= seconds:
+            return n, elapsed
+
+
+def bench_env(case: EnvCase, seconds: float) -> dict[str, float]:
+    """Random-action throughput with resets included, between resets, and per reset."""
+    env = GridWorldEnv(
+        size=case.size, radius=case.radius, obstacle_density=case.density, n_xagents=case.n_xagents
+    )
+    actions = np.random.default_rng(0).integers(0, 4, size=1 << 20).tolist()
+    env.reset(seed=0)
+    steps = resets = 0
+    reset_s = 0.0
+    t0 = time.perf_counter()
+    clock = time.perf_counter
+    step = env.step
+    while True:
+        for _ in range(1000):
+            _, _, term, trunc, _ = step(actions[steps & 0xFFFFF])
+            steps += 1
+            if term or trunc:
+                r0 = clock()
+                env.reset()
+                reset_s += clock() - r0
+                resets += 1
+        total = clock() - t0
+        if total >= seconds:
+            break
+    bare = BareGrid(case.size, case.radius, case.density)
+    n_bare, t_bare = _timed(lambda: bare.step(actions[0]), min(seconds, 1.0) / 2)
+    overall = steps / total
+    return {
+        "steps_s": overall,
+        "between_resets_s": steps / max(total - reset_s, 1e-9),
+        "reset_ms": 1e3 * reset_s / max(resets, 1),
+        "steps_per_episode": steps / max(resets, 1),
+        "bare_steps_s": n_bare / t_bare,
+        "ratio_to_bare": overall / (n_bare / t_bare),
+    }
+
+
+def bench_fields(size: int, seconds: float) -> dict[str, float]:
+    """Cost of one map (graph build) and of one next-hop field (BFS) at ``size``."""
+    rng = np.random.default_rng(0)
+    obstacles = draw_obstacles(rng, size, 0.2)
+    n_map, t_map = _timed(lambda: GridMap(obstacles), seconds / 2)
+    world = GridMap(obstacles)
+    goals = world.free[rng.integers(world.free.shape[0], size=4096)].tolist()
+    it = iter(goals * 1000)
+    n_bfs, t_bfs = _timed(lambda: world.field_to(next(it)), seconds / 2)
+    return {"map_us": 1e6 * t_map / n_map, "field_us": 1e6 * t_bfs / n_bfs}
+
+
+def bench_runner(size: int, radius: int, seconds: float) -> dict[str, float]:
+    """The runner's episodes with the shortest-path flow: decision and env cost per step."""
+    env = GridWorldEnv(size=size, radius=radius)
+    agent = SituationalAgent(DijkstraController(), NoEstimator(), trust_horizon=7)
+    labels = EpisodeLabels("dijkstra", "none", size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7)
+    monitor = ProcessMonitor()
+    rows = []
+    t0 = time.perf_counter()
+    episode = 0
+    while time.perf_counter() - t0 < seconds:
+        rows.append(run_episode(env, agent, 0, episode, labels, monitor))
+        episode += 1
+    wall = time.perf_counter() - t0
+    steps = sum(r["steps"] for r in rows)
+    decision = sum(r["decision_cpu_s"] for r in rows)
+    env_cpu = sum(r["env_cpu_s"] for r in rows)
+    return {
+        "episodes": episode,
+        "episodes_s": episode / wall,
+        "steps_s": steps / wall,
+        "decision_us_step": 1e6 * decision / steps,
+        "env_us_step": 1e6 * env_cpu / steps,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the tables."""
+    parser = argparse.ArgumentParser(prog="python -m sabench.bench", description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="0.5 s per row instead of 3 s")
+    args = parser.parse_args(argv)
+    seconds = 0.5 if args.quick else 3.0
+
+    print("## Env: random actions, resets included (steps/s)\n")
+    rows = []
+    for case in ENV_CASES:
+        m = bench_env(case, seconds)
+        rows.append(
+            [
+                case.size,
+                case.radius,
+                case.density,
+                case.n_xagents,
+                f"{m['steps_s']:,.0f}",
+                f"{m['between_resets_s']:,.0f}",
+                f"{m['reset_ms']:.3f}",
+                f"{m['steps_per_episode']:.0f}",
+                f"{m['ratio_to_bare']:.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "size",
+                "radius",
+                "obstacles",
+                "x-agents",
+                "steps/s overall",
+                "steps/s between resets",
+                "ms/reset",
+                "steps/episode",
+                "ratio to bare grid",
+            ],
+            rows,
+        )
+    )
+    print(
+        "Target (foundation issue) for the first row: >= 150,000 steps/s overall and <= 1 ms per "
+        "reset. 'bare grid': a numpy grid step with no x-agent and no line of sight, same run.\n"
+    )
+
+    print("## Maps and shortest-path fields (µs)\n")
+    rows = []
+    for size in (15, 32, 64, 100):
+        m = bench_fields(size, seconds / 2)
+        rows.append([size, f"{m['map_us']:.0f}", f"{m['field_us']:.0f}"])
+    print(markdown_table(["size", "map build (graph)", "next-hop field (one BFS)"], rows))
+
+    print("## Runner: shortest-path flow, full episodes with measurement\n")
+    rows = []
+    for size, radius in ((15, 3), (64, 5)):
+        m = bench_runner(size, radius, seconds)
+        rows.append(
+            [
+                size,
+                radius,
+                m["episodes"],
+                f"{m['episodes_s']:,.0f}",
+                f"{m['steps_s']:,.0f}",
+                f"{m['decision_us_step']:.2f}",
+                f"{m['env_us_step']:.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "size",
+                "radius",
+                "episodes",
+                "episodes/s",
+                "steps/s",
+                "decision CPU µs/step",
+                "env+runner CPU µs/step",
+            ],
+            rows,
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

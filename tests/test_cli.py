@@ -1,0 +1,82 @@
+"""The two commands as a user types them: a multirun sweep, then the report."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+    return subprocess.run(
+        [sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=300
+    )
+
+
+def test_multirun_then_report(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    done = _run(
+        "sabench.run",
+        "-m",
+        "radius=0,3,7",
+        "size=8",
+        "episodes=5",
+        f"hydra.sweep.dir={sweep}",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    jobs = sorted(p.name for p in sweep.iterdir() if p.is_dir())
+    assert jobs == ["episodes=5,radius=0,size=8", "episodes=5,radius=3,size=8", "episodes=5,radius=7,size=8"]
+    for job in jobs:
+        assert (sweep / job / "episodes.csv").exists()
+        assert (sweep / job / "metadata.json").exists()
+    report = _run("sabench.report", str(sweep), "--out", str(tmp_path / "rep"), cwd=tmp_path)
+    assert report.returncode == 0, report.stderr
+    summary = pd.read_csv(tmp_path / "rep" / "summary.csv")
+    assert summary["radius"].tolist() == [0, 3, 7]
+    assert summary["episodes"].tolist() == [5, 5, 5]
+    assert (summary["status"] == "ok").all()
+    text = (tmp_path / "rep" / "summary.md").read_text()
+    assert "time to destination" in text and "| dijkstra | none | 8 | 7 |" in text
+
+
+def test_report_defaults_to_the_latest_run(tmp_path: Path) -> None:
+    done = _run("sabench.run", "size=6", "episodes=2", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = _run("sabench.report", cwd=tmp_path)
+    assert report.returncode == 0, report.stderr
+    assert (tmp_path / "reports" / "summary.md").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["radius=-1"],
+        ["-m", "radius=0,3", "size=1"],
+        ["episodes=0"],
+        ["env.obstacle_density=1.5"],
+        ["controller=foo"],
+        ["radus=3"],
+    ],
+)
+def test_bad_input_one_line_no_traceback_no_folder(tmp_path: Path, args: list[str]) -> None:
+    done = _run("sabench.run", *args, cwd=tmp_path)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("sabench: error: ")
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_report_refuses_a_folder_without_jobs(tmp_path: Path) -> None:
+    done = _run("sabench.report", str(tmp_path), cwd=tmp_path)
+    assert done.returncode == 2
+    assert "no sabench job" in done.stderr

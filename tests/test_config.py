@@ -1,0 +1,85 @@
+"""Composition of every config option, and the one-line errors for bad input."""
+
+from __future__ import annotations
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from sabench.config import RunConfig, register_configs, to_run_config
+from sabench.controllers import CONTROLLERS, SituationalAgent
+from sabench.errors import ConfigError
+from sabench.estimators import ESTIMATORS
+from sabench.preflight import CONF_DIR, preflight, split_argv
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _store() -> None:
+    register_configs()
+
+
+def _compose(*overrides: str) -> RunConfig:
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return to_run_config(compose("config", overrides=list(overrides)))
+
+
+@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+@pytest.mark.parametrize("estimator", sorted(ESTIMATORS))
+def test_every_option_composes_and_builds(controller: str, estimator: str) -> None:
+    cfg = _compose(f"controller={controller}", f"estimator={estimator}", "size=8", "radius=2")
+    assert isinstance(cfg.controller, CONTROLLERS[controller])
+    assert isinstance(cfg.estimator, ESTIMATORS[estimator])
+    env = cfg.env.build(cfg.size, cfg.radius)
+    agent = SituationalAgent(cfg.controller.build(cfg.radius), cfg.estimator.build(), 7)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == ((2 * 2 + 1) ** 2 + 2,)
+    assert agent.controller.name == controller
+
+
+def test_yaml_options_match_registries() -> None:
+    """Every registry key has its YAML file and every YAML file is registered."""
+    for group, registry in (("controller", CONTROLLERS), ("estimator", ESTIMATORS)):
+        files = {p.stem for p in (CONF_DIR / group).glob("*.yaml")}
+        assert files == set(registry), group
+
+
+def test_defaults_are_the_spec_defaults() -> None:
+    cfg = _compose()
+    assert (cfg.env.obstacle_density, cfg.env.n_xagents, cfg.env.epsilon) == (0.1, 1, 0.1)
+    assert cfg.env.max_steps is None
+    assert cfg.env.build(cfg.size, cfg.radius).max_steps == 4 * cfg.size
+    assert cfg.env.reward_collision == 10.0  # the paper's chi
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["radius=-1"], "'radius' must be >= 0 (got -1)"),
+        (["size=1"], "'size' must be >= 2"),
+        (["episodes=0"], "'episodes' must be >= 1 (got 0)"),
+        (["env.obstacle_density=1.5"], "'env.obstacle_density' must be in [0, 1) (got 1.5)"),
+        (["obstacle_density=1.5"], "did you mean 'env.obstacle_density'"),
+        (["controller=foo"], "'controller' must be one of ['dijkstra'] (got 'foo')"),
+        (["radiuss=3"], "unknown key 'radiuss'"),
+        (["radius=abc"], "bad value for 'radius'"),
+        (["-m", "radius=0,3,-1"], "'radius' must be >= 0 (got -1) (job radius=-1)"),
+        (["radius=0,3"], "add -m"),
+        (["env.epsilon=2"], "'env.epsilon' must be in [0, 1] (got 2.0)"),
+    ],
+)
+def test_bad_input_is_one_clear_line(argv: list[str], needle: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        preflight(argv)
+    message = str(info.value)
+    assert needle in message
+    assert "\n" not in message
+
+
+def test_preflight_counts_every_sweep_point() -> None:
+    assert preflight(["-m", "radius=0,3,7", "size=8,10"]) == 6
+    assert preflight(["size=8"]) == 1
+
+
+def test_help_and_cfg_are_not_runs() -> None:
+    assert split_argv(["--help"]) is None
+    assert split_argv(["--cfg", "job"]) is None
+    assert split_argv(["-m", "radius=1", "-cn", "config"]) == (True, "config", ["radius=1"])

@@ -1,0 +1,93 @@
+"""Jobs: reproducibility, pairing, provenance, atomic and refused writes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sabench.errors import ResultsError
+from sabench.runner import RESULT_FILES, episode_seed, run_job
+from sabench.runner.io import sha256
+from tests.helpers import run_tiny, tiny_config, without_timing
+
+REQUIRED = (
+    "episode seed map_id controller estimator size radius n_xagents success steps shortest_path "
+    "detour collisions collisions_agent collisions_obstacle collisions_wall steps_observed "
+    "steps_estimating steps_shortest decision_cpu_s episode_cpu_s rss_peak_mb cpu_percent wall_s"
+).split()
+
+
+def test_episodes_csv_has_every_required_column(tmp_path: Path) -> None:
+    table = run_tiny(tmp_path / "job")
+    assert set(REQUIRED) <= set(table.columns)
+    assert len(table) == 6
+    assert (table["decision_cpu_s"] > 0).all()
+    assert (table["decision_cpu_s"] <= table["episode_cpu_s"] + 1e-3).all()
+
+
+def test_same_seed_twice_gives_identical_results(tmp_path: Path) -> None:
+    a = run_tiny(tmp_path / "a", seed=5, episodes=10)
+    b = run_tiny(tmp_path / "b", seed=5, episodes=10)
+    pd.testing.assert_frame_equal(without_timing(a), without_timing(b))
+    c = run_tiny(tmp_path / "c", seed=6, episodes=10)
+    assert not a["map_id"].equals(c["map_id"])
+
+
+def test_episodes_are_paired_across_radius(tmp_path: Path) -> None:
+    tables = [run_tiny(tmp_path / f"r{r}", radius=r, episodes=12) for r in (0, 3, 7)]
+    for other in tables[1:]:
+        assert tables[0]["map_id"].tolist() == other["map_id"].tolist()
+        assert tables[0]["shortest_path"].tolist() == other["shortest_path"].tolist()
+        # The shortest-path controller ignores x-agents, which never react to it: identical runs.
+        assert tables[0]["steps"].tolist() == other["steps"].tolist()
+        assert tables[0]["collisions_agent"].tolist() == other["collisions_agent"].tolist()
+
+
+def test_episode_seeds_depend_only_on_seed_and_episode() -> None:
+    seeds = {episode_seed(s, e) for s in range(20) for e in range(50)}
+    assert len(seeds) == 1000
+    assert episode_seed(3, 4) == episode_seed(3, 4)
+
+
+def test_metadata_and_status(tmp_path: Path) -> None:
+    run_tiny(tmp_path / "job", record_steps=True)
+    meta = json.loads((tmp_path / "job" / "metadata.json").read_text())
+    for key in ("config", "git", "packages", "torch_threads", "machine", "schema", "job"):
+        assert key in meta, key
+    assert meta["torch_threads"] == 1
+    assert {"commit", "dirty"} <= set(meta["git"])
+    assert meta["packages"]["gymnasium"]
+    status = json.loads((tmp_path / "job" / "status.json").read_text())
+    assert status["status"] == "complete"
+    for name in RESULT_FILES:
+        assert status["files"][name] == sha256(tmp_path / "job" / name)
+    steps = pd.read_csv(tmp_path / "job" / "steps.csv")
+    episodes = pd.read_csv(tmp_path / "job" / "episodes.csv")
+    assert len(steps) == episodes["steps"].sum()
+    assert not list((tmp_path / "job").glob("*.tmp"))
+
+
+def test_existing_results_are_never_overwritten(tmp_path: Path) -> None:
+    run_tiny(tmp_path / "job")
+    before = (tmp_path / "job" / "episodes.csv").read_bytes()
+    with pytest.raises(ResultsError, match="already holds results"):
+        run_tiny(tmp_path / "job", seed=9)
+    assert (tmp_path / "job" / "episodes.csv").read_bytes() == before
+
+
+def test_a_failing_job_is_marked_failed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sabench.runner.job as job
+
+    def boom(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(job, "run_episode", boom)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        run_job(tiny_config(), tmp_path / "job")
+    status = json.loads((tmp_path / "job" / "status.json").read_text())
+    assert status["status"] == "failed"
+    assert "simulated crash" in status["traceback"]
+    assert not (tmp_path / "job" / "episodes.csv").exists()
