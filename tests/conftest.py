@@ -3,7 +3,8 @@
 ``GridWorldEnv`` draws its world in ``reset()``. :func:`place` overwrites that world with one built
 by hand, setting every private field exactly as ``reset()`` does, so a test can put the o-agent,
 its goal, the obstacles and the x-agents where it wants. Use it as the ``place`` fixture or import
-it (``from tests.conftest import place`` when pytest runs as ``python -m pytest``).
+it (``from tests.conftest import place``). ``test_place_mirrors_reset`` checks that it still does
+what ``reset()`` does.
 """
 
 from __future__ import annotations
@@ -72,7 +73,8 @@ def place(
         assert s != g and f.reachable(s), f"{divmod(g, size)} unreachable from {divmod(s, size)}"
     world = World(grid_map, tuple(flat), goals, fields)
 
-    # Everything below mirrors GridWorldEnv.reset() line by line.
+    # Everything below mirrors GridWorldEnv.reset(): one x-agent stream spawned from the env's
+    # generator (what reset() does, directly or through xagents.spawn_xagents), then every field.
     env._world = world
     env.n_xagents = len(xagents)
     eps = env.epsilon if epsilon is None else float(epsilon)

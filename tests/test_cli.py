@@ -33,7 +33,11 @@ def test_multirun_then_report(tmp_path: Path) -> None:
     )
     assert done.returncode == 0, done.stderr
     jobs = sorted(p.name for p in sweep.iterdir() if p.is_dir())
-    assert jobs == ["episodes=5,radius=0,size=8", "episodes=5,radius=3,size=8", "episodes=5,radius=7,size=8"]
+    assert jobs == [
+        "episodes=5,radius=0,size=8",
+        "episodes=5,radius=3,size=8",
+        "episodes=5,radius=7,size=8",
+    ]
     for job in jobs:
         assert (sweep / job / "episodes.csv").exists()
         assert (sweep / job / "metadata.json").exists()

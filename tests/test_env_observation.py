@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
 from sabench.envs.grid import GridWorldEnv
+from sabench.envs.sight import bresenham_between
 
 
 def obs_of(window: list[list[int]] | np.ndarray, d_row: float, d_col: float) -> np.ndarray:
@@ -108,9 +111,7 @@ def test_border_and_obstacles_bottom_right(make_env, place, grid):
         [1, 1, 1, 1, 1],
         [1, 1, 1, 1, 1],
     ]
-    np.testing.assert_array_equal(
-        np.asarray(window), oracle_window(obstacles, (4, 4), 2, seen=[])
-    )
+    np.testing.assert_array_equal(np.asarray(window), oracle_window(obstacles, (4, 4), 2, seen=[]))
     np.testing.assert_array_equal(obs, obs_of(window, -4 / 5, -4 / 5))
 
 
@@ -185,6 +186,27 @@ def test_bresenham_line_decides(make_env, place, obstacle, seen):
     assert dict(env.visible_xagents) == ({0: (1, 3)} if seen else {})
 
 
+def test_bresenham_matches_a_rounding_oracle():
+    """Between (0,0) and (dr,dc): one cell per step of the major axis, the minor coordinate the
+    true line's rounded (either neighbour where the line passes exactly half-way)."""
+    for dr in range(-9, 10):
+        for dc in range(-9, 10):
+            n = max(abs(dr), abs(dc))
+            got = bresenham_between(dr, dc)
+            assert len(got) == max(n - 1, 0), (dr, dc, got)
+            for k, (r, c) in enumerate(got, start=1):
+                if abs(dc) >= abs(dr):
+                    major, minor, exact = c, r, Fraction(dr * k, abs(dc))
+                    assert major == k * (1 if dc > 0 else -1)
+                else:
+                    major, minor, exact = r, c, Fraction(dc * k, abs(dr))
+                    assert major == k * (1 if dr > 0 else -1)
+                if exact.denominator == 2:
+                    assert minor in (exact - Fraction(1, 2), exact + Fraction(1, 2)), (dr, dc)
+                else:
+                    assert minor == round(exact), (dr, dc, got)
+
+
 def test_window_edge_inside_vs_outside(make_env, place):
     free = np.zeros((8, 8), dtype=bool)
     env = make_env(8, radius=2, epsilon=0.0)
@@ -242,15 +264,15 @@ def test_observation_length_and_space(size, radius):
     n = (2 * radius + 1) ** 2 + 2
     assert env.observation_space.shape == (n,)
     assert env.observation_space.dtype == np.float32
-    obs, info = env.reset(seed=3)
+    obs, _ = env.reset(seed=3)
     assert obs.shape == (n,) and obs.dtype == np.float32
     assert env.observation_space.contains(obs)
     rng = np.random.default_rng(0)
     for _ in range(60):
-        obs, _, terminated, truncated, info = env.step(int(rng.integers(4)))
+        obs, _, terminated, truncated, _ = env.step(int(rng.integers(4)))
         assert obs.shape == (n,) and obs.dtype == np.float32
         assert env.observation_space.contains(obs)
         assert set(np.unique(obs[:-2])) <= {0.0, 1.0}
         if terminated or truncated:
-            obs, info = env.reset()
+            obs, _ = env.reset()
             assert env.observation_space.contains(obs)

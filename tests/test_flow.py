@@ -15,7 +15,9 @@ from sabench.runner import EpisodeLabels, run_episode
 
 
 def _labels(size: int, radius: int, n_xagents: int) -> EpisodeLabels:
-    return EpisodeLabels("dijkstra", "none", size, radius, n_xagents, 0.1, 0.1, "epsilon_shortest", 7)
+    return EpisodeLabels(
+        "dijkstra", "none", size, radius, n_xagents, 0.1, 0.1, "epsilon_shortest", 7
+    )
 
 
 def _bfs_length(obstacles: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> int:
@@ -36,7 +38,9 @@ def _bfs_length(obstacles: np.ndarray, start: tuple[int, int], goal: tuple[int, 
 
 
 @pytest.mark.parametrize(("size", "density"), [(8, 0.0), (15, 0.1), (20, 0.3), (40, 0.2)])
-def test_dijkstra_without_xagents_takes_exactly_the_shortest_path(size: int, density: float) -> None:
+def test_dijkstra_without_xagents_takes_exactly_the_shortest_path(
+    size: int, density: float
+) -> None:
     env = GridWorldEnv(size=size, radius=2, obstacle_density=density, n_xagents=0)
     agent = SituationalAgent(DijkstraController(), NoEstimator(), 7)
     for episode in range(25):
@@ -56,7 +60,9 @@ def test_dijkstra_with_xagents_length_equals_the_oracle(radius: int) -> None:
     agent = SituationalAgent(DijkstraController(), NoEstimator(), 7)
     for episode in range(30):
         row = run_episode(env, agent, 11, episode, _labels(15, radius, 2), ProcessMonitor())
-        assert row["steps"] == _bfs_length(env.obstacles, divmod(env.world.starts[0], env.size), env.goal)
+        assert row["steps"] == _bfs_length(
+            env.obstacles, divmod(env.world.starts[0], env.size), env.goal
+        )
         assert row["collisions_wall"] == row["collisions_obstacle"] == 0
 
 

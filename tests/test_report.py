@@ -89,7 +89,7 @@ def test_failed_missing_and_corrupt_jobs_are_named(tmp_path: Path) -> None:
     with (sweep / "radius=5" / "episodes.csv").open("a") as handle:
         handle.write("garbage\n")
     # A job the sweep asked for that never started.
-    (sweep / "multirun.yaml").write_text("hydra:\n  overrides:\n    task: [\"radius=0,7\"]\n")
+    (sweep / "multirun.yaml").write_text('hydra:\n  overrides:\n    task: ["radius=0,7"]\n')
     (sweep / "radius=0" / ".hydra").mkdir()
     (sweep / "radius=0" / ".hydra" / "overrides.yaml").write_text("- radius=0\n")
     jobs = compile_report(sweep, tmp_path / "rep")

@@ -13,11 +13,32 @@ from sabench.runner import RESULT_FILES, episode_seed, run_job
 from sabench.runner.io import sha256
 from tests.helpers import run_tiny, tiny_config, without_timing
 
-REQUIRED = (
-    "episode seed map_id controller estimator size radius n_xagents success steps shortest_path "
-    "detour collisions collisions_agent collisions_obstacle collisions_wall steps_observed "
-    "steps_estimating steps_shortest decision_cpu_s episode_cpu_s rss_peak_mb cpu_percent wall_s"
-).split()
+REQUIRED = [
+    "episode",
+    "seed",
+    "map_id",
+    "controller",
+    "estimator",
+    "size",
+    "radius",
+    "n_xagents",
+    "success",
+    "steps",
+    "shortest_path",
+    "detour",
+    "collisions",
+    "collisions_agent",
+    "collisions_obstacle",
+    "collisions_wall",
+    "steps_observed",
+    "steps_estimating",
+    "steps_shortest",
+    "decision_cpu_s",
+    "episode_cpu_s",
+    "rss_peak_mb",
+    "cpu_percent",
+    "wall_s",
+]
 
 
 def test_episodes_csv_has_every_required_column(tmp_path: Path) -> None:

@@ -5,3 +5,7 @@ defaults:
 
 # Registry key (sabench/estimators/__init__.py).
 name: none
+# Unused by none; kept so every estimator has the same keys.
+horizon: 10
+# Unused by none.
+update_every: 1

@@ -13,10 +13,13 @@ Every decision's branch is returned and counted, so results can say who decided 
 from __future__ import annotations
 
 from enum import IntEnum
+from typing import TYPE_CHECKING
 
 from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
 from sabench.envs.maps import NextHopField
-from sabench.estimators.base import Estimator
+
+if TYPE_CHECKING:
+    from sabench.estimators.base import Estimator
 
 
 class Branch(IntEnum):

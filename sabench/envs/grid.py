@@ -10,9 +10,9 @@ import numpy as np
 from gymnasium import spaces
 
 from sabench.envs import render
-from sabench.envs.maps import GridMap, NextHopField, UniformStream, World, draw_world
+from sabench.envs.maps import GridMap, NextHopField, World, draw_world
 from sabench.envs.sight import sight_offsets
-from sabench.envs.xagents import XAGENT_POLICIES, XAgentPolicy
+from sabench.envs.xagents import XAGENT_POLICIES, XAgentPolicy, spawn_xagents
 from sabench.errors import ConfigError
 from sabench.types import MOVES, BoolGrid, Cell, ObsArray
 
@@ -226,6 +226,11 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         return [divmod(p.goal, self.size) for p in self._xpolicies]
 
     @property
+    def xagent_policies(self) -> tuple[XAgentPolicy, ...]:
+        """The x-agents' policy objects (their true behaviour: what ``oracle`` may read)."""
+        return tuple(self._xpolicies)
+
+    @property
     def visible_xagents(self) -> MappingProxyType[int, Cell]:
         """The x-agents observed this step: index -> cell (read-only)."""
         return MappingProxyType(self.observed_cells())
@@ -250,14 +255,7 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         self._world = world
         # The x-agents' randomness is one stream spawned from the episode's generator after the
         # world is drawn, so it does not depend on anything the o-agent does.
-        stream = UniformStream(np.random.default_rng(rng.integers(2**63)))
-        policy_cls = XAGENT_POLICIES[self.xagent_policy]
-        self._xpolicies = [
-            policy_cls(
-                world.map, stream, self.epsilon, world.starts[i], world.goals[i], world.fields[i]
-            )
-            for i in range(1, self.n_xagents + 1)
-        ]
+        self._xpolicies = spawn_xagents(world, rng, self.xagent_policy, self.epsilon)
         size = self.size
         self._pos = divmod(world.starts[0], size)
         self._xpos = [divmod(s, size) for s in world.starts[1:]]

@@ -56,6 +56,7 @@ class GridMap:
         obstacles: Bool array ``(size, size)``, True where a static obstacle stands.
         size: Side length ``L`` of the grid.
         free: Flat indices of the free cells, ascending. Shape ``(n_free,)``.
+        obstacle_cells: Flat indices of the obstacles, ascending.
         blocked: Bytes of the map padded by one wall cell on each side, row-major with width
             ``size + 2``; 1 = wall or obstacle. Indexed in the step loop (a ``bytes`` index is
             several times cheaper than a numpy scalar index).
@@ -66,6 +67,7 @@ class GridMap:
     obstacles: BoolGrid
     size: int = field(init=False)
     free: npt.NDArray[np.int64] = field(init=False)
+    obstacle_cells: npt.NDArray[np.int64] = field(init=False)
     blocked: bytes = field(init=False)
     graph: csr_matrix = field(init=False)
 
@@ -79,6 +81,7 @@ class GridMap:
         size = self.size = int(self.obstacles.shape[0])
         flat_free = ~self.obstacles.ravel()
         self.free = np.flatnonzero(flat_free)
+        self.obstacle_cells = np.flatnonzero(~flat_free)
         padded = np.ones((size + 2, size + 2), dtype=np.uint8)
         padded[1:-1, 1:-1] = self.obstacles
         self.blocked = padded.tobytes()
@@ -134,6 +137,9 @@ class NextHopField:
         if world.obstacles.flat[goal]:
             raise ValueError(f"goal {divmod(goal, world.size)} is an obstacle")
         _, pred = breadth_first_order(world.graph, goal, directed=True, return_predecessors=True)
+        # The graph lets the search step into obstacles (never out of them); undo that so an
+        # obstacle reads as unreachable like any cell without a path.
+        pred[world.obstacle_cells] = NO_PRED
         return cls(goal, pred, world.size)
 
     def reachable(self, cell: int) -> bool:

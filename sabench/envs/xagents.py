@@ -14,7 +14,9 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
-from sabench.envs.maps import GridMap, NextHopField, UniformStream
+import numpy as np
+
+from sabench.envs.maps import GridMap, NextHopField, UniformStream, World
 
 
 class XAgentPolicy(ABC):
@@ -54,20 +56,39 @@ class XAgentPolicy(ABC):
 
     def random_move(self, cell: int) -> int:
         """A uniformly random legal move from flat ``cell``: the flat cell it leads to."""
-        size = self.world.size
-        r, c = divmod(cell, size)
-        p = (r + 1) * self._width + c + 1
-        blocked = self.world.blocked
-        legal = [
-            cell + flat
-            for pad, flat in zip(self._pad_offsets, self._flat_offsets, strict=True)
-            if not blocked[p + pad]
-        ]
+        legal = self.legal_cells(cell)
         return legal[self.stream.index(len(legal))]
 
     @abstractmethod
     def move(self, cell: int) -> int:
         """The x-agent's next flat cell from flat ``cell``."""
+
+    def legal_cells(self, cell: int) -> list[int]:
+        """Flat cells one legal move away from flat ``cell``, in action order."""
+        size = self.world.size
+        r, c = divmod(cell, size)
+        p = (r + 1) * self._width + c + 1
+        blocked = self.world.blocked
+        return [
+            cell + flat
+            for pad, flat in zip(self._pad_offsets, self._flat_offsets, strict=True)
+            if not blocked[p + pad]
+        ]
+
+    def transition(self, cell: int) -> dict[int, float]:
+        """The policy's distribution of the next flat cell from ``cell`` (its current goal).
+
+        What the ``oracle`` estimator knows. At the goal itself the next goal is a future random
+        draw, so the next move counts as uniformly random there.
+        """
+        legal = self.legal_cells(cell)
+        uniform = 1.0 / len(legal)
+        if cell == self.goal:
+            return dict.fromkeys(legal, uniform)
+        out = {nxt: self.epsilon * uniform for nxt in legal}
+        nxt = int(self.path.pred[cell])
+        out[nxt] = out.get(nxt, 0.0) + 1.0 - self.epsilon
+        return out
 
 
 class EpsilonShortest(XAgentPolicy):
@@ -120,6 +141,25 @@ class RandomWalk(XAgentPolicy):
 
     def move(self, cell: int) -> int:
         return self.random_move(cell)
+
+    def transition(self, cell: int) -> dict[int, float]:
+        legal = self.legal_cells(cell)
+        return dict.fromkeys(legal, 1.0 / len(legal))
+
+
+def spawn_xagents(
+    world: World, rng: np.random.Generator, policy: str, epsilon: float
+) -> list[XAgentPolicy]:
+    """The x-agents of a drawn world (agents ``1..n``), sharing one stream spawned from ``rng``.
+
+    The stream is drawn from ``rng`` after the world, so it depends only on the episode seed.
+    """
+    stream = UniformStream(np.random.default_rng(rng.integers(2**63)))
+    cls = XAGENT_POLICIES[policy]
+    return [
+        cls(world.map, stream, epsilon, world.starts[i], world.goals[i], world.fields[i])
+        for i in range(1, len(world.starts))
+    ]
 
 
 #: Name -> class of every x-agent behaviour.

@@ -6,10 +6,42 @@
 
 from __future__ import annotations
 
-from sabench.estimators.base import Estimator, EstimatorConfig
+from sabench.estimators.base import CellDist, Estimator, EstimatorConfig, Rollout, Track
+from sabench.estimators.kalman import KalmanConfig, KalmanEstimator
 from sabench.estimators.none import NoEstimator, NoneConfig
+from sabench.estimators.reference import (
+    LastActionConfig,
+    LastActionEstimator,
+    OracleConfig,
+    OracleEstimator,
+    StationaryConfig,
+    StationaryEstimator,
+)
 
 #: Option name -> config schema (a dataclass with ``validate()`` and ``build()``).
-ESTIMATORS: dict[str, type] = {"none": NoneConfig}
+ESTIMATORS: dict[str, type] = {
+    "none": NoneConfig,
+    "stationary": StationaryConfig,
+    "last_action": LastActionConfig,
+    "oracle": OracleConfig,
+    "kalman": KalmanConfig,
+}
 
-__all__ = ["ESTIMATORS", "Estimator", "EstimatorConfig", "NoEstimator", "NoneConfig"]
+__all__ = [
+    "ESTIMATORS",
+    "CellDist",
+    "Estimator",
+    "EstimatorConfig",
+    "KalmanConfig",
+    "KalmanEstimator",
+    "LastActionConfig",
+    "LastActionEstimator",
+    "NoEstimator",
+    "NoneConfig",
+    "OracleConfig",
+    "OracleEstimator",
+    "Rollout",
+    "StationaryConfig",
+    "StationaryEstimator",
+    "Track",
+]

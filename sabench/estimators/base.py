@@ -1,40 +1,269 @@
-"""The estimator interface: what the o-agent believes about an x-agent it cannot see."""
+"""The estimator interface: what the o-agent believes about an x-agent (SPEC.md, "Estimators").
+
+All estimators share one life cycle:
+
+- :meth:`Estimator.reset` per episode, with the static map;
+- :meth:`Estimator.observe` once per step with the x-agents observed at that step (possibly
+  none); an estimator updates its state for each observed one, recurrently and in O(1);
+- :meth:`Estimator.predict` when the decision flow needs a belief: the distribution of the
+  x-agent's cell ``h`` steps after its last observation. Predictions come from a
+  :class:`Rollout` of horizons ``1..H`` made at once and refreshed only every ``update_every``
+  steps (paper Sec. III-A: predict ``n`` steps, update every ``n``, trading accuracy for compute).
+
+Bad numbers in, no bad numbers out: an observed cell that is not a pair of finite integers inside
+the grid raises ``ValueError`` at :meth:`Estimator.observe` (it never reaches a filter).
+"""
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import ClassVar, Protocol
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar, Protocol
+
+import numpy as np
+import numpy.typing as npt
 
 from sabench.controllers.base import Briefing
-from sabench.types import Cell
+from sabench.envs.maps import GridMap
+from sabench.types import MOVES, Cell
+
+if TYPE_CHECKING:
+    from sabench.envs.grid import GridWorldEnv
+
+#: A distribution over cells: cell -> probability (sums to 1 over its keys).
+CellDist = dict[Cell, float]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """Predictions for horizons ``1..H`` after the observation at step ``origin_t``.
+
+    Attributes:
+        origin: The last observed cell of the x-agent.
+        origin_t: The step of that observation.
+        action_probs: Predicted distribution of the x-agent's action at each horizon, ``(H, 4)``.
+        cells: Predicted distribution of its cell at each horizon, ``H`` dicts.
+    """
+
+    origin: Cell
+    origin_t: int
+    action_probs: npt.NDArray[np.float64]
+    cells: tuple[CellDist, ...]
+
+    @property
+    def horizon(self) -> int:
+        """``H``."""
+        return len(self.cells)
+
+    def cell_dist(self, h: int) -> CellDist:
+        """Cell distribution ``h`` steps after the observation (``h = 0``: the observed cell)."""
+        if h == 0:
+            return {self.origin: 1.0}
+        return self.cells[h - 1]
+
+    def mode(self, h: int) -> Cell:
+        """The most likely cell at horizon ``h`` (ties: the smallest ``(row, col)``)."""
+        dist = self.cell_dist(h)
+        best = max(dist.values())
+        return min(c for c, p in dist.items() if p >= best - 1e-12)
+
+
+@dataclass
+class Track:
+    """What an estimator remembers of one x-agent: its last observations.
+
+    Attributes:
+        cell: Last observed cell.
+        t: Step of that observation.
+        last_action: The move between the last two consecutive observations, or -1.
+        length: Consecutive observations in the current track (1 = just (re)acquired).
+    """
+
+    cell: Cell
+    t: int
+    last_action: int = -1
+    length: int = 1
+    extra: dict[str, object] = field(default_factory=dict)
+
+
+def move_action(a: Cell, b: Cell) -> int:
+    """The action id of the move ``a -> b``, or -1 if it is not one 4-neighbour step."""
+    delta = (b[0] - a[0], b[1] - a[1])
+    try:
+        return MOVES.index(delta)
+    except ValueError:
+        return -1
+
+
+def legal_actions(world: GridMap, cell: Cell) -> list[int]:
+    """Action ids that do not lead into a wall or an obstacle from ``cell``."""
+    r, c = cell
+    return [a for a, (dr, dc) in enumerate(MOVES) if world.is_free((r + dr, c + dc))]
+
+
+def propagate(world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float64]) -> CellDist:
+    """One step of a cell distribution under an action distribution.
+
+    At each cell, the probability of an illegal action is spread over the legal ones in
+    proportion to theirs (x-agents never move into walls or obstacles; SPEC.md "x-agents").
+    """
+    out: CellDist = {}
+    for (r, c), p in dist.items():
+        legal = legal_actions(world, (r, c))
+        if not legal:
+            out[(r, c)] = out.get((r, c), 0.0) + p
+            continue
+        weights = [float(action_probs[a]) for a in legal]
+        total = sum(weights)
+        if total <= 0.0:
+            weights = [1.0] * len(legal)
+            total = float(len(legal))
+        for a, w in zip(legal, weights, strict=True):
+            dr, dc = MOVES[a]
+            nxt = (r + dr, c + dc)
+            out[nxt] = out.get(nxt, 0.0) + p * w / total
+    return out
+
+
+def check_cell(world: GridMap, index: int, cell: object) -> Cell:
+    """The observed ``cell`` as an int pair inside the grid.
+
+    Raises:
+        ValueError: for NaN, infinite, non-integer or out-of-grid values (the guard filterpy's
+            update does not have).
+    """
+    try:
+        r, c = cell  # type: ignore[misc]
+        fr, fc = float(r), float(c)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"x-agent {index}: observation must be a (row, col) pair (got {cell!r})"
+        ) from None
+    if not (math.isfinite(fr) and math.isfinite(fc)) or fr != int(fr) or fc != int(fc):
+        raise ValueError(
+            f"x-agent {index}: observation must be finite integer cells (got {cell!r}); "
+            "a NaN or infinite observation is refused, not filtered"
+        )
+    ri, ci = int(fr), int(fc)
+    if not (0 <= ri < world.size and 0 <= ci < world.size):
+        raise ValueError(f"x-agent {index}: observed cell {cell!r} is outside the grid")
+    return ri, ci
 
 
 class Estimator(ABC):
-    """Predicts hidden x-agents from the o-agent's past observations (SPEC.md, "Estimators").
+    """Base of every estimator; subclasses implement :meth:`_update` and :meth:`_rollout`.
 
-    The decision flow calls :meth:`observe` once per step with the x-agents observed at that step
-    (possibly none) and, when it needs a belief, :meth:`predict`. ``active`` is False for the
-    ``none`` estimator: then the flow never enters its estimating branch.
+    Args:
+        horizon: ``H``, the horizons ``1..H`` of a rollout.
+        update_every: Steps between two rollouts of the same x-agent (``n``).
     """
 
     name: ClassVar[str]
+    #: False only for ``none``: then the decision flow never enters its estimating branch.
     active: ClassVar[bool] = True
+    #: True if the estimator needs the true world (``oracle``).
+    privileged: ClassVar[bool] = False
 
-    @abstractmethod
-    def reset(self, briefing: Briefing) -> None:
-        """Forget everything: a new episode starts on ``briefing``'s map."""
+    def __init__(self, horizon: int = 10, update_every: int = 1) -> None:
+        self.horizon = horizon
+        self.update_every = update_every
+        self.tracks: dict[int, Track] = {}
+        self._rollouts: dict[int, tuple[int, Rollout]] = {}
+        self._world: GridMap | None = None
+        self.calls = 0
 
-    @abstractmethod
+    @property
+    def world(self) -> GridMap:
+        """The static map of the episode."""
+        if self._world is None:
+            raise RuntimeError("reset() the estimator before using it")
+        return self._world
+
+    def reset(self, briefing: Briefing, env: GridWorldEnv | None = None) -> None:
+        """Forget everything: a new episode starts on ``briefing``'s map.
+
+        Args:
+            briefing: What the o-agent knows before the episode.
+            env: The true world, passed only to privileged estimators (the oracle).
+        """
+        self._world = briefing.map
+        self.tracks = {}
+        self._rollouts = {}
+        self.calls = 0
+        self._reset(briefing, env)
+
+    def _reset(self, briefing: Briefing, env: GridWorldEnv | None) -> None:  # noqa: B027
+        """Subclass hook of :meth:`reset` (optional, so not abstract)."""
+
     def observe(self, t: int, visible: Mapping[int, Cell]) -> None:
-        """Record step ``t``'s observations: x-agent index -> observed cell."""
+        """Record step ``t``'s observations (x-agent index -> observed cell).
+
+        Raises:
+            ValueError: if an observed cell is NaN, infinite, fractional or off the grid.
+        """
+        world = self.world
+        for index, raw in visible.items():
+            cell = check_cell(world, index, raw)
+            track = self.tracks.get(index)
+            if track is not None and track.t == t - 1:
+                track.last_action = move_action(track.cell, cell)
+                track.length += 1
+                track.cell, track.t = cell, t
+                new_track = False
+            else:
+                track = self.tracks[index] = Track(cell, t)
+                new_track = True
+            self._update(index, track, new_track)
 
     @abstractmethod
-    def predict(self, index: int, steps_ahead: int) -> Mapping[Cell, float]:
-        """Distribution of x-agent ``index``'s cell ``steps_ahead`` steps after the last observe."""
+    def _update(self, index: int, track: Track, new_track: bool) -> None:
+        """Fold the observation now in ``track`` into the estimator's state (O(1))."""
+
+    @abstractmethod
+    def _rollout(self, index: int, track: Track) -> Rollout:
+        """Predict horizons ``1..H`` from the state after ``track``'s last observation."""
+
+    def rollout(self, index: int, t: int) -> Rollout | None:
+        """The current rollout of x-agent ``index`` at step ``t``, refreshed per ``update_every``.
+
+        A rollout is recomputed when there is none, or when the x-agent was observed after the
+        one held was made and ``update_every`` steps have passed since it was made.
+        """
+        track = self.tracks.get(index)
+        if track is None:
+            return None
+        held = self._rollouts.get(index)
+        if held is not None:
+            made_at, rollout = held
+            fresh = rollout.origin_t == track.t or t - made_at < self.update_every
+            if fresh:
+                return rollout
+        rollout = self._rollout(index, track)
+        self.calls += 1
+        self._rollouts[index] = (t, rollout)
+        return rollout
+
+    def predict(self, index: int, t: int, ahead: int = 0) -> CellDist:
+        """Distribution of x-agent ``index``'s cell at step ``t + ahead``.
+
+        Empty if the x-agent was never observed or that step is beyond the rollout's horizon.
+        """
+        rollout = self.rollout(index, t)
+        if rollout is None:
+            return {}
+        h = t + ahead - rollout.origin_t
+        if h < 0 or h > rollout.horizon:
+            return {}
+        return rollout.cell_dist(h)
 
     def memory_bytes(self) -> int:
-        """Bytes of state this estimator holds (buffers, weights); 0 if it holds none."""
+        """Bytes of state this estimator holds (tracks, rollouts, weights)."""
+        per_rollout = 8 * 4 * self.horizon + 100 * 4 * self.horizon
+        return 200 * len(self.tracks) + per_rollout * len(self._rollouts) + self._model_bytes()
+
+    def _model_bytes(self) -> int:
         return 0
 
 

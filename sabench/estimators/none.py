@@ -2,41 +2,36 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
-from sabench.controllers.base import Briefing
-from sabench.estimators.base import Estimator
-from sabench.types import Cell
+from sabench.estimators.base import Estimator, Rollout, Track
+from sabench.estimators.settings import EstimatorSettings
 
 
 class NoEstimator(Estimator):
-    """Believes nothing about hidden x-agents: the decision flow skips its estimating branch."""
+    """Believes nothing: :meth:`predict` is always empty and the flow never estimates."""
 
     name = "none"
     active = False
 
-    def reset(self, briefing: Briefing) -> None:
-        """Nothing to forget."""
+    def _update(self, index: int, track: Track, new_track: bool) -> None:
+        """Nothing is kept."""
 
-    def observe(self, t: int, visible: Mapping[int, Cell]) -> None:
-        """Observations are dropped."""
+    def rollout(self, index: int, t: int) -> Rollout | None:
+        """Never a rollout."""
+        return None
 
-    def predict(self, index: int, steps_ahead: int) -> Mapping[Cell, float]:
-        """An empty distribution: nothing is known."""
-        return {}
+    def _rollout(self, index: int, track: Track) -> Rollout:
+        raise RuntimeError("the 'none' estimator makes no rollout")
 
 
 @dataclass
-class NoneConfig:
+class NoneConfig(EstimatorSettings):
     """Schema of ``conf/estimator/none.yaml``."""
 
     #: Registry key.
     name: str = "none"
 
-    def validate(self) -> None:
-        """Nothing to check."""
-
     def build(self) -> NoEstimator:
         """A :class:`NoEstimator`."""
-        return NoEstimator()
+        return NoEstimator(self.horizon, self.update_every)

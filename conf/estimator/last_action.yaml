@@ -1,0 +1,11 @@
+# The x-agent repeats its last observed move (a reference point).
+# Schema: sabench.estimators.reference.LastActionConfig.
+defaults:
+  - base_last_action
+
+# Registry key (sabench/estimators/__init__.py).
+name: last_action
+# Horizons 1..H of every rollout.
+horizon: 10
+# Steps between two rollouts of one x-agent (predict n steps, refresh every n).
+update_every: 1

@@ -1,0 +1,11 @@
+# The x-agent's true policy, propagated exactly (the best any estimator can do).
+# Schema: sabench.estimators.reference.OracleConfig.
+defaults:
+  - base_oracle
+
+# Registry key (sabench/estimators/__init__.py).
+name: oracle
+# Horizons 1..H of every rollout.
+horizon: 10
+# Steps between two rollouts of one x-agent (predict n steps, refresh every n).
+update_every: 1

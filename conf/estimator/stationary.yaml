@@ -1,0 +1,11 @@
+# The x-agent stays where it was last seen (a reference point).
+# Schema: sabench.estimators.reference.StationaryConfig.
+defaults:
+  - base_stationary
+
+# Registry key (sabench/estimators/__init__.py).
+name: stationary
+# Horizons 1..H of every rollout.
+horizon: 10
+# Steps between two rollouts of one x-agent (predict n steps, refresh every n).
+update_every: 1

@@ -1,0 +1,38 @@
+"""The keys every estimator config shares."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sabench.errors import ConfigError
+
+
+def check_int(key: str, value: object, minimum: int) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is an int >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"'{key}' must be an integer (got {value!r})")
+    if value < minimum:
+        raise ConfigError(f"'{key}' must be >= {minimum} (got {value})")
+
+
+def check_positive(key: str, value: float) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is a number > 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+        raise ConfigError(f"'{key}' must be a number > 0 (got {value!r})")
+
+
+@dataclass
+class EstimatorSettings:
+    """Keys of every estimator: its name, the rollout horizon ``H`` and ``update_every``."""
+
+    #: Registry key (sabench/estimators/__init__.py).
+    name: str = "none"
+    #: Horizons 1..H of every rollout (SPEC.md default 10).
+    horizon: int = 10
+    #: Steps between two rollouts of one x-agent (paper Sec. III-A: predict n, update every n).
+    update_every: int = 1
+
+    def validate(self) -> None:
+        """Check the shared keys."""
+        check_int("estimator.horizon", self.horizon, 1)
+        check_int("estimator.update_every", self.update_every, 1)
