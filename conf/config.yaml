@@ -10,6 +10,8 @@ defaults:
   - estimator: none
   - _self_
 
+# navigate: episodes of the o-agent; horizon: each estimator's accuracy and risk per horizon.
+task: navigate
 # Master seed: episode i of seed s is the same world for every controller, estimator and radius.
 seed: 0
 # Episodes per job.
@@ -26,6 +28,28 @@ record_steps: false
 torch_threads: 1
 # Progress bar over episodes (shown only on a terminal).
 progress: true
+
+# The horizon study (task=horizon), on held-out x-agent trajectories of the test split.
+horizon_study:
+  # Held-out trajectories, the same for every estimator.
+  episodes: 100
+  # Steps per trajectory; null means 4 * size.
+  length: null
+  # Score a rollout every this many steps.
+  anchor_every: 2
+  # Observations before the first scored rollout.
+  min_history: 4
+
+# Risk R(h) = sum_i P(E_i) S(E_i) over the events hit / near / miss (SPEC.md "Risk").
+risk:
+  # Severities of hit (predicted cell right), near (within near_distance) and miss.
+  severities: [0.0, 0.5, 1.0]
+  # Largest Manhattan distance that counts as near.
+  near_distance: 1
+  # R_max: h* is the last horizon h with R(h') <= R_max for every h' <= h.
+  threshold: 0.3
+  # Thresholds the report shows h* for.
+  thresholds: [0.1, 0.2, 0.3, 0.5]
 
 hydra:
   job:

@@ -18,6 +18,7 @@ from sabench.controllers import CONTROLLERS, ControllerConfig
 from sabench.envs import GridWorldEnv, check_env_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
+from sabench.risk import RiskModel
 
 
 @dataclass
@@ -61,9 +62,51 @@ class EnvConfig:
 
 
 @dataclass
+class HorizonSettings:
+    """Schema of the ``horizon`` block of ``conf/config.yaml`` (used by ``task=horizon``)."""
+
+    #: Held-out trajectories (test split of the master seed).
+    episodes: int = 100
+    #: Steps per trajectory; null means 4 * size.
+    length: int | None = None
+    #: Score a rollout every this many steps.
+    anchor_every: int = 2
+    #: Observations before the first scored rollout.
+    min_history: int = 4
+
+
+@dataclass
+class RiskConfig:
+    """Schema of the ``risk`` block (SPEC.md "Risk"; paper eq. 15)."""
+
+    #: Severity of the events hit (predicted cell right), near (within near_distance), miss.
+    severities: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0])
+    #: Largest Manhattan distance that counts as near.
+    near_distance: int = 1
+    #: R_max: the trust horizon h* is the last h with R(h') <= R_max for all h' <= h.
+    threshold: float = 0.3
+    #: Further thresholds the report shows h* for, so no conclusion hangs on one value.
+    thresholds: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.3, 0.5])
+
+    def model(self, threshold: float | None = None) -> RiskModel:
+        """The :class:`~sabench.risk.RiskModel` of this block."""
+        return RiskModel(
+            severities=tuple(float(s) for s in self.severities),
+            near_distance=self.near_distance,
+            threshold=self.threshold if threshold is None else threshold,
+        )
+
+
+#: Values of the top-level ``task`` key.
+TASKS: tuple[str, ...] = ("navigate", "horizon")
+
+
+@dataclass
 class RunConfig:
     """Schema of ``conf/config.yaml``: one job of ``python -m sabench.run``."""
 
+    #: navigate: episodes of the o-agent; horizon: the estimator's accuracy and risk per horizon.
+    task: str = "navigate"
     #: Master seed; episode i of seed s is the same world for every controller, estimator, radius.
     seed: int = 0
     #: Episodes per job.
@@ -81,6 +124,8 @@ class RunConfig:
     #: Show a progress bar over episodes (only ever on a terminal).
     progress: bool = True
     env: EnvConfig = field(default_factory=EnvConfig)
+    horizon_study: HorizonSettings = field(default_factory=HorizonSettings)
+    risk: RiskConfig = field(default_factory=RiskConfig)
     controller: Any = MISSING
     estimator: Any = MISSING
 
@@ -122,6 +167,8 @@ def validate(cfg: RunConfig) -> None:
     Raises:
         ConfigError: on the first bad value.
     """
+    if cfg.task not in TASKS:
+        raise ConfigError(f"'task' must be one of {list(TASKS)} (got {cfg.task!r})")
     _int("seed", cfg.seed, 0)
     _int("episodes", cfg.episodes, 1)
     _int("trust_horizon", cfg.trust_horizon, 0)
@@ -142,6 +189,19 @@ def validate(cfg: RunConfig) -> None:
         for key in ("obstacle_density", "n_xagents", "epsilon", "max_steps", "xagent_policy"):
             message = message.replace(f"'{key}'", f"'env.{key}'")
         raise ConfigError(message) from None
+    hs = cfg.horizon_study
+    _int("horizon_study.episodes", hs.episodes, 1)
+    _int("horizon_study.anchor_every", hs.anchor_every, 1)
+    _int("horizon_study.min_history", hs.min_history, 1)
+    if hs.length is not None:
+        _int("horizon_study.length", hs.length, 1)
+    try:
+        cfg.risk.model()
+    except ConfigError as err:
+        raise ConfigError(str(err)) from None
+    for t in [cfg.risk.threshold, *cfg.risk.thresholds]:
+        if not t >= 0:
+            raise ConfigError(f"'risk.thresholds' must be >= 0 (got {cfg.risk.thresholds})")
     for group, registry, choice in (
         ("controller", CONTROLLERS, cfg.controller),
         ("estimator", ESTIMATORS, cfg.estimator),
@@ -155,6 +215,19 @@ def validate(cfg: RunConfig) -> None:
                 f"{type(choice).__name__}; choose the option with {group}={name}"
             )
         choice.validate()
+    if cfg.task == "horizon":
+        H = cfg.estimator.horizon
+        length = hs.length or 4 * cfg.size
+        if cfg.estimator.name == "none":
+            raise ConfigError(
+                "'task=horizon' needs an estimator (got estimator=none); choose one of "
+                f"{sorted(k for k in ESTIMATORS if k != 'none')}"
+            )
+        if length < H + hs.min_history:
+            raise ConfigError(
+                f"'horizon_study.length' {length} is too short for estimator.horizon={H} and "
+                f"horizon_study.min_history={hs.min_history}"
+            )
 
 
 def controller_config(cfg: RunConfig) -> ControllerConfig:

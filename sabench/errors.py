@@ -21,3 +21,7 @@ class ResultsError(SabenchError):
 
 class MapGenerationError(SabenchError, RuntimeError):
     """No valid map (reachable start/goal pairs) could be drawn for the requested settings."""
+
+
+class ModelError(SabenchError):
+    """A saved model is missing, corrupted or does not match the config that asks for it."""

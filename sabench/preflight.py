@@ -71,6 +71,30 @@ def split_argv(argv: Sequence[str]) -> tuple[bool, str, list[str]] | None:
     return multirun, config_name, overrides
 
 
+def flags_first(argv: Sequence[str]) -> list[str]:
+    """``argv`` with Hydra's flags moved before the overrides.
+
+    Hydra's argument parser stops at the first override, so ``task=horizon -m estimator=a,b``
+    would fail; the order of flags among themselves and of overrides among themselves is kept.
+    """
+    flags: list[str] = []
+    overrides: list[str] = []
+    args = iter(argv)
+    for arg in args:
+        flag = arg.split("=", 1)[0]
+        if flag in _WITH_VALUE or flag in ("-c", "--cfg", "-p", "--package", "-sc"):
+            flags.append(arg)
+            if "=" not in arg:
+                value = next(args, None)
+                if value is not None:
+                    flags.append(value)
+        elif arg.startswith("-"):
+            flags.append(arg)
+        else:
+            overrides.append(arg)
+    return flags + overrides
+
+
 def _leaf_keys(node: DictConfig, prefix: str = "") -> Iterator[str]:
     for key in node:
         path = f"{prefix}{key}"

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
-from sabench.preflight import preflight
+from sabench.preflight import flags_first, preflight
 from sabench.runner import run_job
 
 OmegaConf.register_new_resolver(
@@ -47,6 +47,7 @@ def _job(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Validate the whole command line, then hand it to Hydra."""
+    sys.argv[1:] = flags_first(sys.argv[1:])
     try:
         preflight(sys.argv[1:])
     except ConfigError as err:

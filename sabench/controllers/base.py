@@ -60,13 +60,24 @@ class XAgentBelief:
         index: The x-agent's index.
         cell: Its cell if observed this step, else None (estimated).
         steps_since_seen: 0 when observed now.
+        cells: Distribution of its cell now (a point mass when observed; empty: unknown).
         next_cells: Predicted distribution of its next cell (empty: the estimator knows nothing).
     """
 
     index: int
     cell: Cell | None
     steps_since_seen: int
+    cells: Mapping[Cell, float]
     next_cells: Mapping[Cell, float]
+
+    def mode(self) -> Cell | None:
+        """The most likely current cell (ties: the smallest), None if nothing is known."""
+        if self.cell is not None:
+            return self.cell
+        if not self.cells:
+            return None
+        best = max(self.cells.values())
+        return min(c for c, p in self.cells.items() if p >= best - 1e-12)
 
 
 class Controller(ABC):

@@ -19,6 +19,7 @@ from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
 from sabench.envs.maps import NextHopField
 
 if TYPE_CHECKING:
+    from sabench.envs.grid import GridWorldEnv
     from sabench.estimators.base import Estimator
 
 
@@ -46,7 +47,8 @@ class SituationalAgent:
         branch_counts: Steps decided by each branch this episode, in :class:`Branch` order.
         route_changes: Decisions this episode that left the static shortest path (the action
             differed from the shortest-path move from the o-agent's cell).
-        estimator_calls: Predictions requested from the estimator this episode.
+        estimator_calls: Rollouts the estimator computed this episode (its costly part).
+        last_beliefs: The beliefs handed to the controller at the last step (empty if none).
     """
 
     def __init__(self, controller: Controller, estimator: Estimator, trust_horizon: int) -> None:
@@ -59,9 +61,15 @@ class SituationalAgent:
         self.branch_counts = [0, 0, 0]
         self.route_changes = 0
         self.estimator_calls = 0
+        self.last_beliefs: list[XAgentBelief] = []
 
-    def reset(self, briefing: Briefing) -> None:
-        """Plan the static shortest path and reset the components for a new episode."""
+    def reset(self, briefing: Briefing, env: GridWorldEnv | None = None) -> None:
+        """Plan the static shortest path and reset the components for a new episode.
+
+        Args:
+            briefing: What the o-agent knows before the episode.
+            env: The true world; handed on only to a privileged estimator (``oracle``).
+        """
         size = briefing.size
         goal = briefing.goal[0] * size + briefing.goal[1]
         self._path = briefing.map.field_to(goal)
@@ -70,8 +78,9 @@ class SituationalAgent:
         self.branch_counts = [0, 0, 0]
         self.route_changes = 0
         self.estimator_calls = 0
+        self.last_beliefs = []
         self.controller.reset(briefing, self._path)
-        self.estimator.reset(briefing)
+        self.estimator.reset(briefing, env if self.estimator.privileged else None)
 
     @property
     def path(self) -> NextHopField:
@@ -92,9 +101,10 @@ class SituationalAgent:
             estimator.observe(t, visible)
         for index in visible:
             self._last_seen[index] = t
+        beliefs: list[XAgentBelief] = []
         if visible:
             branch = Branch.OBSERVED
-            beliefs = [self._belief(i, cell, 0) for i, cell in visible.items()]
+            beliefs = [self._observed(i, cell, t) for i, cell in visible.items()]
             action = self.controller.act(percept, beliefs)
         else:
             recent = [
@@ -104,23 +114,30 @@ class SituationalAgent:
             ]
             if estimator.active and recent:
                 branch = Branch.ESTIMATING
-                beliefs = [self._belief(i, None, age) for i, age in recent]
+                beliefs = [self._estimated(i, age, t) for i, age in recent]
                 action = self.controller.act(percept, beliefs)
             else:
                 branch = Branch.SHORTEST
                 action = planned
+        self.last_beliefs = beliefs
         self.branch_counts[branch] += 1
+        self.estimator_calls = estimator.calls
         if action != planned:
             self.route_changes += 1
         return action, branch
 
-    def _belief(self, index: int, cell: tuple[int, int] | None, age: int) -> XAgentBelief:
-        if self.estimator.active:
-            self.estimator_calls += 1
-            next_cells = self.estimator.predict(index, 1)
-        else:
-            next_cells = {}
-        return XAgentBelief(index, cell, age, next_cells)
+    def _observed(self, index: int, cell: tuple[int, int], t: int) -> XAgentBelief:
+        next_cells = self._predict(index, t, 1)
+        return XAgentBelief(index, cell, 0, {cell: 1.0}, next_cells)
+
+    def _estimated(self, index: int, age: int, t: int) -> XAgentBelief:
+        now = self._predict(index, t, 0)
+        return XAgentBelief(index, None, age, now, self._predict(index, t, 1))
+
+    def _predict(self, index: int, t: int, ahead: int) -> dict[tuple[int, int], float]:
+        if not self.estimator.active:
+            return {}
+        return dict(self.estimator.predict(index, t, ahead))
 
     def memory_bytes(self) -> int:
         """Bytes held by the o-agent's decision state: plan, controller, estimator, memory."""

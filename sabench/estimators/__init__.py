@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from sabench.estimators.base import CellDist, Estimator, EstimatorConfig, Rollout, Track
+from sabench.estimators.gru import GRUConfig, GRUEstimator
 from sabench.estimators.kalman import KalmanConfig, KalmanEstimator
 from sabench.estimators.none import NoEstimator, NoneConfig
 from sabench.estimators.reference import (
@@ -25,6 +26,7 @@ ESTIMATORS: dict[str, type] = {
     "last_action": LastActionConfig,
     "oracle": OracleConfig,
     "kalman": KalmanConfig,
+    "gru": GRUConfig,
 }
 
 __all__ = [
@@ -32,6 +34,8 @@ __all__ = [
     "CellDist",
     "Estimator",
     "EstimatorConfig",
+    "GRUConfig",
+    "GRUEstimator",
     "KalmanConfig",
     "KalmanEstimator",
     "LastActionConfig",

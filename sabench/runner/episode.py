@@ -6,7 +6,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from sabench.controllers import BRANCH_NAMES, Briefing, Percept, SituationalAgent
+from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs import COLLISION_KINDS, GridWorldEnv
 from sabench.monitor import ProcessMonitor
 from sabench.runner.seeding import episode_seed
@@ -48,6 +48,7 @@ def run_episode(
     labels: EpisodeLabels,
     monitor: ProcessMonitor,
     steps_log: list[dict[str, Any]] | None = None,
+    inloop: dict[int, list[int]] | None = None,
 ) -> dict[str, Any]:
     """Run episode ``episode`` of master seed ``seed`` and return its row of episodes.csv.
 
@@ -61,7 +62,11 @@ def run_episode(
         episode: Episode index.
         labels: Config columns of the row.
         monitor: Process monitor measuring the episode.
-        steps_log: If given, one dict per step is appended (branch, action, collisions).
+        steps_log: If given, one dict per step is appended (branch, action, collisions, and in
+            estimating steps the steps since the x-agent was seen and whether the predicted
+            cell was right).
+        inloop: If given, in-loop accuracy of the estimating branch is added up in it: steps
+            since last seen -> ``[checks, hits, sum of Manhattan errors]``.
     """
     clock = time.thread_time
     monitor.start()
@@ -69,10 +74,11 @@ def run_episode(
     shortest = int(info["shortest_path"])
     briefing = Briefing(env.grid_map, env.agent_pos, env.goal, env.radius)
     t0 = clock()
-    agent.reset(briefing)
+    agent.reset(briefing, env)
     decision_s = clock() - t0
     counts = dict.fromkeys(COLLISION_KINDS, 0)
     map_id = str(info["map_id"])
+    est_checks = est_hits = 0
     t = 0
     terminated = truncated = False
     while not (terminated or truncated):
@@ -81,6 +87,22 @@ def run_episode(
         t0 = clock()
         action, branch = agent.act(percept)
         decision_s += clock() - t0
+        since, hit = -1, -1
+        if branch == Branch.ESTIMATING:
+            # Ground truth is read here, in the runner, after the decision: never by the agent.
+            xpos = env.xagent_pos
+            for belief in agent.last_beliefs:
+                guess = belief.mode()
+                true = xpos[belief.index]
+                err = abs(guess[0] - true[0]) + abs(guess[1] - true[1]) if guess else -1
+                since, hit = belief.steps_since_seen, int(err == 0)
+                est_checks += 1
+                est_hits += hit
+                if inloop is not None:
+                    slot = inloop.setdefault(since, [0, 0, 0])
+                    slot[0] += 1
+                    slot[1] += hit
+                    slot[2] += err
         obs, _reward, terminated, truncated, info = env.step(action)
         for kind in info["collisions"]:
             counts[kind] += 1
@@ -95,6 +117,8 @@ def run_episode(
                     "col": env.agent_pos[1],
                     "collisions": "+".join(info["collisions"]),
                     "observed": len(info["observed"]),
+                    "since_seen": since,
+                    "pred_hit": hit,
                 }
             )
         t += 1
@@ -114,6 +138,8 @@ def run_episode(
         "route_changes": agent.route_changes,
         **{f"steps_{name}": agent.branch_counts[i] for i, name in enumerate(BRANCH_NAMES)},
         "estimator_calls": agent.estimator_calls,
+        "estimate_checks": est_checks,
+        "estimate_hits": est_hits,
         "decision_mem_kb": agent.memory_bytes() / 1024,
         "decision_cpu_s": decision_s,
         "decision_cpu_us_per_step": 1e6 * decision_s / max(t, 1),

@@ -29,13 +29,16 @@ from sabench.controllers import SituationalAgent
 from sabench.errors import ResultsError
 from sabench.monitor import ProcessMonitor
 from sabench.runner.episode import EpisodeLabels, run_episode
+from sabench.runner.horizon import evaluate, horizon_table, per_episode
 from sabench.runner.io import atomic_write_json, atomic_write_text, sha256
 from sabench.runner.provenance import git_info, machine_info, package_versions
 
-#: Version of the result files' layout; the report refuses to mix versions.
+#: Version of the result files' layout per task; the report refuses to mix versions.
 RESULT_SCHEMA = "sabench.navigate/1"
-#: Files of a complete navigation job, checksummed in status.json.
+HORIZON_SCHEMA = "sabench.horizon/1"
+#: Files of a complete job per task, checksummed in status.json.
 RESULT_FILES: tuple[str, ...] = ("episodes.csv", "metadata.json")
+HORIZON_FILES: tuple[str, ...] = ("horizons.csv", "horizon_episodes.csv", "metadata.json")
 
 
 def _now() -> str:
@@ -48,7 +51,7 @@ def check_job_dir(out_dir: Path) -> None:
     Raises:
         ResultsError: if ``out_dir`` holds a status.json or episodes.csv.
     """
-    for name in ("status.json", "episodes.csv"):
+    for name in ("status.json", "episodes.csv", "horizons.csv"):
         if (out_dir / name).exists():
             raise ResultsError(
                 f"{out_dir} already holds results ({name}); choose another output folder "
@@ -90,7 +93,8 @@ def run_job(
     started = _now()
     atomic_write_json(out_dir / "status.json", {"status": "running", "started": started})
     try:
-        table = _run(cfg, out_dir, resolved or {}, overrides or [], started)
+        run = _run_horizon if cfg.task == "horizon" else _run
+        table = run(cfg, out_dir, resolved or {}, overrides or [], started)
     except BaseException as err:
         atomic_write_json(
             out_dir / "status.json",
@@ -135,6 +139,7 @@ def _run(
     job_monitor = ProcessMonitor()
     job_monitor.start()
     steps_log: list[dict[str, Any]] | None = [] if cfg.record_steps else None
+    inloop: dict[int, list[int]] = {}
     rows = []
     name = ",".join(overrides) or out_dir.name
     bar = tqdm(
@@ -145,22 +150,16 @@ def _run(
         leave=False,
     )
     for episode in bar:
-        rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log))
+        rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
     atomic_write_text(out_dir / "episodes.csv", _csv(table))
     if steps_log is not None:
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
+    if agent.estimator.active:
+        atomic_write_text(out_dir / "inloop.csv", _csv(_inloop_table(inloop, labels)))
     metadata = {
-        "schema": RESULT_SCHEMA,
-        "config": resolved,
-        "overrides": overrides,
-        "git": git_info(),
-        "packages": package_versions(),
-        "torch_threads": threads,
-        "machine": machine_info(),
-        "started": started,
-        "ended": _now(),
+        **_provenance(RESULT_SCHEMA, resolved, overrides, threads, started),
         "episodes": len(rows),
         "columns": list(table.columns),
         "job": {
@@ -174,19 +173,118 @@ def _run(
             "note": "cpu_percent_psutil is psutil.Process.cpu_percent over the whole job "
             "(100 = one core); rss_peak_mb is the process high-water mark (ru_maxrss).",
         },
-        "time_unix": time.time(),
     }
     atomic_write_json(out_dir / "metadata.json", metadata)
+    _complete(out_dir, started, RESULT_FILES)
+    return table
+
+
+def _provenance(
+    schema: str, resolved: dict[str, Any], overrides: list[str], threads: int, started: str
+) -> dict[str, Any]:
+    return {
+        "schema": schema,
+        "config": resolved,
+        "overrides": overrides,
+        "git": git_info(),
+        "packages": package_versions(),
+        "torch_threads": threads,
+        "machine": machine_info(),
+        "started": started,
+        "ended": _now(),
+        "time_unix": time.time(),
+    }
+
+
+def _complete(out_dir: Path, started: str, files: tuple[str, ...]) -> None:
     atomic_write_json(
         out_dir / "status.json",
         {
             "status": "complete",
             "started": started,
             "ended": _now(),
-            "files": {f: sha256(out_dir / f) for f in RESULT_FILES},
+            "files": {f: sha256(out_dir / f) for f in files},
         },
     )
+
+
+def _run_horizon(
+    cfg: RunConfig,
+    out_dir: Path,
+    resolved: dict[str, Any],
+    overrides: list[str],
+    started: str,
+) -> pd.DataFrame:
+    threads = set_torch_threads(cfg.torch_threads)
+    estimator_cfg = estimator_config(cfg)
+    estimator = estimator_cfg.build()
+    job_monitor = ProcessMonitor()
+    job_monitor.start()
+    samples, cost = evaluate(
+        estimator,
+        cfg.size,
+        cfg.env.obstacle_density,
+        cfg.env.epsilon,
+        cfg.env.xagent_policy,
+        cfg.radius,
+        cfg.seed,
+        cfg.horizon_study,
+    )
+    table = horizon_table(samples, cfg.risk.model(), seed=cfg.seed)
+    job = job_monitor.stop()
+    labels = {
+        "estimator": estimator_cfg.name,
+        "size": cfg.size,
+        "obstacle_density": cfg.env.obstacle_density,
+        "epsilon": cfg.env.epsilon,
+        "xagent_policy": cfg.env.xagent_policy,
+        "update_every": estimator_cfg.update_every,
+    }
+    for i, (key, value) in enumerate(labels.items()):
+        table.insert(i, key, value)
+    table["threshold"] = cfg.risk.threshold
+    table["observe_cpu_us"] = cost["observe_us"]
+    table["rollout_cpu_us"] = cost["rollout_us"]
+    table["memory_kb"] = cost["memory_kb"]
+    episodes = per_episode(samples)
+    episodes.insert(0, "estimator", estimator_cfg.name)
+    atomic_write_text(out_dir / "horizons.csv", _csv(table))
+    atomic_write_text(out_dir / "horizon_episodes.csv", _csv(episodes))
+    metadata = {
+        **_provenance(HORIZON_SCHEMA, resolved, overrides, threads, started),
+        "risk": {
+            "formula": "R(h) = sum_i P(E_i) * S(E_i)",
+            "events": ["hit (cell right)", f"near (<= {cfg.risk.near_distance})", "miss"],
+            "severities": list(cfg.risk.severities),
+            "threshold": cfg.risk.threshold,
+        },
+        "cost": cost,
+        "columns": list(table.columns),
+        "job": {"wall_s": job.wall_s, "process_cpu_s": job.cpu_s, "rss_peak_mb": job.rss_peak_mb},
+    }
+    atomic_write_json(out_dir / "metadata.json", metadata)
+    _complete(out_dir, started, HORIZON_FILES)
     return table
+
+
+def _inloop_table(inloop: dict[int, list[int]], labels: EpisodeLabels) -> pd.DataFrame:
+    """In-loop accuracy of the estimating branch against steps since the x-agent was seen."""
+    rows = [
+        {
+            "estimator": labels.estimator,
+            "controller": labels.controller,
+            "size": labels.size,
+            "radius": labels.radius,
+            "since_seen": since,
+            "checks": n,
+            "hits": hits,
+            "cell_accuracy": hits / n,
+            "manhattan_error": err / n,
+        }
+        for since, (n, hits, err) in sorted(inloop.items())
+    ]
+    columns = ["estimator", "controller", "size", "radius", "since_seen", "checks", "hits"]
+    return pd.DataFrame(rows, columns=[*columns, "cell_accuracy", "manhattan_error"])
 
 
 def _csv(table: pd.DataFrame) -> str:

@@ -1,0 +1,150 @@
+"""Training of the GRU estimator on simulated x-agent trajectories.
+
+The loss is the paper's ``zeta * PI + delta * MSE`` (eq. 12-14): ``MSE`` is the root mean
+squared error between the one-hot next move and the predicted move distribution (``ce`` swaps in
+the cross-entropy), ``PI`` the distance from the expected displacement to the nearest legal move.
+Moves into walls or obstacles are masked out of the prediction (x-agents never make them).
+Training stops early when the validation loss has not improved for ``patience`` epochs; the best
+epoch's weights are kept.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from tqdm import tqdm
+
+from sabench.estimators.data import legal_mask, occupancy8, simulate, split_seed, state_features
+from sabench.types import MOVES
+
+if TYPE_CHECKING:
+    from sabench.estimators.gru import GRUConfig, GRUNet
+
+_MOVES = torch.tensor(MOVES, dtype=torch.float32)
+
+
+def sequences(
+    cfg: GRUConfig, split: str, n: int
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
+    """States ``(N, k, 13)``, next moves ``(N, k)`` and legal masks ``(N, k, 4)`` of a split.
+
+    Each trajectory is cut into consecutive sequences of ``k = cfg.history`` states; the first
+    state of each sequence has an unknown last move, like the first sighting of a track.
+    """
+    d = cfg.data
+    k = cfg.history
+    xs, ys, ms = [], [], []
+    for i in range(n):
+        traj = simulate(
+            d.size, d.obstacle_density, d.epsilon, d.xagent_policy,
+            split_seed(cfg.train_seed, split, i), d.length,
+        )  # fmt: skip
+        occ, legal = occupancy8(traj.map), legal_mask(traj.map)
+        cells = traj.cells[:-1]
+        last = np.concatenate([[-1], traj.actions[:-1]])
+        n_seq = cells.shape[0] // k
+        for j in range(n_seq):
+            sl = slice(j * k, (j + 1) * k)
+            lj = last[sl].copy()
+            lj[0] = -1
+            xs.append(state_features(occ, cells[sl], lj))
+            ys.append(traj.actions[sl])
+            ms.append(legal[cells[sl, 0], cells[sl, 1]])
+    return np.stack(xs), np.stack(ys), np.stack(ms)
+
+
+def loss_terms(
+    logits: torch.Tensor, target: torch.Tensor, legal: torch.Tensor, kind: str
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(main, pi)`` losses of a batch; ``main`` is RMSE (``mse``) or cross-entropy (``ce``)."""
+    masked = logits.masked_fill(~legal, -1e9)
+    p = torch.softmax(masked, dim=-1)
+    if kind == "ce":
+        main = torch.nn.functional.cross_entropy(masked.reshape(-1, 4), target.reshape(-1))
+    else:
+        onehot = torch.nn.functional.one_hot(target, 4).float()
+        main = torch.sqrt(torch.mean((onehot - p) ** 2))
+    # PI (eq. 13): distance of the expected displacement to the nearest legal next state.
+    expected = torch.softmax(logits, dim=-1) @ _MOVES
+    gap = torch.linalg.norm(expected.unsqueeze(-2) - _MOVES, dim=-1)
+    pi = gap.masked_fill(~legal, 1e9).min(dim=-1).values.mean()
+    return main, pi
+
+
+def train_gru(
+    cfg: GRUConfig, path: Path | None, progress: bool = True
+) -> tuple[GRUNet, dict[str, Any]]:
+    """Train a GRU for ``cfg`` and save it (with its sidecar) at ``path`` if given.
+
+    Returns:
+        The trained network (best validation epoch) and the training record.
+    """
+    from sabench import models
+    from sabench.estimators.gru import GRUNet
+
+    torch.manual_seed(cfg.train_seed)
+    rng = np.random.default_rng(cfg.train_seed)
+    t0 = time.perf_counter()
+    x_tr, y_tr, m_tr = (torch.from_numpy(a) for a in sequences(cfg, "train", cfg.data.n_train))
+    x_va, y_va, m_va = (torch.from_numpy(a) for a in sequences(cfg, "val", cfg.data.n_val))
+    net = GRUNet(cfg.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    best = (float("inf"), 0, {k: v.clone() for k, v in net.state_dict().items()})
+    curve: list[dict[str, float]] = []
+    bar = tqdm(
+        range(cfg.max_epochs),
+        desc="train gru",
+        unit="epoch",
+        disable=not (progress and sys.stderr.isatty()),
+    )
+    for epoch in bar:
+        net.train()
+        order = rng.permutation(x_tr.shape[0])
+        total = 0.0
+        for start in range(0, order.size, cfg.batch_size):
+            idx = torch.from_numpy(order[start : start + cfg.batch_size])
+            main, pi = loss_terms(net(x_tr[idx]), y_tr[idx], m_tr[idx], cfg.loss)
+            loss = cfg.zeta * pi + cfg.delta * main
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * idx.numel()
+        net.eval()
+        with torch.no_grad():
+            logits = net(x_va)
+            main, pi = loss_terms(logits, y_va, m_va, cfg.loss)
+            val = float(cfg.zeta * pi + cfg.delta * main)
+            acc = float((logits.masked_fill(~m_va, -1e9).argmax(-1) == y_va).float().mean())
+        curve.append(
+            {
+                "epoch": epoch,
+                "train_loss": total / x_tr.shape[0],
+                "val_loss": val,
+                "val_accuracy": acc,
+            }
+        )
+        bar.set_postfix(val_loss=f"{val:.4f}", val_acc=f"{acc:.3f}")
+        if val < best[0] - 1e-6:
+            best = (val, epoch, {k: v.clone() for k, v in net.state_dict().items()})
+        elif epoch - best[1] >= cfg.patience:
+            break
+    net.load_state_dict(best[2])
+    net.eval()
+    record = {
+        "best_epoch": best[1],
+        "best_val_loss": best[0],
+        "val_accuracy": curve[best[1]]["val_accuracy"],
+        "curve": curve,
+        "train_sequences": int(x_tr.shape[0]),
+        "val_sequences": int(x_va.shape[0]),
+        "train_seconds": time.perf_counter() - t0,
+    }
+    if path is not None:
+        models.save(path, net.state_dict(), "gru", cfg.spec(), {"training": record})
+    return net, record
