@@ -154,6 +154,14 @@ def _describe(err: BaseException, line: str) -> str:
     return f"'{line}': {str(err).splitlines()[0]}"
 
 
+def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
+    """The override list of every job of a command line (one list without ``-m``)."""
+    if not multirun:
+        return [list(overrides)]
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    return [list(p) for p in BasicSweeper.split_arguments(parsed, None)[0]]
+
+
 def preflight(argv: Sequence[str]) -> int:
     """Validate every job a command line would start; return how many there are (0: not a run).
 
@@ -173,7 +181,7 @@ def preflight(argv: Sequence[str]) -> int:
     sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
     if sweeps and not multirun:
         raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
-    points = BasicSweeper.split_arguments(parsed, None)[0] if multirun else [overrides]
+    points = expand(overrides, multirun)
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         groups = _groups()
         for point in points:

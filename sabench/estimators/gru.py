@@ -207,6 +207,24 @@ class GRUConfig(EstimatorSettings):
             "data": asdict(self.data),
         }
 
+    def train_model(self, out: Any, force: bool = False) -> Any:
+        """Train the model of this config into folder ``out`` unless a valid one exists there.
+
+        Returns:
+            The path of the model file.
+        """
+        from pathlib import Path
+
+        from sabench import models
+        from sabench.estimators.training import train_gru
+
+        path = Path(out) / f"{models.model_key('gru', self.spec())}.pt"
+        if path.exists() and not force:
+            load_gru(self, path)  # refuses a corrupted or mismatched file
+            return path
+        train_gru(self, path)
+        return path
+
     def build(self) -> GRUEstimator:
         """A :class:`GRUEstimator` with the model of this config, trained first if missing.
 

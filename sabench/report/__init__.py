@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import io
+import json
 import math
 from pathlib import Path
 
 import pandas as pd
 
+from sabench.errors import ResultsError
+from sabench.report import horizons
 from sabench.report.aggregate import CELL_KEYS, METRICS, bootstrap_ci, summarize
 from sabench.report.collect import Job, find_jobs, load_episodes
 from sabench.report.render import write_summary
+from sabench.runner.io import atomic_write_text
 
 
 def _cell_of(job: Job) -> dict[str, object]:
@@ -50,8 +55,53 @@ def mark_incomplete(summary: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
     return summary
 
 
+def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
+    """Write the estimator CSVs and figures; return the Markdown section ('' if no such job)."""
+    done = horizons.horizon_jobs(jobs)
+    if not done:
+        return ""
+    table = horizons.load(done, "horizons.csv")
+    keys = [*horizons.split_keys(table), "horizon"]
+    dup = table.duplicated(subset=keys, keep=False)
+    if dup.any():
+        names = sorted(set(table.loc[dup, "job"]))
+        raise ResultsError(
+            f"the same estimator and settings appear in several horizon jobs ({', '.join(names)}); "
+            "report them separately"
+        )
+    thresholds, r_max = horizons.thresholds_of(done)
+    trust = horizons.trust_table(table, thresholds)
+    pairs = horizons.paired(horizons.load(done, "horizon_episodes.csv"), seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figs = horizons.figures(table, r_max, out_dir)
+    for name, frame in (
+        ("horizons.csv", table),
+        ("trust_horizons.csv", trust),
+        ("paired_estimators.csv", pairs),
+    ):
+        buf = io.StringIO()
+        frame.to_csv(buf, index=False, float_format="%.6g")
+        atomic_write_text(out_dir / name, buf.getvalue())
+    first = done[0].path
+    meta = json.loads((first / "metadata.json").read_text()) if first else {}
+    risk = meta.get("config", {}).get("risk", {})
+    return horizons.horizon_markdown(
+        table,
+        trust,
+        pairs,
+        [float(x) for x in risk.get("severities", [0.0, 0.5, 1.0])],
+        int(risk.get("near_distance", 1)),
+        r_max,
+        figs,
+    )
+
+
 def compile_report(source: Path, out_dir: Path, seed: int = 0, n_boot: int = 2000) -> list[Job]:
-    """Read every job under ``source`` and write ``summary.csv`` and ``summary.md`` to ``out_dir``.
+    """Read every job under ``source`` and write the report into ``out_dir``.
+
+    Navigation jobs give ``summary.csv`` and the results table; ``task=horizon`` jobs give
+    ``horizons.csv``, ``trust_horizons.csv``, ``paired_estimators.csv`` and two figures; all of it
+    is described in ``summary.md``.
 
     Returns:
         The jobs found, complete or not.
@@ -66,7 +116,12 @@ def compile_report(source: Path, out_dir: Path, seed: int = 0, n_boot: int = 200
     )
     if not summary.empty:
         summary = mark_incomplete(summary, jobs)
-    write_summary(summary, jobs, source, out_dir)
+    sections = []
+    inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
+    if not inloop.empty:
+        sections.append(horizons.inloop_markdown(inloop))
+    sections.append(_horizon_section(jobs, out_dir, seed))
+    write_summary(summary, jobs, source, out_dir, extra="".join(sections))
     return jobs
 
 

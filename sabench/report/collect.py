@@ -147,6 +147,8 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     for job in jobs:
         if job.status != "complete" or job.path is None:
             continue
+        if not (job.path / "episodes.csv").exists():
+            continue  # another task's job (task=horizon)
         meta = json.loads((job.path / "metadata.json").read_text())
         table = pd.read_csv(job.path / "episodes.csv")
         signature = (str(meta.get("schema")), tuple(table.columns))

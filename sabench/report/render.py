@@ -36,7 +36,7 @@ def _cell(row: pd.Series, column: str) -> str:
     return f"{_num(mean)} [{_num(row[f'{column}_lo'])}, {_num(row[f'{column}_hi'])}]"
 
 
-def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path) -> str:
+def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra: str = "") -> str:
     """The page: provenance, the table of means with 95% CIs, the jobs left out, the notes."""
     complete = [j for j in jobs if j.status == "complete"]
     bad = [j for j in jobs if j.status != "complete"]
@@ -55,7 +55,9 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path) -> st
         )
         out.write("\n")
     if summary.empty:
-        out.write("No complete job: nothing to summarise.\n")
+        if not extra:
+            out.write("No complete job: nothing to summarise.\n")
+        out.write(extra)
         return out.getvalue()
     keys = [k for k in cell_keys(summary) if k in summary.columns]
     shown = [m for m in METRICS if f"{m.column}_mean" in summary.columns]
@@ -80,14 +82,17 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path) -> st
         "- Standard deviations and the CI bounds are in `summary.csv` "
         "(`<metric>_std`, `<metric>_lo`, `<metric>_hi`).\n"
         "- psutil's `cpu_percent` per episode is left out here: it moves in clock ticks and is "
-        "noise on short episodes; each job's `metadata.json` holds it over the whole job.\n"
+        "noise on short episodes; each job's `metadata.json` holds it over the whole job.\n\n"
     )
+    out.write(extra)
     return out.getvalue()
 
 
-def write_summary(summary: pd.DataFrame, jobs: list[Job], source: Path, out_dir: Path) -> None:
-    """Write ``summary.csv`` and ``summary.md`` into ``out_dir`` (atomically)."""
+def write_summary(
+    summary: pd.DataFrame, jobs: list[Job], source: Path, out_dir: Path, extra: str = ""
+) -> None:
+    """Write ``summary.csv`` and ``summary.md`` (with the ``extra`` sections) atomically."""
     buf = io.StringIO()
     summary.to_csv(buf, index=False, float_format="%.6g")
     atomic_write_text(out_dir / "summary.csv", buf.getvalue())
-    atomic_write_text(out_dir / "summary.md", summary_markdown(summary, jobs, source))
+    atomic_write_text(out_dir / "summary.md", summary_markdown(summary, jobs, source, extra))

@@ -1,0 +1,53 @@
+"""``python -m sabench.train estimator=gru [overrides] [-m] [--out DIR] [--force]``.
+
+Trains the model a config asks for and saves it under the key of that config (see
+:mod:`sabench.models`), so a later ``python -m sabench.run`` with the same config finds it.
+``-m`` trains one model per sweep point. The config is the run's own (``conf/config.yaml``);
+every point is validated before any training starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+from sabench import models
+from sabench.config import register_configs, to_run_config
+from sabench.errors import ConfigError, ModelError
+from sabench.preflight import CONF_DIR, expand, preflight
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m sabench.train", description=__doc__)
+    parser.add_argument("-m", "--multirun", action="store_true", help="one model per sweep point")
+    parser.add_argument("--out", type=Path, default=models.TRAINED_MODELS, help="model folder")
+    parser.add_argument("--force", action="store_true", help="retrain even if the model exists")
+    parser.add_argument("overrides", nargs="*", help="config overrides, as for sabench.run")
+    args = parser.parse_args(argv)
+    head = ["-m"] if args.multirun else []
+    try:
+        preflight([*head, *args.overrides])
+        points = expand(args.overrides, args.multirun)
+        register_configs()
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            cfgs = [to_run_config(compose("config", overrides=p)) for p in points]
+        for point, cfg in zip(points, cfgs, strict=True):
+            trainer = getattr(cfg.estimator, "train_model", None)
+            if trainer is None:
+                raise ConfigError(
+                    f"estimator={cfg.estimator.name} has nothing to train; choose estimator=gru"
+                )
+            path = trainer(args.out, force=args.force)
+            print(f"{','.join(point) or 'defaults'}: {path}")
+    except (ConfigError, ModelError) as err:
+        print(f"sabench.train: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
