@@ -5,9 +5,11 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 # The default sweep of `make run` (a small grid; see conf/config.yaml for the other defaults).
 RUN_ARGS ?= -m radius=0,3,7
+# The horizon study of `make horizon` (every estimator on the same held-out trajectories).
+HORIZON_ARGS ?= task=horizon -m estimator=gru,kalman,last_action,stationary,oracle
 
 .DEFAULT_GOAL := help
-.PHONY: help install run test test-slow lint format bench report baseline clean
+.PHONY: help install run horizon train test test-slow lint format bench report baseline clean
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -26,6 +28,13 @@ run: $(STAMP) ## Run the default sweep (radius 0, 3, 7 on a small grid), then th
 	$(PY) -m sabench.run $(RUN_ARGS)
 	$(PY) -m sabench.report
 
+horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), then the report
+	$(PY) -m sabench.run $(HORIZON_ARGS)
+	$(PY) -m sabench.report
+
+train: $(STAMP) ## Retrain the default GRU into baselines/models (replaces it)
+	$(PY) -m sabench.train estimator=gru --out baselines/models --force
+
 test: $(STAMP) ## Run the fast test suite (what CI runs)
 	$(PY) -m pytest -m "not slow" -q
 
@@ -43,14 +52,15 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 bench: $(STAMP) ## Measure env and runner speed (prints a table; never a test)
 	$(PY) -m sabench.bench
 
-report: $(STAMP) ## Regenerate reports/ from the reference run in baselines/default
-	$(PY) -m sabench.report baselines/default --out reports
+report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/
+	$(PY) -m sabench.report baselines --out reports
 
-baseline: $(STAMP) ## Re-run the reference sweep into baselines/default (replaces it)
-	rm -rf baselines/default
+baseline: $(STAMP) ## Re-run the reference sweeps into baselines/default and baselines/horizon
+	rm -rf baselines/default baselines/horizon
 	$(PY) -m sabench.run $(RUN_ARGS) progress=false hydra.sweep.dir=baselines/default
-	find baselines/default -name run.log -delete
-	$(PY) -m sabench.report baselines/default --out reports
+	$(PY) -m sabench.run $(HORIZON_ARGS) progress=false hydra.sweep.dir=baselines/horizon
+	find baselines/default baselines/horizon -name run.log -delete
+	$(PY) -m sabench.report baselines --out reports
 
 clean: ## Remove outputs/ and caches (keeps .venv)
 	rm -rf outputs .pytest_cache .ruff_cache

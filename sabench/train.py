@@ -18,6 +18,7 @@ from sabench import models
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, ModelError
 from sabench.preflight import CONF_DIR, expand, preflight
+from sabench.runner.job import set_torch_threads
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
         with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
             cfgs = [to_run_config(compose("config", overrides=p)) for p in points]
         for point, cfg in zip(points, cfgs, strict=True):
+            # Fixed threads: float sums in torch depend on them, and training must repeat exactly.
+            set_torch_threads(cfg.torch_threads)
             trainer = getattr(cfg.estimator, "train_model", None)
             if trainer is None:
                 raise ConfigError(

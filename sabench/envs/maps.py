@@ -96,6 +96,19 @@ class GridMap:
         data = np.ones(indices.shape[0], dtype=np.float64)
         self.graph = csr_matrix((data, indices, indptr), shape=(size * size, size * size))
 
+    def legal_moves(self, cell: Cell) -> tuple[tuple[int, Cell], ...]:
+        """``(action, next cell)`` of every move from ``cell`` that stays on free cells (memoised)."""
+        cache: dict[Cell, tuple[tuple[int, Cell], ...]] = self.__dict__.setdefault("_legal", {})
+        moves = cache.get(cell)
+        if moves is None:
+            r, c = cell
+            moves = cache[cell] = tuple(
+                (a, (r + dr, c + dc))
+                for a, (dr, dc) in enumerate(MOVES)
+                if self.is_free((r + dr, c + dc))
+            )
+        return moves
+
     def is_free(self, cell: Cell) -> bool:
         """Whether ``cell`` is inside the grid and not an obstacle."""
         r, c = cell

@@ -99,31 +99,33 @@ def move_action(a: Cell, b: Cell) -> int:
 
 def legal_actions(world: GridMap, cell: Cell) -> list[int]:
     """Action ids that do not lead into a wall or an obstacle from ``cell``."""
-    r, c = cell
-    return [a for a, (dr, dc) in enumerate(MOVES) if world.is_free((r + dr, c + dc))]
+    return [a for a, _ in world.legal_moves(cell)]
 
 
-def propagate(world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float64]) -> CellDist:
+def propagate(
+    world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float64]
+) -> CellDist:
     """One step of a cell distribution under an action distribution.
 
     At each cell, the probability of an illegal action is spread over the legal ones in
     proportion to theirs (x-agents never move into walls or obstacles; SPEC.md "x-agents").
     """
+    probs = [float(x) for x in action_probs]
     out: CellDist = {}
-    for (r, c), p in dist.items():
-        legal = legal_actions(world, (r, c))
-        if not legal:
-            out[(r, c)] = out.get((r, c), 0.0) + p
+    for cell, p in dist.items():
+        moves = world.legal_moves(cell)
+        if not moves:
+            out[cell] = out.get(cell, 0.0) + p
             continue
-        weights = [float(action_probs[a]) for a in legal]
-        total = sum(weights)
-        if total <= 0.0:
-            weights = [1.0] * len(legal)
-            total = float(len(legal))
-        for a, w in zip(legal, weights, strict=True):
-            dr, dc = MOVES[a]
-            nxt = (r + dr, c + dc)
-            out[nxt] = out.get(nxt, 0.0) + p * w / total
+        total = sum(probs[a] for a, _ in moves)
+        if total > 0.0:
+            scale = p / total
+            for a, nxt in moves:
+                out[nxt] = out.get(nxt, 0.0) + probs[a] * scale
+        else:
+            share = p / len(moves)
+            for _, nxt in moves:
+                out[nxt] = out.get(nxt, 0.0) + share
     return out
 
 
