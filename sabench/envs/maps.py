@@ -97,7 +97,7 @@ class GridMap:
         self.graph = csr_matrix((data, indices, indptr), shape=(size * size, size * size))
 
     def legal_moves(self, cell: Cell) -> tuple[tuple[int, Cell], ...]:
-        """``(action, next cell)`` of every move from ``cell`` that stays on free cells (memoised)."""
+        """``(action, next cell)`` of each move from ``cell`` onto a free cell (memoised)."""
         cache: dict[Cell, tuple[tuple[int, Cell], ...]] = self.__dict__.setdefault("_legal", {})
         moves = cache.get(cell)
         if moves is None:

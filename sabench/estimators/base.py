@@ -102,9 +102,7 @@ def legal_actions(world: GridMap, cell: Cell) -> list[int]:
     return [a for a, _ in world.legal_moves(cell)]
 
 
-def propagate(
-    world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float64]
-) -> CellDist:
+def propagate(world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float64]) -> CellDist:
     """One step of a cell distribution under an action distribution.
 
     At each cell, the probability of an illegal action is spread over the legal ones in
