@@ -42,11 +42,11 @@ class RiskModel:
                 f"'risk.events' and 'risk.severities' must have 3 entries (hit, near, miss) "
                 f"(got {list(self.events)} and {list(self.severities)})"
             )
-        if any(s < 0 for s in self.severities):
+        if not all(s >= 0 for s in self.severities):  # also refuses NaN
             raise ConfigError(f"'risk.severities' must be >= 0 (got {list(self.severities)})")
         if self.near_distance < 1:
             raise ConfigError(f"'risk.near_distance' must be >= 1 (got {self.near_distance})")
-        if self.threshold < 0:
+        if not self.threshold >= 0:
             raise ConfigError(f"'risk.threshold' must be >= 0 (got {self.threshold})")
 
 

@@ -15,9 +15,10 @@ from sabench.controllers.base import (
 )
 from sabench.controllers.dijkstra import DijkstraConfig, DijkstraController
 from sabench.controllers.flow import BRANCH_NAMES, Branch, SituationalAgent
+from sabench.controllers.game import GameConfig, GameController
 
 #: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius)``).
-CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig}
+CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig, "game": GameConfig}
 
 __all__ = [
     "BRANCH_NAMES",
@@ -28,6 +29,8 @@ __all__ = [
     "ControllerConfig",
     "DijkstraConfig",
     "DijkstraController",
+    "GameConfig",
+    "GameController",
     "Percept",
     "SituationalAgent",
     "XAgentBelief",

@@ -91,6 +91,8 @@ class OracleEstimator(Estimator):
             nxt: dict[int, float] = {}
             for cell, p in dist.items():
                 for to, q in policy.transition(cell).items():
+                    if q <= 0.0:
+                        continue
                     nxt[to] = nxt.get(to, 0.0) + p * q
                     probs[h, _action(to - cell, size)] += p * q
             dist = nxt

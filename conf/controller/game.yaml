@@ -1,0 +1,9 @@
+# Game-theoretic: maximise u_o = -delta_d - chi * phi_col over the four moves (paper eq. 10).
+# Schema: sabench.controllers.game.GameConfig.
+defaults:
+  - base_game
+
+# Registry key (sabench/controllers/__init__.py).
+name: game
+# chi: weight of the predicted collision probability against one step of distance.
+chi: 10.0

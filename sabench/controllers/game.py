@@ -1,0 +1,112 @@
+"""``controller=game``: the game-theoretic controller of the paper (Sec. III-E, eq. 10).
+
+For each of its four moves ``a`` the o-agent scores ``u_o(a) = -delta_d(a) - chi * phi_col(a)``:
+
+- ``delta_d(a)``: the change of its static shortest-path distance to the goal (-1 for a step along
+  a shortest path, +1 away from it, 0 for a move that is blocked and leaves it in place);
+- ``phi_col(a)``: the predicted probability of a collision for that move, summed over x-agents
+  (a union bound on "any collision"): the x-agent's next cell is the o-agent's next cell, or the
+  two swap. The swap probability is ``min(P(x now at n_a), P(x next at o-agent's cell))``, the
+  largest joint probability those two marginals allow. A move into a wall or an obstacle is a
+  certain collision (+1), since the paper treats every collision alike.
+
+The x-agent's next-cell distribution is the estimator's prediction; with no estimator
+(``estimator=none``) an observed x-agent is assumed to take any legal move with equal chance.
+The move with the highest utility wins; ties go to the shortest-path move (SPEC.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
+from sabench.envs.maps import GridMap, NextHopField
+from sabench.errors import ConfigError
+from sabench.types import MOVES, Cell
+
+
+def uniform_next(world: GridMap, cell: Cell) -> dict[Cell, float]:
+    """Any legal move from ``cell`` with equal chance (no model of the x-agent)."""
+    moves = world.legal_moves(cell)
+    if not moves:
+        return {cell: 1.0}
+    return {nxt: 1.0 / len(moves) for _, nxt in moves}
+
+
+class GameController(Controller):
+    """Maximises ``u_o = -delta_d - chi * phi_col`` over the o-agent's four moves."""
+
+    name = "game"
+
+    def __init__(self, chi: float = 10.0) -> None:
+        self.chi = chi
+        self._path: NextHopField | None = None
+        self._world: GridMap | None = None
+        self.last_utilities: list[float] = []
+
+    def reset(self, briefing: Briefing, path: NextHopField) -> None:
+        """Keep the map and the shortest-path field of this episode."""
+        self._path = path
+        self._world = briefing.map
+
+    def utilities(self, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
+        """``u_o(a)`` for the actions 0..3 (eq. 10)."""
+        path, world = self._path, self._world
+        if path is None or world is None:
+            raise RuntimeError("reset() the controller before act()")
+        size = world.size
+        here = path.distance(pos[0] * size + pos[1])
+        beliefs_now: list[tuple[Mapping[Cell, float], Mapping[Cell, float]]] = []
+        for b in beliefs:
+            now = b.cells if b.cells else ({b.cell: 1.0} if b.cell is not None else {})
+            nxt = b.next_cells
+            if not nxt and b.cell is not None:
+                nxt = uniform_next(world, b.cell)
+            beliefs_now.append((now, nxt))
+        out = []
+        for dr, dc in MOVES:
+            target = (pos[0] + dr, pos[1] + dc)
+            if world.is_free(target):
+                delta = path.distance(target[0] * size + target[1]) - here
+                phi = 0.0
+            else:
+                target, delta, phi = pos, 0, 1.0
+            for now, nxt in beliefs_now:
+                phi += nxt.get(target, 0.0)
+                if target != pos:
+                    phi += min(now.get(target, 0.0), nxt.get(pos, 0.0))
+            out.append(-delta - self.chi * phi)
+        return out
+
+    def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
+        """The move of highest utility; ties go to the shortest-path move."""
+        u = self.utilities(percept.pos, beliefs)
+        self.last_utilities = u
+        path, world = self._path, self._world
+        if path is None or world is None:
+            raise RuntimeError("reset() the controller before act()")
+        planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
+        best = max(u)
+        if u[planned] >= best - 1e-12:
+            return planned
+        return u.index(best)
+
+
+@dataclass
+class GameConfig:
+    """Schema of ``conf/controller/game.yaml``."""
+
+    #: Registry key.
+    name: str = "game"
+    #: chi: weight of the collision probability against one step of distance (paper eq. 10).
+    chi: float = 10.0
+
+    def validate(self) -> None:
+        """``chi`` must be >= 0."""
+        if isinstance(self.chi, bool) or not self.chi >= 0:
+            raise ConfigError(f"'controller.chi' must be >= 0 (got {self.chi!r})")
+
+    def build(self, radius: int) -> GameController:
+        """A :class:`GameController` (the radius does not change it)."""
+        return GameController(self.chi)
