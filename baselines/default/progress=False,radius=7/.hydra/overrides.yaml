@@ -1,0 +1,2 @@
+- radius=7
+- progress=False

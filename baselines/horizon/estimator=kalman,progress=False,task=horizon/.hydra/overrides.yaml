@@ -1,0 +1,3 @@
+- task=horizon
+- estimator=kalman
+- progress=False

@@ -1,0 +1,3 @@
+- task=horizon
+- estimator=last_action
+- progress=False

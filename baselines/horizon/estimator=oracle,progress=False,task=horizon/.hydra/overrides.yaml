@@ -1,0 +1,3 @@
+- task=horizon
+- estimator=oracle
+- progress=False

@@ -1,0 +1,3 @@
+- task=horizon
+- estimator=stationary
+- progress=False
