@@ -7,6 +7,8 @@ STAMP  := $(VENV)/.installed
 RUN_ARGS ?= -m radius=0,3,7
 # The horizon study of `make horizon` (every estimator on the same held-out trajectories).
 HORIZON_ARGS ?= task=horizon -m estimator=gru,kalman,last_action,stationary,oracle
+# The controllers' evidence sweep (shortest path, game-theoretic, DQN; paired episodes).
+CONTROLLER_ARGS ?= -m controller=dijkstra,game,dqn radius=0,3,7 episodes=500
 
 .DEFAULT_GOAL := help
 .PHONY: help install run horizon train test test-slow lint format bench report baseline clean
@@ -32,8 +34,9 @@ horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), 
 	$(PY) -m sabench.run $(HORIZON_ARGS)
 	$(PY) -m sabench.report
 
-train: $(STAMP) ## Retrain the default GRU into baselines/models (replaces it)
+train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
+	$(PY) -m sabench.train controller=dqn -m radius=0,1,2,3,4,5,6,7 --out baselines/models --force
 
 test: $(STAMP) ## Run the fast test suite (what CI runs)
 	$(PY) -m pytest -m "not slow" -q
@@ -53,14 +56,17 @@ bench: $(STAMP) ## Measure env and runner speed (prints a table; never a test)
 	$(PY) -m sabench.bench
 
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/
-	$(PY) -m sabench.report baselines --out reports
+	$(PY) -m sabench.report baselines/default --out reports
+	$(PY) -m sabench.report baselines/horizon --out reports/horizon
+	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
-baseline: $(STAMP) ## Re-run the reference sweeps into baselines/default and baselines/horizon
-	rm -rf baselines/default baselines/horizon
+baseline: $(STAMP) ## Re-run the reference sweeps into baselines/ (default, horizon, controllers)
+	rm -rf baselines/default baselines/horizon baselines/controllers
 	$(PY) -m sabench.run $(RUN_ARGS) progress=false hydra.sweep.dir=baselines/default
 	$(PY) -m sabench.run $(HORIZON_ARGS) progress=false hydra.sweep.dir=baselines/horizon
-	find baselines/default baselines/horizon -name run.log -delete
-	$(PY) -m sabench.report baselines --out reports
+	$(PY) -m sabench.run $(CONTROLLER_ARGS) progress=false hydra.sweep.dir=baselines/controllers
+	find baselines/default baselines/horizon baselines/controllers -name run.log -delete
+	$(MAKE) report
 
 clean: ## Remove outputs/ and caches (keeps .venv)
 	rm -rf outputs .pytest_cache .ruff_cache

@@ -59,6 +59,8 @@ hydra:
       override_dirname:
         kv_sep: "="
         item_sep: ","
+        # Keys that do not change results stay out of the folder names.
+        exclude_keys: [progress]
   run:
     # A single run.
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}

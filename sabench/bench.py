@@ -163,6 +163,97 @@ def bench_runner(size: int, radius: int, seconds: float) -> dict[str, float]:
     }
 
 
+def bench_dqn_inference(radius: int, seconds: float) -> dict[str, float] | None:
+    """Per-decision cost of the pretrained DQN: numpy (ours), raw torch, SB3's predict."""
+    import torch
+    from stable_baselines3 import DQN
+
+    from sabench.controllers import DQNConfig
+    from sabench.controllers.dqn import load_qnet
+
+    cfg = DQNConfig(train_if_missing=False)
+    path = cfg.model_path(radius)
+    if not path.exists():
+        return None
+    net = load_qnet(cfg, radius, path)
+    dim = net.obs_dim
+    rng = np.random.default_rng(0)
+    obs = (rng.random((256, dim)) < 0.2).astype(np.float32)
+    # An SB3 model with the same weights, to time its predict and check the actions agree.
+    env = GridWorldEnv(size=15, radius=radius)
+    model = DQN("MlpPolicy", env, policy_kwargs={"net_arch": list(cfg.net_arch)}, device="cpu")
+    state = torch.load(path, weights_only=True)
+    model.q_net.load_state_dict({f"q_net.{k}": v for k, v in state.items()})
+    same = all(net.act(o) == int(model.predict(o, deterministic=True)[0]) for o in obs)
+    it = iter(range(1 << 30))
+    n_np, t_np = _timed(lambda: net.act(obs[next(it) & 255]), seconds / 3)
+    qnet = model.q_net
+    with torch.inference_mode():
+        n_t, t_t = _timed(
+            lambda: int(qnet(torch.from_numpy(obs[next(it) & 255])).argmax()), seconds / 3
+        )
+    n_sb, t_sb = _timed(lambda: model.predict(obs[next(it) & 255], deterministic=True), seconds / 3)
+    return {
+        "numpy_us": 1e6 * t_np / n_np,
+        "torch_us": 1e6 * t_t / n_t,
+        "sb3_us": 1e6 * t_sb / n_sb,
+        "same_actions": float(same),
+    }
+
+
+def bench_controllers(size: int, radius: int, seconds: float) -> list[list[object]]:
+    """Decision CPU per step of each controller (with its estimator) in full episodes."""
+    from sabench.controllers import CONTROLLERS
+    from sabench.estimators import ESTIMATORS
+
+    rows: list[list[object]] = []
+    for controller, estimator in (
+        ("dijkstra", "none"),
+        ("game", "none"),
+        ("game", "oracle"),
+        ("game", "kalman"),
+        ("game", "gru"),
+        ("dqn", "none"),
+        ("dqn", "gru"),
+    ):
+        ccfg = CONTROLLERS[controller]()
+        if hasattr(ccfg, "train_if_missing"):
+            ccfg.train_if_missing = False
+        ecfg = ESTIMATORS[estimator]()
+        if hasattr(ecfg, "train_if_missing"):
+            ecfg.train_if_missing = False
+        try:
+            agent = SituationalAgent(ccfg.build(radius), ecfg.build(), trust_horizon=7)
+        except Exception as err:  # a missing pretrained model: say so in the table
+            rows.append([controller, estimator, f"n/a ({type(err).__name__})", "", "", ""])
+            continue
+        env = GridWorldEnv(size=size, radius=radius)
+        labels = EpisodeLabels(
+            controller, estimator, size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7
+        )
+        monitor = ProcessMonitor()
+        out = []
+        t0 = time.perf_counter()
+        episode = 0
+        while time.perf_counter() - t0 < seconds:
+            out.append(run_episode(env, agent, 0, episode, labels, monitor))
+            episode += 1
+        steps = sum(r["steps"] for r in out)
+        decided = sum(r["steps_observed"] + r["steps_estimating"] for r in out)
+        decision = sum(r["decision_cpu_s"] for r in out)
+        rows.append(
+            [
+                controller,
+                estimator,
+                f"{1e6 * decision / steps:.2f}",
+                f"{decided / steps:.3f}",
+                episode,
+                f"{steps / (time.perf_counter() - t0):,.0f}",
+            ]
+        )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the tables."""
     parser = argparse.ArgumentParser(prog="python -m sabench.bench", description=__doc__)
@@ -242,6 +333,45 @@ def main(argv: list[str] | None = None) -> None:
                 "env+runner CPU µs/step",
             ],
             rows,
+        )
+    )
+
+    print("## DQN inference per decision (pretrained model, µs)\n")
+    rows = []
+    for radius in (3, 7):
+        m = bench_dqn_inference(radius, seconds)
+        if m is None:
+            rows.append([radius, "no pretrained model", "", "", ""])
+            continue
+        rows.append(
+            [
+                radius,
+                f"{m['numpy_us']:.2f}",
+                f"{m['torch_us']:.2f}",
+                f"{m['sb3_us']:.2f}",
+                "yes" if m["same_actions"] else "NO",
+            ]
+        )
+    print(
+        markdown_table(
+            ["radius", "numpy (sabench)", "torch forward", "SB3 predict", "same actions as SB3"],
+            rows,
+        )
+    )
+    print("Target (controllers issue): at most 15 µs per DQN decision, actions identical to SB3.\n")
+
+    print("## Controllers: decision CPU of the o-agent (size 15, radius 3, 1 x-agent)\n")
+    print(
+        markdown_table(
+            [
+                "controller",
+                "estimator",
+                "decision CPU µs/step",
+                "share of steps decided by the controller",
+                "episodes",
+                "steps/s",
+            ],
+            bench_controllers(15, 3, seconds),
         )
     )
 

@@ -1,4 +1,4 @@
-"""``python -m sabench.train estimator=gru [overrides] [-m] [--out DIR] [--force]``.
+"""``python -m sabench.train (controller=dqn | estimator=gru) [overrides] [-m] [--out DIR]``.
 
 Trains the model a config asks for and saves it under the key of that config (see
 :mod:`sabench.models`), so a later ``python -m sabench.run`` with the same config finds it.
@@ -28,7 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=models.TRAINED_MODELS, help="model folder")
     parser.add_argument("--force", action="store_true", help="retrain even if the model exists")
     parser.add_argument("overrides", nargs="*", help="config overrides, as for sabench.run")
-    args = parser.parse_args(argv)
+    # Intermixed: `controller=dqn -m radius=0,1` puts a flag between overrides.
+    args = parser.parse_intermixed_args(argv)
     head = ["-m"] if args.multirun else []
     try:
         preflight([*head, *args.overrides])
@@ -39,13 +40,18 @@ def main(argv: list[str] | None = None) -> int:
         for point, cfg in zip(points, cfgs, strict=True):
             # Fixed threads: float sums in torch depend on them, and training must repeat exactly.
             set_torch_threads(cfg.torch_threads)
-            trainer = getattr(cfg.estimator, "train_model", None)
-            if trainer is None:
+            paths = []
+            if hasattr(cfg.controller, "train_model"):
+                paths.append(cfg.controller.train_model(cfg.radius, args.out, force=args.force))
+            if hasattr(cfg.estimator, "train_model"):
+                paths.append(cfg.estimator.train_model(args.out, force=args.force))
+            if not paths:
                 raise ConfigError(
-                    f"estimator={cfg.estimator.name} has nothing to train; choose estimator=gru"
+                    f"controller={cfg.controller.name} and estimator={cfg.estimator.name} have "
+                    "nothing to train; choose controller=dqn or estimator=gru"
                 )
-            path = trainer(args.out, force=args.force)
-            print(f"{','.join(point) or 'defaults'}: {path}")
+            for path in paths:
+                print(f"{','.join(point) or 'defaults'}: {path}")
     except (ConfigError, ModelError) as err:
         print(f"sabench.train: error: {err}", file=sys.stderr)
         return 2

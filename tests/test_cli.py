@@ -84,3 +84,25 @@ def test_report_refuses_a_folder_without_jobs(tmp_path: Path) -> None:
     done = _run("sabench.report", str(tmp_path), cwd=tmp_path)
     assert done.returncode == 2
     assert "no sabench job" in done.stderr
+
+
+def test_multirun_with_all_three_controllers(tmp_path: Path) -> None:
+    """Uses the pretrained DQN models of baselines/models: nothing is trained here."""
+    sweep = tmp_path / "sweep"
+    done = _run(
+        "sabench.run",
+        "-m",
+        "controller=dijkstra,game,dqn",
+        "radius=0,3",
+        "size=8",
+        "episodes=4",
+        f"hydra.sweep.dir={sweep}",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    report = _run("sabench.report", str(sweep), "--out", str(tmp_path / "rep"), cwd=tmp_path)
+    assert report.returncode == 0, report.stderr
+    summary = pd.read_csv(tmp_path / "rep" / "summary.csv")
+    assert sorted(summary["controller"].unique()) == ["dijkstra", "dqn", "game"]
+    assert len(summary) == 6
+    assert (summary["episodes"] == 4).all()

@@ -58,7 +58,7 @@ def test_defaults_are_the_spec_defaults() -> None:
         (["episodes=0"], "'episodes' must be >= 1 (got 0)"),
         (["env.obstacle_density=1.5"], "'env.obstacle_density' must be in [0, 1) (got 1.5)"),
         (["obstacle_density=1.5"], "did you mean 'env.obstacle_density'"),
-        (["controller=foo"], "'controller' must be one of ['dijkstra', 'game'] (got 'foo')"),
+        (["controller=foo"], "'controller' must be one of ['dijkstra', 'dqn', 'game'] (got 'foo')"),
         (["radiuss=3"], "unknown key 'radiuss'"),
         (["radius=abc"], "bad value for 'radius'"),
         (["-m", "radius=0,3,-1"], "'radius' must be >= 0 (got -1) (job radius=-1)"),

@@ -118,7 +118,7 @@ hydra:
   job:
     name: run
     chdir: false
-    override_dirname: progress=false,radius=0,3,7
+    override_dirname: radius=0,3,7
     id: ???
     num: ???
     config_name: config
@@ -128,7 +128,8 @@ hydra:
       override_dirname:
         kv_sep: '='
         item_sep: ','
-        exclude_keys: []
+        exclude_keys:
+        - progress
   runtime:
     version: 1.3.8
     version_base: '1.3'

@@ -119,7 +119,7 @@ hydra:
   job:
     name: run
     chdir: false
-    override_dirname: estimator=gru,kalman,last_action,stationary,oracle,progress=false,task=horizon
+    override_dirname: estimator=gru,kalman,last_action,stationary,oracle,task=horizon
     id: ???
     num: ???
     config_name: config
@@ -129,7 +129,8 @@ hydra:
       override_dirname:
         kv_sep: '='
         item_sep: ','
-        exclude_keys: []
+        exclude_keys:
+        - progress
   runtime:
     version: 1.3.8
     version_base: '1.3'

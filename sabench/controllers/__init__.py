@@ -14,11 +14,12 @@ from sabench.controllers.base import (
     XAgentBelief,
 )
 from sabench.controllers.dijkstra import DijkstraConfig, DijkstraController
+from sabench.controllers.dqn import DQNConfig, DQNController
 from sabench.controllers.flow import BRANCH_NAMES, Branch, SituationalAgent
 from sabench.controllers.game import GameConfig, GameController
 
 #: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius)``).
-CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig, "game": GameConfig}
+CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig, "game": GameConfig, "dqn": DQNConfig}
 
 __all__ = [
     "BRANCH_NAMES",
@@ -27,6 +28,8 @@ __all__ = [
     "Briefing",
     "Controller",
     "ControllerConfig",
+    "DQNConfig",
+    "DQNController",
     "DijkstraConfig",
     "DijkstraController",
     "GameConfig",

@@ -12,6 +12,7 @@ Every decision's branch is returned and counted, so results can say who decided 
 
 from __future__ import annotations
 
+import time
 from enum import IntEnum
 from typing import TYPE_CHECKING
 
@@ -49,6 +50,8 @@ class SituationalAgent:
             differed from the shortest-path move from the o-agent's cell).
         estimator_calls: Rollouts the estimator computed this episode (its costly part).
         last_beliefs: The beliefs handed to the controller at the last step (empty if none).
+        controller_cpu_s: Thread CPU spent in the controller this episode.
+        estimator_cpu_s: Thread CPU spent in the estimator (observe and predictions).
     """
 
     def __init__(self, controller: Controller, estimator: Estimator, trust_horizon: int) -> None:
@@ -62,6 +65,8 @@ class SituationalAgent:
         self.route_changes = 0
         self.estimator_calls = 0
         self.last_beliefs: list[XAgentBelief] = []
+        self.controller_cpu_s = 0.0
+        self.estimator_cpu_s = 0.0
 
     def reset(self, briefing: Briefing, env: GridWorldEnv | None = None) -> None:
         """Plan the static shortest path and reset the components for a new episode.
@@ -79,6 +84,8 @@ class SituationalAgent:
         self.route_changes = 0
         self.estimator_calls = 0
         self.last_beliefs = []
+        self.controller_cpu_s = 0.0
+        self.estimator_cpu_s = 0.0
         self.controller.reset(briefing, self._path)
         self.estimator.reset(briefing, env if self.estimator.privileged else None)
 
@@ -97,15 +104,22 @@ class SituationalAgent:
         visible = percept.visible
         t = percept.t
         estimator = self.estimator
+        clock = time.thread_time
         if estimator.active:
+            t0 = clock()
             estimator.observe(t, visible)
+            self.estimator_cpu_s += clock() - t0
         for index in visible:
             self._last_seen[index] = t
         beliefs: list[XAgentBelief] = []
         if visible:
             branch = Branch.OBSERVED
+            t0 = clock()
             beliefs = [self._observed(i, cell, t) for i, cell in visible.items()]
+            t1 = clock()
             action = self.controller.act(percept, beliefs)
+            self.estimator_cpu_s += t1 - t0
+            self.controller_cpu_s += clock() - t1
         else:
             recent = [
                 (i, t - seen)
@@ -114,8 +128,12 @@ class SituationalAgent:
             ]
             if estimator.active and recent:
                 branch = Branch.ESTIMATING
+                t0 = clock()
                 beliefs = [self._estimated(i, age, t) for i, age in recent]
+                t1 = clock()
                 action = self.controller.act(percept, beliefs)
+                self.estimator_cpu_s += t1 - t0
+                self.controller_cpu_s += clock() - t1
             else:
                 branch = Branch.SHORTEST
                 action = planned

@@ -11,9 +11,15 @@ import pandas as pd
 
 from sabench.errors import ResultsError
 from sabench.report import horizons
-from sabench.report.aggregate import CELL_KEYS, METRICS, bootstrap_ci, summarize
+from sabench.report.aggregate import (
+    CELL_KEYS,
+    METRICS,
+    bootstrap_ci,
+    paired_differences,
+    summarize,
+)
 from sabench.report.collect import Job, find_jobs, load_episodes
-from sabench.report.render import write_summary
+from sabench.report.render import paired_markdown, write_summary
 from sabench.runner.io import atomic_write_text
 
 
@@ -117,6 +123,14 @@ def compile_report(source: Path, out_dir: Path, seed: int = 0, n_boot: int = 200
     if not summary.empty:
         summary = mark_incomplete(summary, jobs)
     sections = []
+    if not episodes.empty:
+        pairs = paired_differences(episodes, seed=seed, n_boot=n_boot)
+        if not pairs.empty:
+            buf = io.StringIO()
+            pairs.to_csv(buf, index=False, float_format="%.6g")
+            out_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out_dir / "paired_controllers.csv", buf.getvalue())
+            sections.append(paired_markdown(pairs))
     inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
     if not inloop.empty:
         sections.append(horizons.inloop_markdown(inloop))

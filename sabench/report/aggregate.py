@@ -41,6 +41,8 @@ METRICS: tuple[Metric, ...] = (
     Metric("detour", "detour (steps)", "steps minus the static shortest path; successes only"),
     Metric("route_changes", "route changes"),
     Metric("decision_cpu_us_per_step", "decision CPU (µs/step)", "thread CPU of the o-agent"),
+    Metric("decision_controller_cpu_s", "controller CPU (s/episode)", "inside the flow"),
+    Metric("decision_estimator_cpu_s", "estimator CPU (s/episode)", "observe and predictions"),
     Metric("decision_mem_kb", "decision memory (KiB)", "held by the o-agent's components"),
     Metric("rss_peak_mb", "peak RSS (MiB)", "psutil/getrusage, whole process"),
 )
@@ -109,4 +111,53 @@ def summarize(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.D
             row[f"{metric.column}_lo"] = lo
             row[f"{metric.column}_hi"] = hi
         rows.append(row)
+    return pd.DataFrame(rows)
+
+
+#: Metrics of the paired controller comparison.
+PAIRED_METRICS: tuple[str, ...] = (
+    "steps",
+    "collisions_agent",
+    "collisions",
+    "decision_cpu_us_per_step",
+)
+
+
+def paired_differences(
+    episodes: pd.DataFrame, baseline: str = "dijkstra", seed: int = 0, n_boot: int = 2000
+) -> pd.DataFrame:
+    """Each controller minus ``baseline`` on the very same episodes (same seed, episode, cell).
+
+    Episodes are matched on ``(seed, episode)`` within a cell of the other keys, so each
+    difference is between two runs of one world; the CI resamples those pairs.
+    """
+    if "controller" not in episodes or baseline not in set(episodes["controller"]):
+        return pd.DataFrame()
+    keys = [k for k in cell_keys(episodes) if k != "controller"]
+    rng = np.random.default_rng(seed)
+    base = episodes[episodes["controller"] == baseline]
+    rows = []
+    for other in sorted(set(episodes["controller"]) - {baseline}):
+        both = episodes[episodes["controller"] == other].merge(
+            base, on=[*keys, "seed", "episode"], suffixes=("", "_base")
+        )
+        if both.empty:
+            continue
+        if not (both["map_id"] == both["map_id_base"]).all():
+            raise ValueError("paired episodes with different worlds: the pairing is broken")
+        for cell, group in both.groupby(keys, sort=True):
+            row: dict[str, object] = {"controller": other, "versus": baseline}
+            row.update(dict(zip(keys, cell if isinstance(cell, tuple) else (cell,), strict=True)))
+            row["pairs"] = len(group)
+            for metric in PAIRED_METRICS:
+                if metric not in group:
+                    continue
+                d = group[metric].to_numpy(float) - group[f"{metric}_base"].to_numpy(float)
+                lo, hi = bootstrap_ci(d, rng, n_boot)
+                row[f"{metric}_diff"], row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = (
+                    float(d.mean()),
+                    lo,
+                    hi,
+                )
+            rows.append(row)
     return pd.DataFrame(rows)

@@ -96,3 +96,33 @@ def write_summary(
     summary.to_csv(buf, index=False, float_format="%.6g")
     atomic_write_text(out_dir / "summary.csv", buf.getvalue())
     atomic_write_text(out_dir / "summary.md", summary_markdown(summary, jobs, source, extra))
+
+
+def paired_markdown(pairs: pd.DataFrame) -> str:
+    """Controllers minus the shortest path on the same episodes, with bootstrap CIs."""
+    fixed = {"controller", "versus", "pairs"}
+    keys = [c for c in pairs.columns if c not in fixed and "_diff" not in c]
+    out = io.StringIO()
+    out.write("## Paired: each controller minus the shortest path, same episodes\n\n")
+    out.write(
+        "Episodes are matched on (seed, episode) within each cell, so each difference is between "
+        "two runs of the same world; mean [95% bootstrap CI over the pairs].\n\n"
+    )
+    metrics = [
+        ("steps", "steps"),
+        ("collisions_agent", "agent collisions"),
+        ("collisions", "all collisions"),
+        ("decision_cpu_us_per_step", "decision CPU µs/step"),
+    ]
+    shown = [(m, label) for m, label in metrics if f"{m}_diff" in pairs.columns]
+    header = ["controller", "versus", *keys, "pairs", *[f"Δ {label}" for _, label in shown]]
+    rows = []
+    for _, r in pairs.iterrows():
+        cells = [
+            f"{_num(r[f'{m}_diff'])} [{_num(r[f'{m}_diff_lo'])}, {_num(r[f'{m}_diff_hi'])}]"
+            for m, _ in shown
+        ]
+        rows.append([r["controller"], r["versus"], *[r[k] for k in keys], r["pairs"], *cells])
+    out.write(markdown_table(header, rows))
+    out.write("\n")
+    return out.getvalue()

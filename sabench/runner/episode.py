@@ -16,6 +16,8 @@ from sabench.runner.seeding import episode_seed
 TIMING_COLUMNS: tuple[str, ...] = (
     "decision_cpu_s",
     "decision_cpu_us_per_step",
+    "decision_controller_cpu_s",
+    "decision_estimator_cpu_s",
     "env_cpu_s",
     "episode_cpu_s",
     "cpu_percent",
@@ -142,6 +144,8 @@ def run_episode(
         "estimate_hits": est_hits,
         "decision_mem_kb": agent.memory_bytes() / 1024,
         "decision_cpu_s": decision_s,
+        "decision_controller_cpu_s": agent.controller_cpu_s,
+        "decision_estimator_cpu_s": agent.estimator_cpu_s,
         "decision_cpu_us_per_step": 1e6 * decision_s / max(t, 1),
         "env_cpu_s": max(sample.cpu_s - decision_s, 0.0),
         "episode_cpu_s": sample.cpu_s,

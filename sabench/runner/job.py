@@ -41,6 +41,10 @@ RESULT_FILES: tuple[str, ...] = ("episodes.csv", "metadata.json")
 HORIZON_FILES: tuple[str, ...] = ("horizons.csv", "horizon_episodes.csv", "metadata.json")
 
 
+#: Episode index of the untimed warm-up episode (never recorded).
+WARMUP_EPISODE = 2**31 - 1
+
+
 def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
@@ -149,6 +153,9 @@ def _run(
         disable=not (cfg.progress and sys.stderr.isatty()),
         leave=False,
     )
+    # One untimed warm-up episode on a seed no recorded episode uses, so the first recorded
+    # episode does not carry the process's cold caches and lazy imports in its CPU figures.
+    run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, ProcessMonitor())
     for episode in bar:
         rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
     job = job_monitor.stop()

@@ -1,0 +1,4 @@
+- controller=dijkstra
+- radius=0
+- episodes=500
+- progress=False

@@ -1,0 +1,4 @@
+- controller=dijkstra
+- radius=3
+- episodes=500
+- progress=False

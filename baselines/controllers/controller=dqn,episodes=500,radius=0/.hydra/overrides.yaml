@@ -1,0 +1,4 @@
+- controller=dqn
+- radius=0
+- episodes=500
+- progress=False

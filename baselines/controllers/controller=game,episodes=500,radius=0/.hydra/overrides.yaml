@@ -1,0 +1,4 @@
+- controller=game
+- radius=0
+- episodes=500
+- progress=False

@@ -1,0 +1,55 @@
+# stable-baselines3 DQN (MlpPolicy, two hidden layers of 128; paper Sec. IV-A) inside the flow.
+# Schema: sabench.controllers.dqn.DQNConfig. One model per radius, found by a hash of the keys
+# below (all but model_dir and train_if_missing) and the radius, in baselines/models, then
+# outputs/models; a missing one is trained on demand.
+defaults:
+  - base_dqn
+
+# Registry key (sabench/controllers/__init__.py).
+name: dqn
+# Seed of the model (SB3 seed=) and of its training worlds.
+train_seed: 0
+# Hidden layers of the q-network.
+net_arch: [128, 128]
+# The world the DQN is trained in (the radius is the run's).
+env:
+  # Grid side of training worlds.
+  size: 15
+  # Obstacle density.
+  obstacle_density: 0.1
+  # Number of x-agents.
+  n_xagents: 1
+  # x-agent epsilon.
+  epsilon: 0.1
+  # x-agent behaviour.
+  xagent_policy: epsilon_shortest
+# SB3 DQN hyper-parameters (SB3's names; "timesteps" are the DQN's decisions).
+train:
+  # Decisions of training.
+  total_timesteps: 30000
+  # Adam learning rate.
+  learning_rate: 0.0005
+  # Replay buffer size.
+  buffer_size: 50000
+  # Transitions before learning starts.
+  learning_starts: 1000
+  # Minibatch size.
+  batch_size: 64
+  # Discount per decision.
+  gamma: 0.95
+  # A gradient step every train_freq decisions.
+  train_freq: 4
+  # Target network update interval.
+  target_update_interval: 1000
+  # Fraction of training over which exploration decays.
+  exploration_fraction: 0.3
+  # Final exploration epsilon.
+  exploration_final_eps: 0.05
+  # Evaluate every this many decisions (EvalCallback).
+  eval_freq: 5000
+  # Episodes per evaluation.
+  eval_episodes: 20
+# Extra folder searched first for the model.
+model_dir: null
+# Train the model when no file has its key (false: refuse instead).
+train_if_missing: true

@@ -1,0 +1,423 @@
+"""``controller=dqn``: a stable-baselines3 DQN inside the decision flow (paper Sec. III-E, IV-A).
+
+``MlpPolicy`` with two hidden layers of 128 (paper Sec. IV-A), one model per observation radius
+and environment family (the observation size depends on the radius). The DQN decides only in the
+steps where the flow hands it the decision, and it is trained the same way: the training env
+(:class:`FlowTrainingEnv`) plays the shortest-path branch itself and stops at each step where an
+x-agent is observed; a DQN transition runs from one such decision to the next, its reward the sum
+of the env's rewards in between (a semi-MDP: SB3 discounts once per decision). The env's reward is
+documented in :class:`~sabench.envs.grid.GridWorldEnv`: progress toward the goal, a step cost,
+``-chi`` per collision and a goal bonus.
+
+In the estimating branch the DQN sees its observation with the estimator's most likely cell of
+each hidden x-agent marked as occupied: it acts on the prediction.
+
+Inference is on the hot path of every sweep, so the q-network's weights are multiplied out in
+numpy (float32, same layer order as SB3's ``QNetwork``); ``tests`` check that the actions equal
+``model.predict(obs, deterministic=True)``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+
+from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
+from sabench.envs.maps import NextHopField
+from sabench.errors import ConfigError, ModelError
+
+#: The paper's network: two hidden layers of 128 (Sec. IV-A).
+NET_ARCH: tuple[int, ...] = (128, 128)
+
+
+class NumpyQNet:
+    """SB3's q-network as numpy matrices: ``argmax(W3 relu(W2 relu(W1 x + b1) + b2) + b3)``."""
+
+    def __init__(
+        self, layers: list[tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]
+    ) -> None:
+        self.layers = [(np.ascontiguousarray(w.T), b) for w, b in layers]
+        self.obs_dim = int(layers[0][0].shape[1])
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> NumpyQNet:
+        """From a q-network state dict (``q_net.0.weight``, ``q_net.0.bias``, ...)."""
+        names = sorted(
+            {k.rsplit(".", 1)[0] for k in state if k.startswith("q_net.")},
+            key=lambda s: int(s.split(".")[1]),
+        )
+        layers = [
+            (
+                state[f"{n}.weight"].detach().cpu().numpy().astype(np.float32),
+                state[f"{n}.bias"].detach().cpu().numpy().astype(np.float32),
+            )
+            for n in names
+        ]
+        return cls(layers)
+
+    def q_values(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """Q-values ``(4,)`` of one observation."""
+        x = obs
+        last = len(self.layers) - 1
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if i < last:
+                np.maximum(x, 0.0, out=x)
+        return x
+
+    def act(self, obs: npt.NDArray[np.float32]) -> int:
+        """The greedy action."""
+        return int(np.argmax(self.q_values(obs)))
+
+    def nbytes(self) -> int:
+        """Bytes of the weights."""
+        return int(sum(w.nbytes + b.nbytes for w, b in self.layers))
+
+
+def mark_beliefs(
+    obs: npt.NDArray[np.float32], pos: tuple[int, int], radius: int, beliefs: Sequence[XAgentBelief]
+) -> npt.NDArray[np.float32]:
+    """``obs`` with the most likely cell of each estimated x-agent set to 1 in the window."""
+    if not beliefs:
+        return obs
+    w = 2 * radius + 1
+    out = obs
+    for b in beliefs:
+        if b.cell is not None:
+            continue
+        guess = b.mode()
+        if guess is None:
+            continue
+        dr, dc = guess[0] - pos[0], guess[1] - pos[1]
+        if -radius <= dr <= radius and -radius <= dc <= radius and (dr, dc) != (0, 0):
+            if out is obs:
+                out = obs.copy()
+            out[(dr + radius) * w + dc + radius] = 1.0
+    return out
+
+
+class DQNController(Controller):
+    """Greedy actions of a trained q-network, computed in numpy."""
+
+    name = "dqn"
+
+    def __init__(self, net: NumpyQNet, radius: int) -> None:
+        self.net = net
+        self.radius = radius
+
+    def reset(self, briefing: Briefing, path: NextHopField) -> None:
+        """Nothing to plan: the network decides from the observation."""
+
+    def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
+        """argmax of the q-values of the (belief-marked) observation."""
+        obs = mark_beliefs(percept.obs, percept.pos, self.radius, beliefs)
+        return self.net.act(obs)
+
+    def memory_bytes(self) -> int:
+        """Bytes of the q-network's weights."""
+        return self.net.nbytes()
+
+
+class FlowTrainingEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
+    """The grid world as the DQN sees it inside the decision flow.
+
+    ``reset`` and ``step`` return only at decision points: steps where an x-agent is observed.
+    Between them the shortest-path move is played and the rewards are summed. Episodes in which
+    no x-agent is ever observed give the DQN nothing to decide and are skipped (with a cap). At
+    radius 0 every step is a decision (see :meth:`_advance`).
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, env_kwargs: dict[str, Any], max_skips: int = 1000) -> None:
+        from sabench.envs import GridWorldEnv
+
+        self.env = GridWorldEnv(**env_kwargs)
+        self.observation_space = self.env.observation_space
+        self.action_space = self.env.action_space
+        self.max_skips = max_skips
+        self._obs: npt.NDArray[np.float32] | None = None
+
+    def _advance(
+        self, obs: npt.NDArray[np.float32], info: dict[str, Any]
+    ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Play shortest-path moves until an x-agent is observed or the episode ends."""
+        total = 0.0
+        env = self.env
+        if env.radius == 0:
+            # Blind: the flow never hands the DQN a decision, so the model of radius 0 is never
+            # used; training it on every step keeps the setting from spinning without decisions.
+            return obs, total, False, False, info
+        while not info.get("observed"):
+            r, c = env.agent_pos
+            action = env.goal_field.next_action(r * env.size + c)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += reward
+            if terminated or truncated:
+                return obs, total, terminated, truncated, info
+        return obs, total, False, False, info
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        env_seed = None if seed is None else int(seed)
+        for _ in range(self.max_skips):
+            obs, info = self.env.reset(seed=env_seed)
+            env_seed = None
+            obs, _, terminated, truncated, info = self._advance(obs, info)
+            if not (terminated or truncated):
+                return obs, info
+        return obs, info  # a blind setting: hand back a terminal-free start anyway
+
+    def step(
+        self, action: Any
+    ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated or truncated:
+            return obs, float(reward), terminated, truncated, info
+        obs, more, terminated, truncated, info = self._advance(obs, info)
+        return obs, float(reward + more), terminated, truncated, info
+
+
+@dataclass
+class DQNTraining:
+    """SB3 DQN hyper-parameters (SB3's names)."""
+
+    #: Environment steps of training (decisions of the DQN, not env steps).
+    total_timesteps: int = 30000
+    #: Adam learning rate.
+    learning_rate: float = 0.0005
+    #: Replay buffer size.
+    buffer_size: int = 50000
+    #: Transitions collected before learning starts.
+    learning_starts: int = 1000
+    #: Minibatch size.
+    batch_size: int = 64
+    #: Discount per decision.
+    gamma: float = 0.95
+    #: Gradient step every train_freq decisions.
+    train_freq: int = 4
+    #: Target network update interval (decisions).
+    target_update_interval: int = 1000
+    #: Fraction of training over which epsilon decays.
+    exploration_fraction: float = 0.3
+    #: Final exploration epsilon.
+    exploration_final_eps: float = 0.05
+    #: Evaluate every this many decisions (SB3 EvalCallback).
+    eval_freq: int = 5000
+    #: Episodes per evaluation.
+    eval_episodes: int = 20
+
+
+@dataclass
+class DQNEnvFamily:
+    """The world the DQN is trained in (its observation size comes from the run's radius)."""
+
+    #: Grid side of training (d_rel is scaled by size, the window is not).
+    size: int = 15
+    #: Obstacle density.
+    obstacle_density: float = 0.1
+    #: Number of x-agents.
+    n_xagents: int = 1
+    #: x-agent epsilon.
+    epsilon: float = 0.1
+    #: x-agent behaviour.
+    xagent_policy: str = "epsilon_shortest"
+
+
+@dataclass
+class DQNConfig:
+    """Schema of ``conf/controller/dqn.yaml``."""
+
+    #: Registry key.
+    name: str = "dqn"
+    #: Seed of the model (SB3 seed=) and of its training worlds.
+    train_seed: int = 0
+    #: Hidden layers of the q-network (paper: two of 128).
+    net_arch: list[int] = field(default_factory=lambda: list(NET_ARCH))
+    #: Training environment family.
+    env: DQNEnvFamily = field(default_factory=DQNEnvFamily)
+    #: SB3 hyper-parameters.
+    train: DQNTraining = field(default_factory=DQNTraining)
+    #: Extra folder searched first for the model (then baselines/models, outputs/models).
+    model_dir: str | None = None
+    #: Train the model when no file has its key (false: refuse instead).
+    train_if_missing: bool = True
+
+    def validate(self) -> None:
+        """Check ranges."""
+        from sabench.envs import check_env_args
+        from sabench.estimators.settings import check_int, check_positive
+
+        check_int("controller.train_seed", self.train_seed, 0)
+        if not self.net_arch or any(
+            isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in self.net_arch
+        ):
+            raise ConfigError(
+                f"'controller.net_arch' must be a list of ints >= 1 (got {self.net_arch!r})"
+            )
+        e = self.env
+        check_env_args(e.size, 0, e.obstacle_density, e.n_xagents, e.epsilon, None, e.xagent_policy)
+        t = self.train
+        for key in (
+            "total_timesteps",
+            "buffer_size",
+            "batch_size",
+            "train_freq",
+            "target_update_interval",
+            "eval_freq",
+            "eval_episodes",
+        ):
+            check_int(f"controller.train.{key}", getattr(t, key), 1)
+        check_int("controller.train.learning_starts", t.learning_starts, 0)
+        check_positive("controller.train.learning_rate", t.learning_rate)
+        if not 0 < t.gamma <= 1:
+            raise ConfigError(f"'controller.train.gamma' must be in (0, 1] (got {t.gamma})")
+
+    def spec(self, radius: int) -> dict[str, Any]:
+        """Everything that changes the model for ``radius`` (its key is a hash of it)."""
+        return {
+            "radius": radius,
+            "train_seed": self.train_seed,
+            "net_arch": list(self.net_arch),
+            "env": asdict(self.env),
+            "train": asdict(self.train),
+        }
+
+    def model_path(self, radius: int, out: Path | None = None) -> Path:
+        """Where the model of ``radius`` is, or would be saved (``out`` or outputs/models)."""
+        from sabench import models
+
+        key = models.model_key("dqn", self.spec(radius))
+        if out is not None:
+            return Path(out) / f"{key}.pt"
+        found = models.find(key, models.search_dirs(self.model_dir))
+        return found if found is not None else models.TRAINED_MODELS / f"{key}.pt"
+
+    def train_model(
+        self, radius: int, out: Path, force: bool = False, progress: bool = True
+    ) -> Path:
+        """Train the model of ``radius`` into ``out`` unless a valid one is there."""
+        path = self.model_path(radius, out)
+        if path.exists() and not force:
+            load_qnet(self, radius, path)
+            return path
+        train_dqn(self, radius, path, progress=progress)
+        return path
+
+    def build(self, radius: int) -> DQNController:
+        """A :class:`DQNController` with the model of ``radius``, trained first if missing.
+
+        Raises:
+            ModelError: if the model is corrupted, of another observation shape or config, or
+                missing while ``train_if_missing`` is false.
+        """
+        path = self.model_path(radius)
+        if not path.exists() and not path.with_suffix(".json").exists():
+            if not self.train_if_missing:
+                raise ModelError(
+                    f"no DQN model for radius {radius} ({path.name}); run `python -m sabench.train "
+                    f"controller=dqn radius={radius}` or set controller.train_if_missing=true"
+                )
+            train_dqn(self, radius, path)
+        return DQNController(load_qnet(self, radius, path), radius)
+
+
+def load_qnet(cfg: DQNConfig, radius: int, path: Path) -> NumpyQNet:
+    """The q-network at ``path`` after the store's checks and an observation-shape check.
+
+    Raises:
+        ModelError: on any mismatch.
+    """
+    from sabench import models
+
+    state, sidecar = models.load(path, "dqn", cfg.spec(radius))
+    net = NumpyQNet.from_state(state)
+    want = (2 * radius + 1) ** 2 + 2
+    if net.obs_dim != want or sidecar.get("obs_dim") != want:
+        raise ModelError(
+            f"{path}: observation size {net.obs_dim} does not fit radius {radius} (needs {want})"
+        )
+    return net
+
+
+def train_dqn(cfg: DQNConfig, radius: int, path: Path | None, progress: bool = True) -> Any:
+    """Train SB3's DQN for ``radius`` and save its q-network at ``path`` (with a sidecar).
+
+    Returns:
+        The SB3 model.
+    """
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.monitor import Monitor
+
+    from sabench import models
+
+    e, t = cfg.env, cfg.train
+    kwargs = {
+        "size": e.size,
+        "radius": radius,
+        "obstacle_density": e.obstacle_density,
+        "n_xagents": e.n_xagents,
+        "epsilon": e.epsilon,
+        "xagent_policy": e.xagent_policy,
+    }
+    env = Monitor(FlowTrainingEnv(kwargs))
+    eval_env = Monitor(FlowTrainingEnv(kwargs))
+    model = DQN(
+        "MlpPolicy",
+        env,
+        learning_rate=t.learning_rate,
+        buffer_size=t.buffer_size,
+        learning_starts=t.learning_starts,
+        batch_size=t.batch_size,
+        gamma=t.gamma,
+        train_freq=t.train_freq,
+        target_update_interval=t.target_update_interval,
+        exploration_fraction=t.exploration_fraction,
+        exploration_final_eps=t.exploration_final_eps,
+        policy_kwargs={"net_arch": list(cfg.net_arch)},
+        seed=cfg.train_seed,
+        device="cpu",
+        verbose=0,
+    )
+    with tempfile.TemporaryDirectory() as log_dir:  # EvalCallback keeps its curve only with one
+        callback = EvalCallback(
+            eval_env,
+            n_eval_episodes=t.eval_episodes,
+            eval_freq=t.eval_freq,
+            log_path=log_dir,
+            deterministic=True,
+            verbose=0,
+        )
+        model.learn(
+            total_timesteps=t.total_timesteps,
+            callback=callback,
+            progress_bar=progress and sys.stderr.isatty(),
+        )
+    curve = [
+        {"timesteps": int(step), "mean_reward": float(np.mean(r))}
+        for step, r in zip(
+            callback.evaluations_timesteps, callback.evaluations_results, strict=True
+        )
+    ]
+    if path is not None:
+        state = {k: v for k, v in model.policy.state_dict().items() if k.startswith("q_net.q_net.")}
+        state = {k.removeprefix("q_net."): v for k, v in state.items()}
+        models.save(
+            path,
+            state,
+            "dqn",
+            cfg.spec(radius),
+            {"obs_dim": (2 * radius + 1) ** 2 + 2, "training": {"eval_curve": curve}},
+        )
+    return model
