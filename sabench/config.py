@@ -8,6 +8,7 @@ only plain dataclasses exist, no ``DictConfig`` reaches the env, torch or SB3.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -189,6 +190,10 @@ def validate(cfg: RunConfig) -> None:
         for key in ("obstacle_density", "n_xagents", "epsilon", "max_steps", "xagent_policy"):
             message = message.replace(f"'{key}'", f"'env.{key}'")
         raise ConfigError(message) from None
+    for key in ("reward_progress", "reward_step", "reward_collision", "reward_goal"):
+        value = getattr(cfg.env, key)
+        if not math.isfinite(value):
+            raise ConfigError(f"'env.{key}' must be finite (got {value})")
     hs = cfg.horizon_study
     _int("horizon_study.episodes", hs.episodes, 1)
     _int("horizon_study.anchor_every", hs.anchor_every, 1)
@@ -215,6 +220,15 @@ def validate(cfg: RunConfig) -> None:
                 f"{type(choice).__name__}; choose the option with {group}={name}"
             )
         choice.validate()
+    est = cfg.estimator
+    if est.name != "none" and cfg.trust_horizon + est.update_every > est.horizon:
+        # In the estimating branch the belief about the next cell is horizon age + 1 of a rollout
+        # that may be update_every - 1 steps old: past H there is no prediction to act on.
+        raise ConfigError(
+            f"'trust_horizon' + 'estimator.update_every' must be <= 'estimator.horizon' "
+            f"(got {cfg.trust_horizon} + {est.update_every} > {est.horizon}); lower trust_horizon "
+            "or raise estimator.horizon"
+        )
     if cfg.task == "horizon":
         H = cfg.estimator.horizon
         length = hs.length or 4 * cfg.size

@@ -118,9 +118,14 @@ def _check_keys(point: list[Override], groups: dict[str, list[str]], config_name
     choices = [o.input_line for o in point if o.get_key_element() in groups]
     for override in point:
         key = override.get_key_element()
-        if override.is_add() or override.is_delete() or override.is_force_add():
+        if key.lstrip("+~").startswith("hydra"):
             continue
-        if key.startswith("hydra"):
+        if override.is_add() or override.is_force_add():
+            raise ConfigError(
+                f"'{override.input_line}' adds a key sabench does not read; set an existing key "
+                "(`python -m sabench.run --cfg job` lists them)"
+            )
+        if override.is_delete():
             continue
         if key in groups:
             value = override.get_value_element_as_str()
@@ -162,6 +167,34 @@ def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
     return [list(p) for p in BasicSweeper.split_arguments(parsed, None)[0]]
 
 
+def _check_output_dir(overrides: list[str]) -> None:
+    """Refuse a given run or sweep folder that already holds results, before Hydra writes in it."""
+    for line in overrides:
+        key, _, value = line.partition("=")
+        if key in ("hydra.run.dir", "hydra.sweep.dir") and value:
+            folder = Path(value)
+            if folder.exists() and next(folder.rglob("status.json"), None) is not None:
+                raise ConfigError(
+                    f"'{key}' {value} already holds results; choose a new folder or remove it "
+                    "(results are never overwritten)"
+                )
+
+
+def _check_models(cfg: object, point: list[str]) -> None:
+    """With ``train_if_missing=false``, the saved model must exist before any job starts."""
+    for group in ("controller", "estimator"):
+        part = getattr(cfg, group)
+        if getattr(part, "train_if_missing", True) or not hasattr(part, "model_path"):
+            continue
+        path = part.model_path(cfg.radius) if group == "controller" else part.model_path()  # type: ignore[attr-defined]
+        if not path.exists():
+            args = " ".join(p for p in point if not p.startswith("hydra"))
+            raise ConfigError(
+                f"no saved {part.name} model {path.name} for this config and "
+                f"{group}.train_if_missing=false; train it with `python -m sabench.train {args}`"
+            )
+
+
 def preflight(argv: Sequence[str]) -> int:
     """Validate every job a command line would start; return how many there are (0: not a run).
 
@@ -181,6 +214,7 @@ def preflight(argv: Sequence[str]) -> int:
     sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
     if sweeps and not multirun:
         raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
+    _check_output_dir(overrides)
     points = expand(overrides, multirun)
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         groups = _groups()
@@ -194,9 +228,10 @@ def preflight(argv: Sequence[str]) -> int:
                 raise ConfigError(str(err).splitlines()[0]) from None
             except (HydraException, OmegaConfBaseException) as err:
                 raise ConfigError(_describe(err, " ".join(user))) from None
+            where = f" (job {','.join(point)})" if len(points) > 1 else ""
             try:
-                to_run_config(cfg)
+                run_cfg = to_run_config(cfg)
+                _check_models(run_cfg, point)
             except ConfigError as err:
-                where = f" (job {','.join(point)})" if len(points) > 1 else ""
                 raise ConfigError(f"{err}{where}") from None
     return len(points)

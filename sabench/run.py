@@ -19,7 +19,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
-from sabench.errors import ConfigError, ResultsError
+from sabench.errors import ConfigError, SabenchError
 from sabench.preflight import flags_first, preflight
 from sabench.runner import run_job
 
@@ -40,7 +40,7 @@ def _job(cfg: DictConfig) -> None:
             resolved=OmegaConf.to_container(cfg, resolve=True),  # type: ignore[arg-type]
             overrides=list(hc.overrides.task),
         )
-    except (ConfigError, ResultsError) as err:
+    except SabenchError as err:
         print(f"sabench: error: {err}", file=sys.stderr)
         raise SystemExit(2) from None
 

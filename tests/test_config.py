@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from hydra import compose, initialize_config_dir
 
@@ -83,3 +85,33 @@ def test_help_and_cfg_are_not_runs() -> None:
     assert split_argv(["--help"]) is None
     assert split_argv(["--cfg", "job"]) is None
     assert split_argv(["-m", "radius=1", "-cn", "config"]) == (True, "config", ["radius=1"])
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["+foo=1"], "adds a key sabench does not read"),
+        (["trust_horizon=15", "estimator=kalman", "estimator.horizon=3"], "'trust_horizon'"),
+        (["estimator=kalman", "estimator.process_var=inf"], "finite"),
+        (["controller=game", "controller.chi=inf"], "finite"),
+        (["env.reward_goal=nan"], "finite"),
+        (
+            ["estimator=gru", "estimator.hidden=7", "estimator.train_if_missing=false"],
+            "no saved gru model",
+        ),
+    ],
+)
+def test_more_bad_input_before_any_job(argv: list[str], needle: str) -> None:
+    with pytest.raises(ConfigError, match=needle.replace("+", r"\+")):
+        preflight(argv)
+
+
+def test_a_folder_with_results_is_refused_before_hydra_writes(tmp_path: Path) -> None:
+    from tests.helpers import run_tiny
+
+    run_tiny(tmp_path / "old" / "job")
+    with pytest.raises(ConfigError, match="already holds results"):
+        preflight(["-m", "radius=1,2", f"hydra.sweep.dir={tmp_path / 'old'}"])
+    with pytest.raises(ConfigError, match="already holds results"):
+        preflight([f"hydra.run.dir={tmp_path / 'old'}"])
+    assert preflight([f"hydra.run.dir={tmp_path / 'new'}"]) == 1

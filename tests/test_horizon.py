@@ -183,3 +183,21 @@ def test_navigation_with_a_live_estimator(tmp_path: Path) -> None:
     assert inloop["checks"].sum() == episodes["steps_estimating"].sum()
     assert inloop["hits"].sum() == episodes["estimate_hits"].sum()
     assert inloop["since_seen"].between(1, 7).all()  # within the default trust horizon
+
+
+def test_stale_rollouts_are_scored_at_their_own_horizon() -> None:
+    """update_every > 1: a held rollout must be read at h + lag, not at h."""
+    from sabench.config import HorizonSettings
+    from sabench.estimators import OracleConfig
+    from sabench.runner.horizon import evaluate
+
+    settings = HorizonSettings(episodes=6, length=40, anchor_every=1, min_history=1)
+    acc = {}
+    for every in (1, 3):
+        est = OracleConfig(update_every=every).build()
+        samples, _ = evaluate(est, 10, 0.1, 0.0, "epsilon_shortest", 3, 0, settings)
+        acc[every] = samples.groupby("horizon")["cell_hit"].mean()
+        assert samples["horizon"].max() == 10
+    # epsilon 0: the oracle is exact whatever the age of its rollout (until a goal is redrawn).
+    assert acc[1][1] > 0.9 and acc[3][1] > 0.9
+    assert abs(acc[1][1] - acc[3][1]) < 0.1

@@ -108,3 +108,29 @@ def test_failed_missing_and_corrupt_jobs_are_named(tmp_path: Path) -> None:
     text = (tmp_path / "rep" / "summary.md").read_text()
     for needle in ("Jobs not in the tables", "RuntimeError: boom", "missing", "checksum"):
         assert needle in text
+
+
+def test_a_sweep_over_any_key_splits_cells(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from sabench.controllers import GameConfig
+    from sabench.runner import run_job
+    from tests.helpers import tiny_config
+
+    for chi in (0.0, 10.0):
+        cfg = replace(tiny_config(episodes=5), controller=GameConfig(chi=chi))
+        resolved = {"size": 8, "radius": 2, "controller": {"name": "game", "chi": chi}}
+        run_job(cfg, tmp_path / "sweep" / f"chi={chi}", resolved=resolved, overrides=[f"chi={chi}"])
+    compile_report(tmp_path / "sweep", tmp_path / "rep")
+    summary = pd.read_csv(tmp_path / "rep" / "summary.csv")
+    assert summary["controller.chi"].tolist() == [0.0, 10.0]
+    assert summary["episodes"].tolist() == [5, 5]
+
+
+def test_a_new_report_leaves_no_file_of_an_old_one(tmp_path: Path) -> None:
+    run_tiny(tmp_path / "sweep" / "a")
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "fig_risk.png").write_bytes(b"old")
+    compile_report(tmp_path / "sweep", tmp_path / "rep")
+    assert not (tmp_path / "rep" / "fig_risk.png").exists()
+    assert (tmp_path / "rep" / "summary.md").exists()

@@ -23,10 +23,18 @@ env:
   epsilon: 0.1
   # x-agent behaviour.
   xagent_policy: epsilon_shortest
+  # The DQN's reward: per step of shortest-path distance gained,
+  reward_progress: 1.0
+  # the cost of every step,
+  reward_step: 0.1
+  # the cost of every collision (chi),
+  reward_collision: 10.0
+  # and the bonus for reaching the goal (GridWorldEnv's reward).
+  reward_goal: 10.0
 # SB3 DQN hyper-parameters (SB3's names; "timesteps" are the DQN's decisions).
 train:
   # Decisions of training.
-  total_timesteps: 30000
+  total_timesteps: 100000
   # Adam learning rate.
   learning_rate: 0.0005
   # Replay buffer size.

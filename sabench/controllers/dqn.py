@@ -19,6 +19,7 @@ numpy (float32, same layer order as SB3's ``QNetwork``); ``tests`` check that th
 
 from __future__ import annotations
 
+import math
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -193,7 +194,7 @@ class DQNTraining:
     """SB3 DQN hyper-parameters (SB3's names)."""
 
     #: Environment steps of training (decisions of the DQN, not env steps).
-    total_timesteps: int = 30000
+    total_timesteps: int = 100000
     #: Adam learning rate.
     learning_rate: float = 0.0005
     #: Replay buffer size.
@@ -232,6 +233,14 @@ class DQNEnvFamily:
     epsilon: float = 0.1
     #: x-agent behaviour.
     xagent_policy: str = "epsilon_shortest"
+    #: Reward per step of shortest-path distance gained.
+    reward_progress: float = 1.0
+    #: Cost of every step.
+    reward_step: float = 0.1
+    #: Cost of every collision (the paper's chi).
+    reward_collision: float = 10.0
+    #: Bonus for reaching the goal.
+    reward_goal: float = 10.0
 
 
 @dataclass
@@ -267,6 +276,9 @@ class DQNConfig:
             )
         e = self.env
         check_env_args(e.size, 0, e.obstacle_density, e.n_xagents, e.epsilon, None, e.xagent_policy)
+        for key in ("reward_progress", "reward_step", "reward_collision", "reward_goal"):
+            if not math.isfinite(getattr(e, key)):
+                raise ConfigError(f"'controller.env.{key}' must be finite (got {getattr(e, key)})")
         t = self.train
         for key in (
             "total_timesteps",
@@ -363,14 +375,7 @@ def train_dqn(cfg: DQNConfig, radius: int, path: Path | None, progress: bool = T
     from sabench import models
 
     e, t = cfg.env, cfg.train
-    kwargs = {
-        "size": e.size,
-        "radius": radius,
-        "obstacle_density": e.obstacle_density,
-        "n_xagents": e.n_xagents,
-        "epsilon": e.epsilon,
-        "xagent_policy": e.xagent_policy,
-    }
+    kwargs = {"radius": radius, **asdict(e)}
     env = Monitor(FlowTrainingEnv(kwargs))
     eval_env = Monitor(FlowTrainingEnv(kwargs))
     model = DQN(

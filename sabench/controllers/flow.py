@@ -112,20 +112,23 @@ class SituationalAgent:
         for index in visible:
             self._last_seen[index] = t
         beliefs: list[XAgentBelief] = []
+        recent = [
+            (i, t - seen)
+            for i, seen in self._last_seen.items()
+            if 0 < t - seen <= self.trust_horizon
+        ]
         if visible:
             branch = Branch.OBSERVED
             t0 = clock()
             beliefs = [self._observed(i, cell, t) for i, cell in visible.items()]
+            if estimator.active:
+                # Hidden but recently seen x-agents stay in the picture while others are seen.
+                beliefs += [self._estimated(i, age, t) for i, age in recent]
             t1 = clock()
             action = self.controller.act(percept, beliefs)
             self.estimator_cpu_s += t1 - t0
             self.controller_cpu_s += clock() - t1
         else:
-            recent = [
-                (i, t - seen)
-                for i, seen in self._last_seen.items()
-                if t - seen <= self.trust_horizon
-            ]
             if estimator.active and recent:
                 branch = Branch.ESTIMATING
                 t0 = clock()

@@ -17,6 +17,7 @@ The move with the highest utility wins; ties go to the shortest-path move (SPEC.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -104,8 +105,8 @@ class GameConfig:
 
     def validate(self) -> None:
         """``chi`` must be >= 0."""
-        if isinstance(self.chi, bool) or not self.chi >= 0:
-            raise ConfigError(f"'controller.chi' must be >= 0 (got {self.chi!r})")
+        if isinstance(self.chi, bool) or not (self.chi >= 0 and math.isfinite(self.chi)):
+            raise ConfigError(f"'controller.chi' must be a finite number >= 0 (got {self.chi!r})")
 
     def build(self, radius: int) -> GameController:
         """A :class:`GameController` (the radius does not change it)."""

@@ -207,6 +207,14 @@ class GRUConfig(EstimatorSettings):
             "data": asdict(self.data),
         }
 
+    def model_path(self) -> Any:
+        """Where this config's model is (the first folder that has it), or would be trained to."""
+        from sabench import models
+
+        key = models.model_key("gru", self.spec())
+        found = models.find(key, models.search_dirs(self.model_dir))
+        return found if found is not None else models.TRAINED_MODELS / f"{key}.pt"
+
     def train_model(self, out: Any, force: bool = False) -> Any:
         """Train the model of this config into folder ``out`` unless a valid one exists there.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from sabench.errors import ConfigError
@@ -16,9 +17,10 @@ def check_int(key: str, value: object, minimum: int) -> None:
 
 
 def check_positive(key: str, value: float) -> None:
-    """Raise :class:`ConfigError` unless ``value`` is a number > 0."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ConfigError(f"'{key}' must be a number > 0 (got {value!r})")
+    """Raise :class:`ConfigError` unless ``value`` is a finite number > 0."""
+    ok = not isinstance(value, bool) and isinstance(value, int | float)
+    if not (ok and math.isfinite(value) and value > 0):
+        raise ConfigError(f"'{key}' must be a finite number > 0 (got {value!r})")
 
 
 @dataclass

@@ -22,14 +22,32 @@ from sabench.report.collect import Job, find_jobs, load_episodes
 from sabench.report.render import paired_markdown, write_summary
 from sabench.runner.io import atomic_write_text
 
+#: Every file a report may write (removed from the output folder before a new report).
+REPORT_FILES: tuple[str, ...] = (
+    "summary.csv",
+    "summary.md",
+    "paired_controllers.csv",
+    "horizons.csv",
+    "trust_horizons.csv",
+    "paired_estimators.csv",
+    "fig_accuracy.png",
+    "fig_risk.png",
+)
+
 
 def _cell_of(job: Job) -> dict[str, object]:
     cfg = job.config or {}
+    env = cfg.get("env") or {}
     return {
         "controller": (cfg.get("controller") or {}).get("name"),
         "estimator": (cfg.get("estimator") or {}).get("name"),
         "size": cfg.get("size"),
         "radius": cfg.get("radius"),
+        "n_xagents": env.get("n_xagents"),
+        "obstacle_density": env.get("obstacle_density"),
+        "epsilon": env.get("epsilon"),
+        "xagent_policy": env.get("xagent_policy"),
+        "trust_horizon": cfg.get("trust_horizon"),
     }
 
 
@@ -45,17 +63,19 @@ def mark_incomplete(summary: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
     metric_cols = [c for c in summary.columns if any(c.startswith(m.column + "_") for m in METRICS)]
     extra = []
     for job in bad:
-        cell = _cell_of(job)
-        if any(v is None for v in cell.values()) or summary.empty:
+        cell = {k: v for k, v in _cell_of(job).items() if v is not None}
+        if not {"controller", "estimator", "size", "radius"} <= set(cell) or summary.empty:
             continue
         match = pd.Series(True, index=summary.index)
         for key, value in cell.items():
-            match &= summary[key].astype(str) == str(value)
+            if key in summary.columns:
+                match &= summary[key].astype(str) == str(value)
         if match.any():
             summary.loc[match, metric_cols] = math.nan
             summary.loc[match, "status"] = f"incomplete ({job.status} job)"
         else:
-            extra.append({**cell, "episodes": 0, "jobs": 0, "status": f"{job.status} job"})
+            shown = {k: v for k, v in cell.items() if k in summary.columns}
+            extra.append({**shown, "episodes": 0, "jobs": 0, "status": f"{job.status} job"})
     if extra:
         summary = pd.concat([summary, pd.DataFrame(extra)], ignore_index=True)
     return summary
@@ -66,7 +86,7 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
     done = horizons.horizon_jobs(jobs)
     if not done:
         return ""
-    table = horizons.load(done, "horizons.csv")
+    table = horizons.load_with_settings(done, "horizons.csv")
     keys = [*horizons.split_keys(table), "horizon"]
     dup = table.duplicated(subset=keys, keep=False)
     if dup.any():
@@ -77,7 +97,12 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
         )
     thresholds, r_max = horizons.thresholds_of(done)
     trust = horizons.trust_table(table, thresholds)
-    pairs = horizons.paired(horizons.load(done, "horizon_episodes.csv"), seed)
+    per_traj = horizons.load_with_settings(done, "horizon_episodes.csv")
+    labels = table.drop_duplicates("job").set_index("job")
+    for key in horizons.SPLIT_KEYS:
+        if key in labels and key not in per_traj:
+            per_traj[key] = per_traj["job"].map(labels[key])
+    pairs = horizons.paired(per_traj, seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     figs = horizons.figures(table, r_max, out_dir)
     for name, frame in (
@@ -117,6 +142,8 @@ def compile_report(source: Path, out_dir: Path, seed: int = 0, n_boot: int = 200
     """
     jobs = find_jobs(source)
     episodes = load_episodes(jobs)
+    for name in REPORT_FILES:  # a report never keeps a file of an earlier one
+        (out_dir / name).unlink(missing_ok=True)
     summary = (
         summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
     )

@@ -78,6 +78,8 @@ def cell_keys(episodes: pd.DataFrame) -> list[str]:
     """The columns that define a cell: :data:`CELL_KEYS` plus the optional ones that vary."""
     keys = [k for k in CELL_KEYS if k in episodes.columns]
     keys += [k for k in OPTIONAL_KEYS if k in episodes.columns and episodes[k].nunique() > 1]
+    # Config keys swept beside them (dotted names, added by the collector).
+    keys += [k for k in episodes.columns if "." in k and episodes[k].nunique() > 1]
     return keys
 
 

@@ -136,6 +136,77 @@ def find_jobs(root: Path) -> list[Job]:
     return jobs
 
 
+#: Config keys that never split cells: they change no result (or, for ``seed`` in navigation
+#: runs, index the paired episodes themselves).
+NEUTRAL_KEYS: frozenset[str] = frozenset(
+    {"progress", "record_steps", "torch_threads", "episodes", "task"}
+)
+#: Config keys that the result tables already carry as columns.
+COLUMN_KEYS: frozenset[str] = frozenset(
+    {
+        "size",
+        "radius",
+        "trust_horizon",
+        "env.n_xagents",
+        "env.obstacle_density",
+        "env.epsilon",
+        "env.xagent_policy",
+        "controller.name",
+        "estimator.name",
+        "estimator.update_every",
+    }
+)
+
+
+def _flatten(node: Any, prefix: str = "") -> dict[str, str]:
+    if isinstance(node, dict):
+        out: dict[str, str] = {}
+        for key, value in node.items():
+            out.update(_flatten(value, f"{prefix}{key}."))
+        return out
+    return {prefix[:-1]: json.dumps(node, sort_keys=True)}
+
+
+def job_config(job: Job) -> dict[str, str]:
+    """The job's resolved config (from metadata.json) as flat ``dotted.key -> JSON value``."""
+    if job.path is None or not (job.path / "metadata.json").exists():
+        return {}
+    meta = json.loads((job.path / "metadata.json").read_text())
+    return _flatten(meta.get("config") or {})
+
+
+def varying_settings(
+    jobs: list[Job], neutral: frozenset[str] = NEUTRAL_KEYS
+) -> dict[str, dict[str, str]]:
+    """Per job name, the config keys whose values differ between ``jobs`` (and are no column).
+
+    A sweep over any key (``controller.chi=0,10``, ``estimator.process_var=0.1,1``) thus splits
+    the report's cells instead of looking like duplicate episodes. A key a job lacks (another
+    option's setting) reads ``-``.
+    """
+    configs = {job.name: job_config(job) for job in jobs}
+    keys = sorted({k for c in configs.values() for k in c})
+    varying = [
+        k
+        for k in keys
+        if k not in neutral
+        and k not in COLUMN_KEYS
+        and not k.startswith("hydra")
+        and len({c.get(k, "-") for c in configs.values()}) > 1
+    ]
+    return {name: {k: c.get(k, "-") for k in varying} for name, c in configs.items()}
+
+
+def add_settings(table: pd.DataFrame, settings: dict[str, dict[str, str]]) -> pd.DataFrame:
+    """Add the varying config keys as columns (named by their dotted key) to a ``job`` table."""
+    if table.empty:
+        return table
+    keys = sorted({k for s in settings.values() for k in s})
+    for key in keys:
+        table[key] = table["job"].map(lambda j, key=key: settings.get(j, {}).get(key, "-"))
+    return table
+
+
 def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     """The episodes of every complete job as one table, with a ``job`` column.
 
@@ -165,7 +236,10 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     if not frames:
         return pd.DataFrame()
     episodes = pd.concat(frames, ignore_index=True)
+    nav_jobs = [j for j in jobs if j.name in set(episodes["job"])]
+    episodes = add_settings(episodes, varying_settings(nav_jobs, NEUTRAL_KEYS | {"seed"}))
     key = [k for k in EPISODE_KEY if k in episodes.columns]
+    key += [c for c in episodes.columns if "." in c]
     dup = episodes.duplicated(subset=key, keep=False)
     if dup.any():
         first = episodes[dup].sort_values(key).head(2)

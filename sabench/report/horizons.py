@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from sabench.report.collect import Job
+from sabench.report.collect import Job, add_settings, varying_settings
 from sabench.report.render import markdown_table
 from sabench.risk import trust_horizon
 from sabench.runner.io import atomic_write_bytes
@@ -78,8 +78,15 @@ def _label(keys: list[str], row: pd.Series | dict[str, object]) -> str:
 
 
 def split_keys(table: pd.DataFrame) -> list[str]:
-    """``estimator`` plus the split keys that vary."""
-    return ["estimator", *[k for k in SPLIT_KEYS if k in table and table[k].nunique() > 1]]
+    """``estimator`` plus the split keys and swept config keys (dotted) that vary."""
+    keys = [k for k in SPLIT_KEYS if k in table and table[k].nunique() > 1]
+    keys += [k for k in table.columns if "." in k and table[k].nunique() > 1]
+    return ["estimator", *keys]
+
+
+def load_with_settings(jobs: list[Job], name: str) -> pd.DataFrame:
+    """:func:`load` plus the config keys that vary between the horizon jobs, as columns."""
+    return add_settings(load(jobs, name), varying_settings(jobs))
 
 
 def trust_table(table: pd.DataFrame, thresholds: list[float]) -> pd.DataFrame:
@@ -105,19 +112,32 @@ def trust_table(table: pd.DataFrame, thresholds: list[float]) -> pd.DataFrame:
 def paired(episodes: pd.DataFrame, seed: int, n_boot: int = 2000) -> pd.DataFrame:
     """Cell accuracy of ``gru`` minus each other estimator on the same held-out trajectories.
 
-    Per horizon the difference of pooled accuracies, with a bootstrap CI that resamples
-    trajectories (both estimators scored on the very same ones).
+    Trajectories are matched on ``(episode, horizon)`` and on every setting that is not the
+    estimator's own (``size``, ``seed``, ``env.*``, ...), so both sides saw the very same
+    trajectories. Per horizon the difference of pooled accuracies, with a bootstrap CI that
+    resamples trajectories.
     """
     if episodes.empty or "gru" not in set(episodes["estimator"]):
         return pd.DataFrame()
+    world = [
+        c
+        for c in episodes.columns
+        if c in SPLIT_KEYS or ("." in c and not c.startswith("estimator."))
+    ]
+    world = [c for c in world if c != "update_every"]
+    own = [c for c in episodes.columns if c.startswith("estimator.") or c == "update_every"]
     rng = np.random.default_rng(seed)
     rows = []
-    a = episodes[episodes["estimator"] == "gru"]
-    for other in sorted(set(episodes["estimator"]) - {"gru"}):
-        b = episodes[episodes["estimator"] == other]
-        both = a.merge(b, on=["episode", "horizon"], suffixes=("_a", "_b"))
-        for h, g in both.groupby("horizon", sort=True):
+    a_all = episodes[episodes["estimator"] == "gru"]
+    others = episodes[episodes["estimator"] != "gru"]
+    for (name, *variant), b in others.groupby(["estimator", *own], sort=True):
+        label = name + "".join(f", {k}={v}" for k, v in zip(own, variant, strict=True) if v != "-")
+        both = a_all.merge(b, on=[*world, "episode", "horizon"], suffixes=("_a", "_b"))
+        for cell, g in both.groupby([*world, "horizon"], sort=True):
+            cell = cell if isinstance(cell, tuple) else (cell,)
             ha, hb, n = (g[c].to_numpy(float) for c in ("cell_hits_a", "cell_hits_b", "n_a"))
+            if not np.array_equal(n, g["n_b"].to_numpy(float)):
+                raise ValueError("paired trajectories were scored at different steps")
             diff = (ha.sum() - hb.sum()) / n.sum()
             idx = rng.integers(0, len(g), size=(n_boot, len(g)))
             boots = (ha[idx].sum(1) - hb[idx].sum(1)) / n[idx].sum(1)
@@ -125,8 +145,8 @@ def paired(episodes: pd.DataFrame, seed: int, n_boot: int = 2000) -> pd.DataFram
             rows.append(
                 {
                     "estimator": "gru",
-                    "versus": other,
-                    "horizon": int(h),
+                    "versus": label,
+                    **dict(zip([*world, "horizon"], cell, strict=True)),
                     "trajectories": len(g),
                     "cell_accuracy_gru": ha.sum() / n.sum(),
                     "cell_accuracy_other": hb.sum() / n.sum(),

@@ -95,8 +95,10 @@ def run_episode(
             xpos = env.xagent_pos
             for belief in agent.last_beliefs:
                 guess = belief.mode()
+                if belief.cell is not None or guess is None:
+                    continue  # observed now, or nothing predicted: nothing to check
                 true = xpos[belief.index]
-                err = abs(guess[0] - true[0]) + abs(guess[1] - true[1]) if guess else -1
+                err = abs(guess[0] - true[0]) + abs(guess[1] - true[1])
                 since, hit = belief.steps_since_seen, int(err == 0)
                 est_checks += 1
                 est_hits += hit

@@ -4,10 +4,13 @@ Held-out x-agent trajectories of the run's world settings (the ``test`` split of
 the same trajectories for every estimator, none of them seen in training) are played step by
 step. The estimator observes the x-agent at every step, as when it is in sight; at every anchor
 step ``t`` (from ``min_history - 1`` on, every ``anchor_every`` steps, while ``t + H`` is inside
-the trajectory) its rollout is scored against the true future: for each horizon ``h = 1..H`` the
-predicted action (argmax of the action distribution) against the true move at ``t + h``, the mode
-of the cell distribution against the true cell, their Manhattan distance, and the risk events of
-:mod:`sabench.risk`. CIs are cluster-bootstrap intervals over trajectories.
+the trajectory) the rollout it would act on is scored against the true future. ``h`` counts steps
+after ``t``; with ``update_every = n > 1`` that rollout may be up to ``n - 1`` steps old, so step
+``t + h`` is its horizon ``h + lag`` and only ``h <= H - lag`` is scored (the accuracy-for-compute
+trade of paper Sec. III-A shows as lower accuracy). For each horizon ``h`` are scored: the
+predicted action (argmax of the action distribution) against the true move at ``t + h``, the
+mode of the cell distribution against the true cell, their Manhattan distance, and the risk
+events of :mod:`sabench.risk`. CIs are cluster-bootstrap intervals over trajectories.
 
 Files of a horizon job: ``horizons.csv`` (one row per horizon), ``horizon_episodes.csv`` (per
 trajectory and horizon, for paired comparisons), ``metadata.json``, ``status.json``.
@@ -75,13 +78,16 @@ def evaluate(
                 pending.append((t, rollout))
         memory = max(memory, estimator.memory_bytes())
         for t, rollout in pending:
-            for h in range(1, H + 1):
+            # With update_every > 1 the rollout in use may come from an earlier observation:
+            # step t + h is then its horizon h + lag, and what lies past H is not predicted.
+            lag = t - rollout.origin_t
+            for h in range(1, H + 1 - lag):
                 true = cells[t + h]
                 prev = cells[t + h - 1]
                 move = (true[0] - prev[0], true[1] - prev[1])
-                guess = rollout.mode(h)
+                guess = rollout.mode(h + lag)
                 dist = abs(guess[0] - true[0]) + abs(guess[1] - true[1])
-                act = int(np.argmax(rollout.action_probs[h - 1]))
+                act = int(np.argmax(rollout.action_probs[h + lag - 1]))
                 rows.append((episode, h, int(MOVES[act] == move), int(dist == 0), dist))
     table = pd.DataFrame(
         rows, columns=["episode", "horizon", "action_hit", "cell_hit", "manhattan"]

@@ -167,6 +167,7 @@ def _run(
         atomic_write_text(out_dir / "inloop.csv", _csv(_inloop_table(inloop, labels)))
     metadata = {
         **_provenance(RESULT_SCHEMA, resolved, overrides, threads, started),
+        "models": models_used(cfg),
         "episodes": len(rows),
         "columns": list(table.columns),
         "job": {
@@ -201,6 +202,17 @@ def _provenance(
         "ended": _now(),
         "time_unix": time.time(),
     }
+
+
+def models_used(cfg: RunConfig) -> dict[str, str | None]:
+    """The saved model file behind the controller and the estimator (None: they need none)."""
+    out: dict[str, str | None] = {}
+    controller, estimator = controller_config(cfg), estimator_config(cfg)
+    out["controller"] = (
+        str(controller.model_path(cfg.radius)) if hasattr(controller, "model_path") else None
+    )
+    out["estimator"] = str(estimator.model_path()) if hasattr(estimator, "model_path") else None
+    return out
 
 
 def _complete(out_dir: Path, started: str, files: tuple[str, ...]) -> None:
@@ -259,6 +271,7 @@ def _run_horizon(
     atomic_write_text(out_dir / "horizon_episodes.csv", _csv(episodes))
     metadata = {
         **_provenance(HORIZON_SCHEMA, resolved, overrides, threads, started),
+        "models": models_used(cfg),
         "risk": {
             "formula": "R(h) = sum_i P(E_i) * S(E_i)",
             "events": ["hit (cell right)", f"near (<= {cfg.risk.near_distance})", "miss"],
