@@ -46,8 +46,12 @@ controller:
     n_xagents: 1
     epsilon: 0.1
     xagent_policy: epsilon_shortest
+    reward_progress: 1.0
+    reward_step: 0.1
+    reward_collision: 10.0
+    reward_goal: 10.0
   train:
-    total_timesteps: 30000
+    total_timesteps: 100000
     learning_rate: 0.0005
     buffer_size: 50000
     learning_starts: 1000
