@@ -135,13 +135,17 @@ def paired_differences(
     """
     if "controller" not in episodes or baseline not in set(episodes["controller"]):
         return pd.DataFrame()
-    keys = [k for k in cell_keys(episodes) if k != "controller"]
+    # Pairs share the world and the estimator; the controller's own settings label the variant.
+    own = [k for k in cell_keys(episodes) if k.startswith("controller.")]
+    keys = [k for k in cell_keys(episodes) if k != "controller" and k not in own]
     rng = np.random.default_rng(seed)
     base = episodes[episodes["controller"] == baseline]
     rows = []
-    for other in sorted(set(episodes["controller"]) - {baseline}):
-        both = episodes[episodes["controller"] == other].merge(
-            base, on=[*keys, "seed", "episode"], suffixes=("", "_base")
+    others = episodes[episodes["controller"] != baseline]
+    for (name, *variant), side in others.groupby(["controller", *own], sort=True):
+        other = name + "".join(f", {k}={v}" for k, v in zip(own, variant, strict=True) if v != "-")
+        both = side.merge(
+            base.drop(columns=own), on=[*keys, "seed", "episode"], suffixes=("", "_base")
         )
         if both.empty:
             continue

@@ -186,13 +186,22 @@ def varying_settings(
     """
     configs = {job.name: job_config(job) for job in jobs}
     keys = sorted({k for c in configs.values() for k in c})
+
+    def varies(key: str) -> bool:
+        group = key.split(".", 1)[0]
+        if group in ("controller", "estimator"):
+            # An option's own keys split cells only when they differ between jobs of that
+            # option: between options the option's name already tells them apart.
+            by_option: dict[str, set[str]] = {}
+            for c in configs.values():
+                by_option.setdefault(c.get(f"{group}.name", ""), set()).add(c.get(key, "-"))
+            return any(len(values) > 1 for values in by_option.values())
+        return len({c.get(key, "-") for c in configs.values()}) > 1
+
     varying = [
         k
         for k in keys
-        if k not in neutral
-        and k not in COLUMN_KEYS
-        and not k.startswith("hydra")
-        and len({c.get(k, "-") for c in configs.values()}) > 1
+        if k not in neutral and k not in COLUMN_KEYS and not k.startswith("hydra") and varies(k)
     ]
     return {name: {k: c.get(k, "-") for k in varying} for name, c in configs.items()}
 
