@@ -183,14 +183,14 @@ def bench_dqn_inference(radius: int, seconds: float) -> dict[str, float] | None:
     env = GridWorldEnv(size=15, radius=radius)
     model = DQN("MlpPolicy", env, policy_kwargs={"net_arch": list(cfg.net_arch)}, device="cpu")
     state = torch.load(path, weights_only=True)
-    model.q_net.load_state_dict({f"q_net.{k}": v for k, v in state.items()})
+    model.q_net.load_state_dict(state)
     same = all(net.act(o) == int(model.predict(o, deterministic=True)[0]) for o in obs)
     it = iter(range(1 << 30))
     n_np, t_np = _timed(lambda: net.act(obs[next(it) & 255]), seconds / 3)
     qnet = model.q_net
     with torch.inference_mode():
         n_t, t_t = _timed(
-            lambda: int(qnet(torch.from_numpy(obs[next(it) & 255])).argmax()), seconds / 3
+            lambda: int(qnet(torch.from_numpy(obs[next(it) & 255][None])).argmax()), seconds / 3
         )
     n_sb, t_sb = _timed(lambda: model.predict(obs[next(it) & 255], deterministic=True), seconds / 3)
     return {
