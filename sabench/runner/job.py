@@ -183,7 +183,8 @@ def _run(
         },
     }
     atomic_write_json(out_dir / "metadata.json", metadata)
-    _complete(out_dir, started, RESULT_FILES)
+    extra = tuple(f for f in ("steps.csv", "inloop.csv") if (out_dir / f).exists())
+    _complete(out_dir, started, RESULT_FILES + extra)
     return table
 
 
