@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar, Protocol
 
@@ -36,32 +36,60 @@ if TYPE_CHECKING:
 CellDist = dict[Cell, float]
 
 
-@dataclass(frozen=True)
 class Rollout:
     """Predictions for horizons ``1..H`` after the observation at step ``origin_t``.
+
+    The action distributions are made at once; the cell distributions, the costly part, are
+    made on first use, horizon by horizon (``extend(h, previous)`` gives horizon ``h``), so a
+    controller that needs the next cell only pays for one.
 
     Attributes:
         origin: The last observed cell of the x-agent.
         origin_t: The step of that observation.
         action_probs: Predicted distribution of the x-agent's action at each horizon, ``(H, 4)``.
-        cells: Predicted distribution of its cell at each horizon, ``H`` dicts.
     """
 
-    origin: Cell
-    origin_t: int
-    action_probs: npt.NDArray[np.float64]
-    cells: tuple[CellDist, ...]
+    __slots__ = ("_cells", "_extend", "action_probs", "origin", "origin_t")
+
+    def __init__(
+        self,
+        origin: Cell,
+        origin_t: int,
+        action_probs: npt.NDArray[np.float64],
+        cells: Sequence[CellDist] = (),
+        extend: Callable[[int, CellDist], CellDist] | None = None,
+    ) -> None:
+        self.origin = origin
+        self.origin_t = origin_t
+        self.action_probs = action_probs
+        self._cells = list(cells)
+        self._extend = extend
+        if extend is None and len(self._cells) != action_probs.shape[0]:
+            raise ValueError(
+                "a rollout needs a cell distribution per horizon or a way to make them"
+            )
 
     @property
     def horizon(self) -> int:
         """``H``."""
-        return len(self.cells)
+        return int(self.action_probs.shape[0])
+
+    @property
+    def cells(self) -> tuple[CellDist, ...]:
+        """The cell distribution of every horizon ``1..H`` (all made now)."""
+        return tuple(self.cell_dist(h) for h in range(1, self.horizon + 1))
 
     def cell_dist(self, h: int) -> CellDist:
         """Cell distribution ``h`` steps after the observation (``h = 0``: the observed cell)."""
         if h == 0:
             return {self.origin: 1.0}
-        return self.cells[h - 1]
+        if not 1 <= h <= self.horizon:
+            raise IndexError(f"horizon {h} is outside 0..{self.horizon}")
+        cells = self._cells
+        while len(cells) < h:
+            assert self._extend is not None  # checked in __init__
+            cells.append(self._extend(len(cells) + 1, cells[-1] if cells else {self.origin: 1.0}))
+        return cells[h - 1]
 
     def mode(self, h: int) -> Cell:
         """The most likely cell at horizon ``h`` (ties: the smallest ``(row, col)``)."""

@@ -24,7 +24,7 @@ from torch import nn
 
 from sabench.controllers.base import Briefing
 from sabench.errors import ConfigError, ModelError
-from sabench.estimators.base import CellDist, Estimator, Rollout, Track, propagate
+from sabench.estimators.base import Estimator, Rollout, Track, propagate
 from sabench.estimators.data import N_FEATURES, legal_mask, occupancy8, state_features
 from sabench.estimators.settings import EstimatorSettings, check_int, check_positive
 from sabench.types import MOVES
@@ -110,12 +110,10 @@ class GRUEstimator(Estimator):
                 dr, dc = MOVES[a]
                 cell = (cell[0] + dr, cell[1] + dc)
                 h = self.cell(self._features(cell, a), h)
-        dist: CellDist = {track.cell: 1.0}
-        cells: list[CellDist] = []
-        for k in range(self.horizon):
-            dist = propagate(self.world, dist, probs[k])
-            cells.append(dist)
-        return Rollout(track.cell, track.t, probs, tuple(cells))
+        world = self.world
+        return Rollout(
+            track.cell, track.t, probs, extend=lambda h, prev: propagate(world, prev, probs[h - 1])
+        )
 
     def _model_bytes(self) -> int:
         params = sum(p.numel() * p.element_size() for p in self.net.parameters())

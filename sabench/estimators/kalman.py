@@ -138,12 +138,18 @@ class KalmanEstimator(Estimator):
         kf, _ = self.filters[index]
         x, p = np.asarray(kf.x, float), np.asarray(kf.P, float)
         probs = np.zeros((self.horizon, 4))
-        cells: list[CellDist] = []
+        moments = []
         for h in range(self.horizon):
             x, p = predict_moments(x, p, self.q, 1)
             probs[h] = action_probs(x[2:], p[2:, 2:])
-            cells.append(gaussian_cells(self._free, x[:2], p[:2, :2]))
-        return Rollout(track.cell, track.t, probs, tuple(cells))
+            moments.append((x[:2], p[:2, :2]))
+        free = self._free
+        return Rollout(
+            track.cell,
+            track.t,
+            probs,
+            extend=lambda h, _prev: gaussian_cells(free, *moments[h - 1]),
+        )
 
     def _model_bytes(self) -> int:
         return 4 * 4 * 8 * 3 * len(self.filters)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,12 @@ def bootstrap_ci(
     return float(lo), float(hi)
 
 
+def _rng(seed: int, *parts: object) -> np.random.Generator:
+    """A generator of its own per (cell, metric): one CI never depends on another's data."""
+    salt = zlib.crc32(repr(parts).encode())
+    return np.random.default_rng([seed, salt])
+
+
 def cell_keys(episodes: pd.DataFrame) -> list[str]:
     """The columns that define a cell: :data:`CELL_KEYS` plus the optional ones that vary."""
     keys = [k for k in CELL_KEYS if k in episodes.columns]
@@ -95,7 +102,6 @@ def summarize(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.D
     episodes["success"] = episodes["success"].astype(float)
     episodes["time_to_destination"] = episodes["steps"].where(episodes["success"] > 0)
     keys = cell_keys(episodes)
-    rng = np.random.default_rng(seed)
     rows = []
     for cell, group in episodes.groupby(keys, sort=True):
         row: dict[str, object] = dict(zip(keys, cell, strict=True))
@@ -105,7 +111,7 @@ def summarize(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.D
             if metric.column not in group:
                 continue
             x = group[metric.column].to_numpy(dtype=float)
-            lo, hi = bootstrap_ci(x, rng, n_boot)
+            lo, hi = bootstrap_ci(x, _rng(seed, cell, metric.column), n_boot)
             valid = x[~np.isnan(x)]
             row[f"{metric.column}_n"] = valid.size
             row[f"{metric.column}_mean"] = valid.mean() if valid.size else float("nan")
@@ -138,7 +144,6 @@ def paired_differences(
     # Pairs share the world and the estimator; the controller's own settings label the variant.
     own = [k for k in cell_keys(episodes) if k.startswith("controller.")]
     keys = [k for k in cell_keys(episodes) if k != "controller" and k not in own]
-    rng = np.random.default_rng(seed)
     base = episodes[episodes["controller"] == baseline]
     rows = []
     others = episodes[episodes["controller"] != baseline]
@@ -159,7 +164,7 @@ def paired_differences(
                 if metric not in group:
                     continue
                 d = group[metric].to_numpy(float) - group[f"{metric}_base"].to_numpy(float)
-                lo, hi = bootstrap_ci(d, rng, n_boot)
+                lo, hi = bootstrap_ci(d, _rng(seed, other, cell, metric), n_boot)
                 row[f"{metric}_diff"], row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = (
                     float(d.mean()),
                     lo,

@@ -73,6 +73,7 @@ def evaluate(
             if t + 1 >= settings.min_history and t % settings.anchor_every == 0 and t + H <= length:
                 t0 = clock()
                 rollout = estimator.rollout(0, t)
+                _ = rollout.cells  # all H cell distributions inside the timer: the full cost
                 rollout_s += clock() - t0
                 n_rollout += 1
                 pending.append((t, rollout))
