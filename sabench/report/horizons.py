@@ -125,7 +125,11 @@ def paired(episodes: pd.DataFrame, seed: int, n_boot: int = 2000) -> pd.DataFram
         if c in SPLIT_KEYS or ("." in c and not c.startswith("estimator."))
     ]
     world = [c for c in world if c != "update_every"]
-    own = [c for c in episodes.columns if c.startswith("estimator.") or c == "update_every"]
+    own = [
+        c
+        for c in episodes.columns
+        if (c.startswith("estimator.") or c == "update_every") and episodes[c].nunique() > 1
+    ]
     rng = np.random.default_rng(seed)
     rows = []
     a_all = episodes[episodes["estimator"] == "gru"]
