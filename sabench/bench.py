@@ -126,6 +126,18 @@ def bench_env(case: EnvCase, seconds: float) -> dict[str, float]:
     }
 
 
+def _timed_episodes(
+    env: GridWorldEnv, agent: SituationalAgent, labels: EpisodeLabels, seconds: float
+) -> tuple[list[dict[str, object]], float]:
+    """Full runner episodes of seed 0 for about ``seconds``: their rows and the wall time."""
+    monitor = ProcessMonitor()
+    rows: list[dict[str, object]] = []
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        rows.append(run_episode(env, agent, 0, len(rows), labels, monitor))
+    return rows, time.perf_counter() - t0
+
+
 def bench_fields(size: int, seconds: float) -> dict[str, float]:
     """Cost of one map (graph build) and of one next-hop field (BFS) at ``size``."""
     rng = np.random.default_rng(0)
@@ -143,14 +155,8 @@ def bench_runner(size: int, radius: int, seconds: float) -> dict[str, float]:
     env = GridWorldEnv(size=size, radius=radius)
     agent = SituationalAgent(DijkstraController(), NoEstimator(), trust_horizon=7)
     labels = EpisodeLabels("dijkstra", "none", size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7)
-    monitor = ProcessMonitor()
-    rows = []
-    t0 = time.perf_counter()
-    episode = 0
-    while time.perf_counter() - t0 < seconds:
-        rows.append(run_episode(env, agent, 0, episode, labels, monitor))
-        episode += 1
-    wall = time.perf_counter() - t0
+    rows, wall = _timed_episodes(env, agent, labels, seconds)
+    episode = len(rows)
     steps = sum(r["steps"] for r in rows)
     decision = sum(r["decision_cpu_s"] for r in rows)
     env_cpu = sum(r["env_cpu_s"] for r in rows)
@@ -231,13 +237,8 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
         labels = EpisodeLabels(
             controller, estimator, size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7
         )
-        monitor = ProcessMonitor()
-        out = []
-        t0 = time.perf_counter()
-        episode = 0
-        while time.perf_counter() - t0 < seconds:
-            out.append(run_episode(env, agent, 0, episode, labels, monitor))
-            episode += 1
+        out, wall = _timed_episodes(env, agent, labels, seconds)
+        episode = len(out)
         steps = sum(r["steps"] for r in out)
         decided = sum(r["steps_observed"] + r["steps_estimating"] for r in out)
         decision = sum(r["decision_cpu_s"] for r in out)
@@ -248,7 +249,7 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
                 f"{1e6 * decision / steps:.2f}",
                 f"{decided / steps:.3f}",
                 episode,
-                f"{steps / (time.perf_counter() - t0):,.0f}",
+                f"{steps / wall:,.0f}",
             ]
         )
     return rows
