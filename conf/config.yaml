@@ -9,6 +9,8 @@ defaults:
   # What the o-agent believes about a hidden x-agent (conf/estimator/).
   - estimator: none
   - _self_
+  # A preset sweep that reproduces one of the paper's figures (conf/experiment/); none by default.
+  - experiment: null
 
 # navigate: episodes of the o-agent; horizon: each estimator's accuracy and risk per horizon.
 task: navigate
@@ -28,6 +30,8 @@ record_steps: false
 torch_threads: 1
 # Progress bar over episodes (shown only on a terminal).
 progress: true
+# Write episodes.csv.gz instead of episodes.csv (gzip, byte-reproducible; the baselines use it).
+compress: false
 
 # The horizon study (task=horizon), on held-out x-agent trajectories of the test split.
 horizon_study:

@@ -124,6 +124,8 @@ class RunConfig:
     torch_threads: int = 1
     #: Show a progress bar over episodes (only ever on a terminal).
     progress: bool = True
+    #: Write episodes.csv.gz instead of episodes.csv (the committed baselines use it).
+    compress: bool = False
     env: EnvConfig = field(default_factory=EnvConfig)
     horizon_study: HorizonSettings = field(default_factory=HorizonSettings)
     risk: RiskConfig = field(default_factory=RiskConfig)

@@ -9,6 +9,8 @@ What each figure is, since they are easy to confuse:
   (100 = one core busy). psutil samples in clock ticks, so on episodes shorter than about 100 ms
   it is noise; aggregate it over whole jobs (metadata.json holds the job's figure).
 - ``rss_mb``: psutil's resident set size of the process at the end of the episode.
+- ``memory_percent``: psutil's ``Process.memory_percent``: that RSS as a percentage of the
+  machine's RAM, the paper's "normalised" memory (recorded per job, in metadata.json).
 - ``rss_peak_mb``: the process's peak resident set size so far (``getrusage`` ``ru_maxrss``), a
   high-water mark of the whole process, not of one episode.
 - ``decision_mem_kb``: bytes held by the o-agent's decision state as its components count them
@@ -41,6 +43,7 @@ class Sample:
     cpu_percent: float
     rss_mb: float
     rss_peak_mb: float
+    memory_percent: float = float("nan")
 
 
 class ProcessMonitor:
@@ -67,4 +70,5 @@ class ProcessMonitor:
             cpu_percent=self._proc.cpu_percent(None),
             rss_mb=self._proc.memory_info().rss / 2**20,
             rss_peak_mb=peak_rss_mb(),
+            memory_percent=self._proc.memory_percent(),
         )

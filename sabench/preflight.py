@@ -9,7 +9,10 @@ validates it with :func:`sabench.config.to_run_config`.
 from __future__ import annotations
 
 import difflib
+import hashlib
+import re
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
@@ -23,6 +26,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError
+from sabench.runner.status import RESUME_NEUTRAL, config_changes, job_state, recorded_config
 
 #: The folder of the YAML configs (``conf/`` at the top of the checkout).
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -109,7 +113,7 @@ def _groups() -> dict[str, list[str]]:
     loader = GlobalHydra.instance().config_loader()
     return {
         group: sorted(o for o in loader.get_group_options(group) if not o.startswith("base_"))
-        for group in ("env", "controller", "estimator")
+        for group in ("env", "controller", "estimator", "experiment")
     }
 
 
@@ -167,17 +171,94 @@ def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
     return [list(p) for p in BasicSweeper.split_arguments(parsed, None)[0]]
 
 
-def _check_output_dir(overrides: list[str]) -> None:
-    """Refuse a given run or sweep folder that already holds results, before Hydra writes in it."""
+#: Characters kept in a sweep folder's name (the rest become ``_``).
+_SAFE = re.compile(r"[^A-Za-z0-9_.,=+-]")
+
+
+def sweep_name(overrides: list[str]) -> str:
+    """The folder name of a sweep under ``outputs/multirun/``: its command line, made safe.
+
+    The same command line always names the same folder, so running it again resumes the sweep.
+    Keys that change no result (``progress``, ``compress``) and Hydra's own keys stay out.
+    """
+    kept = sorted(
+        o
+        for o in overrides
+        if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in RESUME_NEUTRAL
+    )
+    name = _SAFE.sub("_", ",".join(kept)) or "default"
+    if len(name) > 120:
+        digest = hashlib.sha256(name.encode()).hexdigest()[:10]
+        name = f"{name[:100]}...{digest}"
+    return name
+
+
+def job_subdir(point: list[str], exclude: list[str]) -> str:
+    """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``)."""
+    lines = sorted(
+        o
+        for o in point
+        if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in exclude
+    )
+    return ",".join(lines) or "default"
+
+
+@dataclass
+class Plan:
+    """What a command line will run, known before Hydra starts.
+
+    Attributes:
+        multirun: Whether it is a sweep (``-m`` or a preset with ``hydra.mode: MULTIRUN``).
+        points: Each job's overrides, in launch order.
+        folder: The sweep folder (or the single run's folder; None: a new timestamped one).
+        sweep_dir_given: Whether the command line named the folder itself.
+        job_dirs: Each job's folder (empty for a single run in a new folder).
+        states: Each job folder's state (:func:`sabench.runner.status.job_state`).
+    """
+
+    multirun: bool
+    points: list[list[str]]
+    folder: Path | None = None
+    sweep_dir_given: bool = False
+    job_dirs: list[Path] = field(default_factory=list)
+    states: list[str] = field(default_factory=list)
+
+    @property
+    def to_run(self) -> int:
+        """Jobs that will run (the rest are complete and kept)."""
+        return sum(state != "complete" for state in self.states) + (
+            len(self.points) - len(self.states)
+        )
+
+
+def _given_dir(overrides: list[str], key: str) -> Path | None:
     for line in overrides:
-        key, _, value = line.partition("=")
-        if key in ("hydra.run.dir", "hydra.sweep.dir") and value:
-            folder = Path(value)
-            if folder.exists() and next(folder.rglob("status.json"), None) is not None:
-                raise ConfigError(
-                    f"'{key}' {value} already holds results; choose a new folder or remove it "
-                    "(results are never overwritten)"
-                )
+        k, _, value = line.partition("=")
+        if k == key and value:
+            return Path(value.strip("'\""))
+    return None
+
+
+def _check_existing(job_dir: Path, cfg: DictConfig, where: str) -> str:
+    """The state of an existing job folder; refuse one that holds another config's results."""
+    state = job_state(job_dir)
+    if state.state == "complete":
+        old = recorded_config(job_dir)
+        changes = config_changes(old or {}, OmegaConf.to_container(cfg, resolve=True))  # type: ignore[arg-type]
+        if old is None or changes:
+            raise ConfigError(
+                f"{job_dir} holds a complete job of another config"
+                f" ({'; '.join(changes) or 'no readable config'}){where}; results are never "
+                "overwritten: choose a new hydra.sweep.dir (or hydra.run.dir) or remove that folder"
+            )
+    elif state.state == "empty" and any(
+        (job_dir / n).exists() for n in ("episodes.csv", "episodes.csv.gz", "horizons.csv")
+    ):
+        raise ConfigError(
+            f"{job_dir} holds result files but no status.json{where}; they are not sabench's "
+            "to overwrite: choose another folder or remove them"
+        )
+    return state.state
 
 
 def _check_models(cfg: object, point: list[str]) -> None:
@@ -195,15 +276,45 @@ def _check_models(cfg: object, point: list[str]) -> None:
             )
 
 
-def preflight(argv: Sequence[str]) -> int:
-    """Validate every job a command line would start; return how many there are (0: not a run).
+def _compose_point(
+    config_name: str,
+    user: list[str],
+    groups: dict[str, list[str]],
+    bases: dict[tuple[str, ...], DictConfig],
+) -> DictConfig:
+    """Hydra's composition of one job, composing once per combination of group choices.
+
+    A full ``compose`` costs about a quarter of a second, which a 288-job sweep would pay 288
+    times. The group choices (``controller=dqn``) pick the config files; every other override of
+    a job only sets a value, which Hydra does by ``OmegaConf.update(cfg, key, value, merge=True)``
+    after composing, and so does this. Anything else (``~key``) takes Hydra's own path.
+    """
+    parsed = OverridesParser.create().parse_overrides(user)
+    choices = tuple(o.input_line for o in parsed if o.get_key_element() in groups)
+    values = [o for o in parsed if o.get_key_element() not in groups]
+    if any(o.is_delete() or o.is_add() or o.is_force_add() for o in values):
+        return compose(config_name, overrides=user)
+    if choices not in bases:
+        bases[choices] = compose(config_name, overrides=list(choices) or None)
+    cfg = bases[choices].copy()
+    for override in values:
+        OmegaConf.update(cfg, override.get_key_element(), override.value(), merge=True)
+    return cfg
+
+
+def plan(argv: Sequence[str]) -> Plan | None:
+    """Validate every job a command line would start and say where each one goes.
+
+    Returns:
+        The plan, or None when the command line is not a run (``--help``, ``--cfg``...).
 
     Raises:
-        ConfigError: naming the key, the value and what is allowed, for the first bad point.
+        ConfigError: naming the key, the value and what is allowed, for the first bad point;
+            or a job folder that holds a complete job of another config.
     """
     split = split_argv(argv)
     if split is None:
-        return 0
+        return None
     multirun, config_name, overrides = split
     register_configs()
     parser = OverridesParser.create()
@@ -211,19 +322,49 @@ def preflight(argv: Sequence[str]) -> int:
         parsed = parser.parse_overrides(overrides)
     except HydraException as err:
         raise ConfigError(str(err).splitlines()[0]) from None
-    sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
-    if sweeps and not multirun:
-        raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
-    _check_output_dir(overrides)
-    points = expand(overrides, multirun)
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         groups = _groups()
+        for override in parsed:
+            if override.get_key_element() == "experiment" and override.is_sweep_override():
+                raise ConfigError(
+                    f"'{override.input_line}': run one experiment at a time "
+                    f"(one of {groups['experiment']})"
+                )
+        # The preset (experiment=...) may make the command a sweep and add swept keys.
+        choices = [
+            o.input_line
+            for o in parsed
+            if o.get_key_element() in groups and not o.is_sweep_override()
+        ]
+        for line in choices:
+            key, _, value = line.partition("=")
+            if value not in groups[key]:
+                raise ConfigError(f"'{key}' must be one of {groups[key]} (got {value!r})")
+        try:
+            head = compose(config_name, overrides=choices or None, return_hydra_config=True)
+        except (HydraException, OmegaConfBaseException) as err:
+            raise ConfigError(_describe(err, " ".join(choices))) from None
+        params = [f"{k}={v}" for k, v in (head.hydra.sweeper.get("params") or {}).items()]
+        multirun = multirun or str(head.hydra.mode) in ("MULTIRUN", "RunMode.MULTIRUN")
+        exclude = list(head.hydra.job.config.override_dirname.exclude_keys)
+        sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
+        if sweeps and not multirun:
+            raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
+        points = expand([*params, *overrides], multirun) if multirun else expand(overrides, False)
+        given = _given_dir(overrides, "hydra.sweep.dir" if multirun else "hydra.run.dir")
+        folder = given or (Path("outputs/multirun") / sweep_name(overrides) if multirun else None)
+        result = Plan(multirun, points, folder, given is not None)
+        checked: set[tuple[str, ...]] = set()
+        bases: dict[tuple[str, ...], DictConfig] = {}
         for point in points:
             point_parsed = parser.parse_overrides(point)
-            _check_keys(point_parsed, groups, config_name)
+            key_choices = tuple(o.input_line for o in point_parsed if o.get_key_element() in groups)
+            if key_choices not in checked:  # keys depend only on the group choices
+                _check_keys(point_parsed, groups, config_name)
+                checked.add(key_choices)
             user = [o for o in point if not o.lstrip("+~").startswith("hydra")]
             try:
-                cfg = compose(config_name, overrides=user)
+                cfg = _compose_point(config_name, user, groups, bases)
             except MissingConfigException as err:
                 raise ConfigError(str(err).splitlines()[0]) from None
             except (HydraException, OmegaConfBaseException) as err:
@@ -234,4 +375,19 @@ def preflight(argv: Sequence[str]) -> int:
                 _check_models(run_cfg, point)
             except ConfigError as err:
                 raise ConfigError(f"{err}{where}") from None
-    return len(points)
+            if folder is None:
+                continue
+            job_dir = folder / job_subdir(point, exclude) if multirun else folder
+            result.job_dirs.append(job_dir)
+            result.states.append(_check_existing(job_dir, cfg, where))
+    return result
+
+
+def preflight(argv: Sequence[str]) -> int:
+    """Validate every job a command line would start; return how many there are (0: not a run).
+
+    Raises:
+        ConfigError: see :func:`plan`.
+    """
+    result = plan(argv)
+    return 0 if result is None else len(result.points)

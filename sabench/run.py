@@ -1,12 +1,17 @@
-"""``python -m sabench.run``: run one job, or a sweep with ``-m``.
+"""``python -m sabench.run``: run one job, or a sweep with ``-m`` or an ``experiment=`` preset.
 
 Examples:
     python -m sabench.run                          # one job at the defaults
     python -m sabench.run -m radius=0,3,7 size=20,50
+    python -m sabench.run experiment=paper_fig5    # a whole figure of the paper
+    python -m sabench.run experiment=paper_fig4 hydra/launcher=joblib   # one job per core
 
 Every point of the sweep is validated before any job starts (:mod:`sabench.preflight`); a bad
-value is one line on stderr and exit status 2. Each job writes its folder through
-:func:`sabench.runner.run_job`; nothing else happens in here.
+value is one line on stderr and exit status 2. A sweep's folder is named after its command line
+(``outputs/multirun/radius=0,3,7``), so running the same command again resumes it: complete jobs
+are kept, failed or unfinished ones run again, and a job folder whose config changed is refused.
+A job that raises is recorded as failed (traceback in its status.json) and the others go on; the
+command then exits with status 1. Each job writes its folder through :func:`sabench.runner.run_job`.
 """
 
 from __future__ import annotations
@@ -16,12 +21,15 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
-from sabench.preflight import flags_first, preflight
+from sabench.preflight import Plan, flags_first, plan
 from sabench.runner import run_job
+from sabench.runner.io import atomic_write_json
+from sabench.runner.status import job_state
 
 OmegaConf.register_new_resolver(
     "sabench_job_dir", lambda dirname: dirname or "default", replace=True
@@ -29,31 +37,83 @@ OmegaConf.register_new_resolver(
 register_configs()
 
 
+def _say(message: str) -> None:
+    print(f"sabench: {message}", file=sys.stderr, flush=True)
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def _job(cfg: DictConfig) -> None:
+    hc = HydraConfig.get()
+    out_dir = Path(hc.runtime.output_dir)
+    name = ",".join(hc.overrides.task) or out_dir.name
+    multirun = hc.mode == RunMode.MULTIRUN
+    kept = job_state(out_dir).state == "complete"
     try:
-        run_cfg = to_run_config(cfg)
-        hc = HydraConfig.get()
         run_job(
-            run_cfg,
-            Path(hc.runtime.output_dir),
+            to_run_config(cfg),
+            out_dir,
             resolved=OmegaConf.to_container(cfg, resolve=True),  # type: ignore[arg-type]
             overrides=list(hc.overrides.task),
         )
-    except SabenchError as err:
-        print(f"sabench: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
+    except Exception as err:
+        if job_state(out_dir).state == "empty":  # failed before run_job wrote its marker
+            atomic_write_json(
+                out_dir / "status.json",
+                {"status": "failed", "error": f"{type(err).__name__}: {err}"},
+            )
+        if not multirun:
+            if isinstance(err, SabenchError):
+                _say(f"error: {err}")
+                raise SystemExit(2) from None
+            raise
+        # One failing job never stops the sweep: it is recorded and the others go on.
+        _say(f"job {name} failed: {err} (traceback in {out_dir / 'status.json'})")
+        return
+    if kept:
+        _say(f"job {name} is complete already: kept")
+
+
+def _finish(result: Plan) -> int:
+    """Exit status of a sweep: 1 if any job failed, naming them; 0 otherwise."""
+    bad = [(d, job_state(d)) for d in result.job_dirs]
+    bad = [(d, s) for d, s in bad if s.state != "complete"]
+    for folder, state in bad:
+        why = state.reason.splitlines()[0] if state.reason else ""
+        _say(f"job {folder.name} is {state.state}: {why}")
+    if bad:
+        _say(
+            f"{len(bad)} of {len(result.job_dirs)} jobs are not complete in {result.folder}; "
+            "fix the cause and run the same command again: complete jobs are kept"
+        )
+        return 1
+    return 0
 
 
 def main() -> None:
     """Validate the whole command line, then hand it to Hydra."""
-    sys.argv[1:] = flags_first(sys.argv[1:])
+    argv = flags_first(sys.argv[1:])
     try:
-        preflight(sys.argv[1:])
+        result = plan(argv)
     except ConfigError as err:
-        print(f"sabench: error: {err}", file=sys.stderr)
+        _say(f"error: {err}")
         raise SystemExit(2) from None
-    _job()
+    if result is not None and result.multirun and not result.sweep_dir_given:
+        # Name the sweep folder after the command line, so the same command resumes it.
+        argv.append(f"hydra.sweep.dir='{result.folder}'")
+    if result is not None and result.multirun:
+        kept = len(result.points) - result.to_run
+        _say(
+            f"{len(result.points)} jobs in {result.folder}: {result.to_run} to run"
+            + (f", {kept} complete already (kept)" if kept else "")
+        )
+    sys.argv[1:] = argv
+    try:
+        _job()
+    except KeyboardInterrupt:
+        _say("interrupted; complete jobs are kept: run the same command again to resume")
+        raise SystemExit(130) from None
+    if result is not None and result.multirun:
+        raise SystemExit(_finish(result))
 
 
 if __name__ == "__main__":

@@ -106,12 +106,15 @@ def test_more_bad_input_before_any_job(argv: list[str], needle: str) -> None:
         preflight(argv)
 
 
-def test_a_folder_with_results_is_refused_before_hydra_writes(tmp_path: Path) -> None:
+def test_a_job_folder_of_another_config_is_refused_before_hydra_writes(tmp_path: Path) -> None:
     from tests.helpers import run_tiny
 
-    run_tiny(tmp_path / "old" / "job")
-    with pytest.raises(ConfigError, match="already holds results"):
+    run_tiny(tmp_path / "old" / "radius=1")  # the tiny config, not the defaults
+    with pytest.raises(ConfigError, match=r"radius=1 holds a complete job of another config"):
         preflight(["-m", "radius=1,2", f"hydra.sweep.dir={tmp_path / 'old'}"])
-    with pytest.raises(ConfigError, match="already holds results"):
-        preflight([f"hydra.run.dir={tmp_path / 'old'}"])
+    with pytest.raises(ConfigError, match="another config"):
+        preflight([f"hydra.run.dir='{tmp_path / 'old' / 'radius=1'}'"])
     assert preflight([f"hydra.run.dir={tmp_path / 'new'}"]) == 1
+    # Other jobs of the same sweep folder are no obstacle.
+    assert preflight(["-m", "radius=2,3", f"hydra.sweep.dir={tmp_path / 'old'}"]) == 2
+

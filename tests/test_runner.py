@@ -11,6 +11,7 @@ import pytest
 from sabench.errors import ResultsError
 from sabench.runner import RESULT_FILES, episode_seed, run_job
 from sabench.runner.io import sha256
+from sabench.runner.status import job_state
 from tests.helpers import run_tiny, tiny_config, without_timing
 
 REQUIRED = [
@@ -94,9 +95,46 @@ def test_metadata_and_status(tmp_path: Path) -> None:
 def test_existing_results_are_never_overwritten(tmp_path: Path) -> None:
     run_tiny(tmp_path / "job")
     before = (tmp_path / "job" / "episodes.csv").read_bytes()
-    with pytest.raises(ResultsError, match="already holds results"):
+    with pytest.raises(ResultsError, match=r"another config \(seed: 0 -> 9\)"):
         run_tiny(tmp_path / "job", seed=9)
     assert (tmp_path / "job" / "episodes.csv").read_bytes() == before
+
+
+def test_a_complete_job_of_the_same_config_is_kept(tmp_path: Path) -> None:
+    first = run_tiny(tmp_path / "job")
+    status = (tmp_path / "job" / "status.json").read_bytes()
+    again = run_tiny(tmp_path / "job")
+    assert (tmp_path / "job" / "status.json").read_bytes() == status  # nothing ran
+    pd.testing.assert_frame_equal(first, again)
+
+
+@pytest.mark.parametrize("damage", ["running", "failed", "corrupt", "half-written"])
+def test_an_unfinished_job_is_cleared_and_run_again(tmp_path: Path, damage: str) -> None:
+    job_dir = tmp_path / "job"
+    clean = run_tiny(job_dir)
+    if damage == "corrupt":
+        (job_dir / "episodes.csv").write_text("episode\n0\n")
+    else:
+        (job_dir / "metadata.json").unlink()
+        state = "running" if damage == "half-written" else damage
+        (job_dir / "status.json").write_text(json.dumps({"status": state}))
+        (job_dir / ".episodes.csv.abc.tmp").write_text("partial")
+    assert job_state(job_dir).state == ("running" if damage == "half-written" else damage)
+    again = run_tiny(job_dir)
+    assert job_state(job_dir).state == "complete"
+    assert not list(job_dir.glob("*.tmp"))
+    pd.testing.assert_frame_equal(without_timing(clean), without_timing(again))
+
+
+def test_compressed_episodes_are_byte_reproducible(tmp_path: Path) -> None:
+    run_job(tiny_config(compress=True), tmp_path / "a")
+    run_job(tiny_config(compress=True), tmp_path / "b")
+    status = json.loads((tmp_path / "a" / "status.json").read_text())
+    assert set(status["files"]) == {"episodes.csv.gz", "metadata.json"}
+    a = pd.read_csv(tmp_path / "a" / "episodes.csv.gz")
+    b = pd.read_csv(tmp_path / "b" / "episodes.csv.gz")
+    pd.testing.assert_frame_equal(without_timing(a), without_timing(b))
+    assert not (tmp_path / "a" / "episodes.csv").exists()
 
 
 def test_a_failing_job_is_marked_failed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

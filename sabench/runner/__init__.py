@@ -4,7 +4,7 @@ directly)."""
 from __future__ import annotations
 
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
-from sabench.runner.job import RESULT_FILES, RESULT_SCHEMA, check_job_dir, run_job
+from sabench.runner.job import RESULT_FILES, RESULT_SCHEMA, prepare_job_dir, run_job
 from sabench.runner.seeding import component_seed, episode_seed
 
 __all__ = [
@@ -12,9 +12,9 @@ __all__ = [
     "RESULT_SCHEMA",
     "TIMING_COLUMNS",
     "EpisodeLabels",
-    "check_job_dir",
     "component_seed",
     "episode_seed",
+    "prepare_job_dir",
     "run_episode",
     "run_job",
 ]

@@ -2,18 +2,24 @@
 
 A job folder holds, once complete:
 
-- ``episodes.csv``: one row per episode (columns in ``docs`` of the README);
+- ``episodes.csv`` (``episodes.csv.gz`` with ``compress=true``): one row per episode (columns in
+  the README);
 - ``metadata.json``: resolved config, overrides, git commit and dirty flag, package versions,
   torch threads, machine, and the job's own psutil figures;
 - ``status.json``: ``{"status": "complete", "files": {name: sha256}}``, written last. While the
-  job runs it says ``running``; a job that raised says ``failed`` with the traceback.
+  job runs it says ``running``; a job that raised says ``failed`` with the traceback, one stopped
+  by Ctrl-C ``interrupted`` (:mod:`sabench.runner.status`).
 
-Every file is written atomically, so a killed job never leaves a file that looks complete.
+Every file is written atomically, so a killed job never leaves a file that looks complete. A
+folder that already holds a complete job of the same config is kept as it is (a resumed sweep
+skips it); one of another config is refused; an unfinished or failed one is cleared and re-run.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
+import gzip
 import io
 import sys
 import time
@@ -30,8 +36,9 @@ from sabench.errors import ResultsError
 from sabench.monitor import ProcessMonitor
 from sabench.runner.episode import EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
-from sabench.runner.io import atomic_write_json, atomic_write_text, sha256
+from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.runner.provenance import git_info, machine_info, package_versions
+from sabench.runner.status import clear_job, config_changes, job_state, recorded_config
 
 #: Version of the result files' layout per task; the report refuses to mix versions.
 RESULT_SCHEMA = "sabench.navigate/1"
@@ -49,18 +56,48 @@ def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
-def check_job_dir(out_dir: Path) -> None:
-    """Refuse a folder that already holds results, so none is silently overwritten.
+def prepare_job_dir(out_dir: Path, config: dict[str, Any]) -> bool:
+    """Make ``out_dir`` ready for a job of ``config``; True if it already holds that job, complete.
+
+    A complete job of the same config (every key but ``progress`` and ``compress``) is kept and
+    the caller skips it. An unfinished, failed, interrupted or corrupt one is cleared for a re-run.
 
     Raises:
-        ResultsError: if ``out_dir`` holds a status.json or episodes.csv.
+        ResultsError: if ``out_dir`` holds a complete job of another config.
     """
-    for name in ("status.json", "episodes.csv", "horizons.csv"):
+    state = job_state(out_dir)
+    if state.state == "complete":
+        old = recorded_config(out_dir)
+        changes = config_changes(old or {}, config)
+        if old is not None and not changes:
+            return True
+        raise ResultsError(
+            f"{out_dir} holds a complete job of another config ({'; '.join(changes)}); "
+            "results are never overwritten: choose another output folder "
+            "(hydra.run.dir / hydra.sweep.dir) or remove that one"
+        )
+    if state.state != "empty":
+        clear_job(out_dir)
+    elif any((out_dir / n).exists() for n in ("episodes.csv", "episodes.csv.gz", "horizons.csv")):
+        raise ResultsError(
+            f"{out_dir} holds result files but no status.json; they are not sabench's to "
+            "overwrite: choose another output folder or remove them"
+        )
+    return False
+
+
+def _existing_table(out_dir: Path) -> pd.DataFrame:
+    for name in ("episodes.csv", "episodes.csv.gz", "horizons.csv"):
         if (out_dir / name).exists():
-            raise ResultsError(
-                f"{out_dir} already holds results ({name}); choose another output folder "
-                f"(hydra.run.dir / hydra.sweep.dir) or remove it"
-            )
+            return pd.read_csv(out_dir / name)
+    return pd.DataFrame()
+
+
+def config_record(cfg: RunConfig, resolved: dict[str, Any] | None) -> dict[str, Any]:
+    """The config a job records: Hydra's resolved config, or the dataclass itself."""
+    if resolved:
+        return resolved
+    return dataclasses.asdict(cfg)
 
 
 def set_torch_threads(n: int) -> int:
@@ -87,23 +124,26 @@ def run_job(
         overrides: The command-line overrides of this job, for metadata.json.
 
     Returns:
-        The episodes table that was written.
+        The episodes (or horizons) table that was written, or that a complete job of the same
+        config had written before (then nothing runs).
 
     Raises:
-        ResultsError: if ``out_dir`` already holds results.
+        ResultsError: if ``out_dir`` holds a complete job of another config.
     """
-    check_job_dir(out_dir)
+    record = config_record(cfg, resolved)
+    if prepare_job_dir(out_dir, record):
+        return _existing_table(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = _now()
     atomic_write_json(out_dir / "status.json", {"status": "running", "started": started})
     try:
         run = _run_horizon if cfg.task == "horizon" else _run
-        table = run(cfg, out_dir, resolved or {}, overrides or [], started)
+        table = run(cfg, out_dir, record, overrides or [], started)
     except BaseException as err:
         atomic_write_json(
             out_dir / "status.json",
             {
-                "status": "failed",
+                "status": "interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
                 "started": started,
                 "ended": _now(),
                 "error": f"{type(err).__name__}: {err}",
@@ -160,7 +200,12 @@ def _run(
         rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
-    atomic_write_text(out_dir / "episodes.csv", _csv(table))
+    episodes_file = "episodes.csv.gz" if cfg.compress else "episodes.csv"
+    text = _csv(table)
+    if cfg.compress:  # mtime=0: the same table gives the same bytes, and the same checksum
+        atomic_write_bytes(out_dir / episodes_file, gzip.compress(text.encode(), 9, mtime=0))
+    else:
+        atomic_write_text(out_dir / episodes_file, text)
     if steps_log is not None:
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
@@ -176,15 +221,18 @@ def _run(
             "cpu_percent_psutil": job.cpu_percent,
             "rss_mb_end": job.rss_mb,
             "rss_peak_mb": job.rss_peak_mb,
+            "memory_percent_psutil": job.memory_percent,
             "decision_cpu_s": float(table["decision_cpu_s"].sum()),
             "steps": int(table["steps"].sum()),
             "note": "cpu_percent_psutil is psutil.Process.cpu_percent over the whole job "
-            "(100 = one core); rss_peak_mb is the process high-water mark (ru_maxrss).",
+            "(100 = one core); memory_percent_psutil is psutil.Process.memory_percent (RSS as % "
+            "of the machine's RAM) at the job's end; rss_peak_mb is the process high-water mark "
+            "(ru_maxrss), which spans every job the process ran before this one.",
         },
     }
     atomic_write_json(out_dir / "metadata.json", metadata)
     extra = tuple(f for f in ("steps.csv", "inloop.csv") if (out_dir / f).exists())
-    _complete(out_dir, started, RESULT_FILES + extra)
+    _complete(out_dir, started, (episodes_file, "metadata.json", *extra))
     return table
 
 
