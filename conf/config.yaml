@@ -30,7 +30,7 @@ record_steps: false
 torch_threads: 1
 # Progress bar over episodes (shown only on a terminal).
 progress: true
-# Write episodes.csv.gz instead of episodes.csv (gzip, byte-reproducible; the baselines use it).
+# Write episodes.csv.xz instead of episodes.csv: xz, timings to 4 significant digits (baselines use it).
 compress: false
 
 # The horizon study (task=horizon), on held-out x-agent trajectories of the test split.
@@ -64,7 +64,7 @@ hydra:
         kv_sep: "="
         item_sep: ","
         # Keys that do not change results stay out of the folder names.
-        exclude_keys: [progress]
+        exclude_keys: [progress, compress]
   run:
     # A single run.
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}

@@ -124,7 +124,7 @@ class RunConfig:
     torch_threads: int = 1
     #: Show a progress bar over episodes (only ever on a terminal).
     progress: bool = True
-    #: Write episodes.csv.gz instead of episodes.csv (the committed baselines use it).
+    #: Write episodes.csv.xz instead of episodes.csv (the committed baselines use it).
     compress: bool = False
     env: EnvConfig = field(default_factory=EnvConfig)
     horizon_study: HorizonSettings = field(default_factory=HorizonSettings)

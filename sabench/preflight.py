@@ -252,7 +252,7 @@ def _check_existing(job_dir: Path, cfg: DictConfig, where: str) -> str:
                 "overwritten: choose a new hydra.sweep.dir (or hydra.run.dir) or remove that folder"
             )
     elif state.state == "empty" and any(
-        (job_dir / n).exists() for n in ("episodes.csv", "episodes.csv.gz", "horizons.csv")
+        (job_dir / n).exists() for n in ("episodes.csv", "episodes.csv.xz", "horizons.csv")
     ):
         raise ConfigError(
             f"{job_dir} holds result files but no status.json{where}; they are not sabench's "

@@ -130,9 +130,9 @@ def test_compressed_episodes_are_byte_reproducible(tmp_path: Path) -> None:
     run_job(tiny_config(compress=True), tmp_path / "a")
     run_job(tiny_config(compress=True), tmp_path / "b")
     status = json.loads((tmp_path / "a" / "status.json").read_text())
-    assert set(status["files"]) == {"episodes.csv.gz", "metadata.json"}
-    a = pd.read_csv(tmp_path / "a" / "episodes.csv.gz")
-    b = pd.read_csv(tmp_path / "b" / "episodes.csv.gz")
+    assert set(status["files"]) == {"episodes.csv.xz", "metadata.json"}
+    a = pd.read_csv(tmp_path / "a" / "episodes.csv.xz")
+    b = pd.read_csv(tmp_path / "b" / "episodes.csv.xz")
     pd.testing.assert_frame_equal(without_timing(a), without_timing(b))
     assert not (tmp_path / "a" / "episodes.csv").exists()
 

@@ -5,21 +5,24 @@ from __future__ import annotations
 import io
 import json
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from sabench.errors import ResultsError
-from sabench.report import horizons
+from sabench.report import horizons, paper, scorecard
 from sabench.report.aggregate import (
     CELL_KEYS,
     METRICS,
     bootstrap_ci,
+    paired_baseline,
     paired_differences,
     summarize,
 )
 from sabench.report.collect import Job, find_jobs, load_episodes
-from sabench.report.render import paired_markdown, write_summary
+from sabench.report.render import markdown_table, paired_markdown, write_summary
 from sabench.runner.io import atomic_write_text
 
 #: Every file a report may write (removed from the output folder before a new report).
@@ -32,6 +35,12 @@ REPORT_FILES: tuple[str, ...] = (
     "paired_estimators.csv",
     "fig_accuracy.png",
     "fig_risk.png",
+    "fig4_cells.csv",
+    "fig4_radius_trend.csv",
+    "fig5.csv",
+    "fig5.png",
+    "README.md",
+    "scorecard.csv",
 )
 
 
@@ -81,11 +90,11 @@ def mark_incomplete(summary: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
     return summary
 
 
-def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
+def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.DataFrame, float]:
     """Write the estimator CSVs and figures; return the Markdown section ('' if no such job)."""
     done = horizons.horizon_jobs(jobs)
     if not done:
-        return ""
+        return "", pd.DataFrame(), 0.3
     table = horizons.load_with_settings(done, "horizons.csv")
     keys = [*horizons.split_keys(table), "horizon"]
     dup = table.duplicated(subset=keys, keep=False)
@@ -116,7 +125,7 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
     first = done[0].path
     meta = json.loads((first / "metadata.json").read_text()) if first else {}
     risk = meta.get("config", {}).get("risk", {})
-    return horizons.horizon_markdown(
+    text = horizons.horizon_markdown(
         table,
         trust,
         pairs,
@@ -125,45 +134,259 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
         r_max,
         figs,
     )
+    return text, trust, r_max
 
 
-def compile_report(source: Path, out_dir: Path, seed: int = 0, n_boot: int = 2000) -> list[Job]:
-    """Read every job under ``source`` and write the report into ``out_dir``.
+@dataclass
+class SourceResult:
+    """What one source (a run or sweep folder) gave the report.
 
-    Navigation jobs give ``summary.csv`` and the results table; ``task=horizon`` jobs give
-    ``horizons.csv``, ``trust_horizons.csv``, ``paired_estimators.csv`` and two figures; all of it
-    is described in ``summary.md``.
-
-    Returns:
-        The jobs found, complete or not.
-
-    Raises:
-        ResultsError: if there is no job, or schemas are mixed, or an episode appears twice.
+    Attributes:
+        source: The folder.
+        jobs: Its jobs, complete or not.
+        episodes: Its navigation episodes (empty: none).
+        figures: Its jobs' whole-job psutil figures (:func:`paper.job_figures`).
+        fig4_cells: Its Fig. 4 cell table (empty unless it has that shape).
+        trust: Its trust horizons (empty unless it holds a horizon study).
+        r_max: The R_max of its horizon study.
+        markdown: Its sections for README.md.
     """
+
+    source: Path
+    jobs: list[Job]
+    episodes: pd.DataFrame
+    figures: pd.DataFrame
+    fig4_cells: pd.DataFrame
+    trust: pd.DataFrame
+    r_max: float
+    markdown: str
+
+
+def _compile_source(
+    source: Path, out_dir: Path, prefix: str, seed: int, n_boot: int
+) -> SourceResult:
+    """Write one source's files into ``out_dir``; return what the README and scorecard need."""
     jobs = find_jobs(source)
     episodes = load_episodes(jobs)
     for name in REPORT_FILES:  # a report never keeps a file of an earlier one
         (out_dir / name).unlink(missing_ok=True)
+    for stale in out_dir.glob("fig4_*.png"):
+        stale.unlink()
     summary = (
         summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
     )
     if not summary.empty:
         summary = mark_incomplete(summary, jobs)
     sections = []
-    if not episodes.empty:
-        pairs = paired_differences(episodes, seed=seed, n_boot=n_boot)
+    readme = []
+    fig4 = pd.DataFrame()
+    figures = paper.job_figures(jobs)
+    if paper.is_fig4(episodes):
+        text, fig4 = paper.fig4_section(episodes, jobs, out_dir, prefix)
+        readme.append(text)
+    if paper.is_fig5(episodes):
+        text, _ = paper.fig5_section(episodes, out_dir, prefix, seed=seed, n_boot=n_boot)
+        readme.append(text)
+    baseline = paired_baseline(episodes) if not episodes.empty else None
+    if baseline is not None:
+        pairs = paired_differences(episodes, baseline=baseline, seed=seed, n_boot=n_boot)
         if not pairs.empty:
             buf = io.StringIO()
             pairs.to_csv(buf, index=False, float_format="%.6g")
             out_dir.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out_dir / "paired_controllers.csv", buf.getvalue())
             sections.append(paired_markdown(pairs))
+            if len(pairs) > 30:  # the README pools sizes; every cell is in the CSV
+                pooled = paired_differences(
+                    episodes, baseline=baseline, seed=seed, n_boot=n_boot, pool=("size",)
+                )
+                readme.append(
+                    paired_markdown(pooled, pooled_over="size")
+                    + f"Per size as well: `{prefix}paired_controllers.csv`.\n\n"
+                )
+            else:
+                readme.append(sections[-1])
     inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
     if not inloop.empty:
         sections.append(horizons.inloop_markdown(inloop))
-    sections.append(_horizon_section(jobs, out_dir, seed))
+    horizon_text, trust, r_max = _horizon_section(jobs, out_dir, seed)
+    sections.append(horizon_text)
+    readme.append(horizon_text.replace("](fig_", f"]({prefix}fig_"))
     write_summary(summary, jobs, source, out_dir, extra="".join(sections))
-    return jobs
+    bad = [j for j in jobs if j.status != "complete"]
+    if bad:
+        readme.insert(
+            0,
+            "**Jobs not complete** (their cells are marked in the tables and none of their "
+            "numbers is averaged in):\n\n"
+            + markdown_table(
+                ["job", "status", "why"],
+                [[j.name, j.status, (j.error or "–").splitlines()[0]] for j in bad],
+            )
+            + "\n",
+        )
+    return SourceResult(source, jobs, episodes, figures, fig4, trust, r_max, "".join(readme))
+
+
+def _section_names(sources: list[Path]) -> list[str]:
+    """Sub-folder of each source in a report of several ('' for a report of one)."""
+    if len(sources) == 1:
+        return [""]
+    names: list[str] = []
+    for source in sources:
+        name = source.resolve().name or "source"
+        while name in names:
+            name += "_"
+        names.append(name)
+    return names
+
+
+def compile_report(
+    source: Path | Sequence[Path], out_dir: Path, seed: int = 0, n_boot: int = 2000
+) -> list[Job]:
+    """Read every job under each source and write the report into ``out_dir``.
+
+    Per source: ``summary.csv`` and ``summary.md`` (every cell), the paired comparisons, the
+    Fig. 4 / Fig. 5 analogues where the source has their shape, and the estimator tables and
+    figures of ``task=horizon`` jobs. A report of several sources puts each in a sub-folder named
+    after it. On top: ``README.md``, the readable document with the paper-claims scorecard
+    (``scorecard.csv``), the figures and the tables.
+
+    Returns:
+        The jobs found, complete or not, of every source.
+
+    Raises:
+        ResultsError: if a source has no job, or schemas are mixed, or an episode appears twice.
+    """
+    sources = [source] if isinstance(source, Path) else list(source)
+    if not sources:
+        raise ResultsError("no source folder to report")
+    results = []
+    for src, name in zip(sources, _section_names(sources), strict=True):
+        prefix = f"{name}/" if name else ""
+        results.append(_compile_source(src, out_dir / name, prefix, seed, n_boot))
+    checks = _scorecard(results, seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    scorecard.table(checks).to_csv(buf, index=False)
+    atomic_write_text(out_dir / "scorecard.csv", buf.getvalue())
+    atomic_write_text(out_dir / "README.md", readme_markdown(results, checks))
+    return [job for r in results for job in r.jobs]
+
+
+def _pick(results: list[SourceResult], ok: Callable[[pd.DataFrame], bool], prefer=None):  # type: ignore[no-untyped-def]
+    """The source whose episodes fit ``ok``: one that ``prefer`` likes, else the largest."""
+    fits = [r for r in results if not r.episodes.empty and ok(r.episodes)]
+    if prefer is not None and any(prefer(r.episodes) for r in fits):
+        fits = [r for r in fits if prefer(r.episodes)]
+    return max(fits, key=lambda r: len(r.episodes)) if fits else None
+
+
+def _scorecard(results: list[SourceResult], seed: int) -> list[scorecard.Check]:
+    """Every claim of the scorecard, each from the source that has the data for it."""
+
+    def sizes(e: pd.DataFrame) -> bool:
+        return e["size"].nunique() >= 3
+
+    def radii(e: pd.DataFrame) -> bool:
+        return e["radius"].nunique() >= 3
+
+    def name(r: SourceResult) -> str:
+        return str(r.source)
+
+    checks: list[scorecard.Check] = []
+    linear = _pick(results, sizes, prefer=paper.is_fig5)
+    checks += (
+        scorecard.linear_time(linear.episodes, name(linear))
+        if linear
+        else [scorecard.not_measured(scorecard.CLAIM_LINEAR, "no results over 3+ sizes")]
+    )
+    falls = _pick(results, sizes)
+    checks += (
+        scorecard.collisions_fall(falls.episodes, name(falls))
+        if falls
+        else [scorecard.not_measured(scorecard.CLAIM_COLLISIONS, "no results over 3+ sizes")]
+    )
+    conv = _pick(results, lambda e: sizes(e) and paper.is_fig5(e))
+    checks += (
+        scorecard.converge(conv.episodes, name(conv))
+        if conv
+        else [
+            scorecard.not_measured(
+                scorecard.CLAIM_CONVERGE, "no results over 3+ sizes beside the shortest path"
+            )
+        ]
+    )
+    flat = _pick(results, radii)
+    checks += (
+        scorecard.constant_over_radius(flat.episodes, name(flat), seed=seed)
+        if flat
+        else [scorecard.not_measured(scorecard.CLAIM_CONSTANT, "no results over 3+ radii")]
+    )
+    grow = _pick(results, lambda e: radii(e) and paper.is_fig4(e))
+    if grow is not None:
+        cells = grow.fig4_cells
+        checks += scorecard.grows_with_radius(cells, name(grow))
+    else:
+        checks.append(scorecard.not_measured(scorecard.CLAIM_GROWTH, "no results over 3+ radii"))
+    studies = [r for r in results if not r.trust.empty]
+    if studies:
+        checks += scorecard.horizon_claim(studies[0].trust, studies[0].r_max, name(studies[0]))
+    else:
+        checks.append(scorecard.not_measured(scorecard.CLAIM_HORIZON, "no horizon study"))
+    return checks
+
+
+def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) -> str:
+    """The report's front page: provenance, the scorecard, then every source's sections."""
+    out = io.StringIO()
+    out.write("# sabench report\n\n")
+    out.write(
+        "Compiled by `python -m sabench.report` from the result folders below; nothing in it is "
+        "typed in. Means carry 95% bootstrap confidence intervals.\n\n"
+    )
+    rows = []
+    for r in results:
+        complete = [j for j in r.jobs if j.status == "complete"]
+        meta = _first_metadata(complete)
+        git = meta.get("git") or {}
+        machine = meta.get("machine") or {}
+        commit = (git.get("commit") or "?")[:12] + (" (dirty)" if git.get("dirty") else "")
+        cpus, ram = machine.get("cpu_count_logical", "?"), machine.get("memory_total_gb", "?")
+        where = f"{cpus} CPUs, {ram} GB"
+        rows.append([f"`{r.source}`", len(complete), len(r.jobs) - len(complete), commit, where])
+    out.write(
+        markdown_table(["source", "complete jobs", "not complete", "commit", "machine"], rows)
+    )
+    out.write("\n## Paper-claims scorecard\n\n")
+    out.write(
+        "Each claim of the paper's results section as a check on these results (criteria in "
+        "`sabench/report/scorecard.py`; the table is `scorecard.csv`).\n\n"
+    )
+    out.write(
+        markdown_table(
+            ["claim", "subject", "measured", "verdict"],
+            [[c.claim, c.subject, c.measured, f"**{c.verdict}**"] for c in checks],
+        )
+    )
+    out.write("\nCriteria:\n\n")
+    seen = set()
+    for c in checks:
+        if c.criterion and (c.claim, c.criterion) not in seen:
+            seen.add((c.claim, c.criterion))
+            out.write(f"- *{c.claim}*: {c.criterion}.\n")
+    out.write("\n")
+    for r in results:
+        out.write(f"# Results of `{r.source}`\n\n")
+        out.write(r.markdown or "No navigation or horizon results of a figure's shape here.\n\n")
+    return out.getvalue()
+
+
+def _first_metadata(jobs: list[Job]) -> dict:  # type: ignore[type-arg]
+    for job in jobs:
+        if job.path is not None and (job.path / "metadata.json").exists():
+            return json.loads((job.path / "metadata.json").read_text())
+    return {}
 
 
 __all__ = [

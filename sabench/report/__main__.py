@@ -1,6 +1,8 @@
-"""``python -m sabench.report [PATH] [--out DIR]``: summarise every job under PATH.
+"""``python -m sabench.report [PATH ...] [--out DIR]``: the report of every job under each PATH.
 
-PATH defaults to the newest run or sweep under ``outputs/``; DIR defaults to ``reports/``.
+PATH defaults to the newest run or sweep under ``outputs/``; DIR defaults to ``reports/``. With
+several PATHs each gets a sub-folder of DIR and ``DIR/README.md`` covers them all, with the
+paper-claims scorecard computed over them (``make report`` does this for the paper presets).
 Exit status: 0 all jobs complete; 3 some jobs failed or are missing (the report says which and
 still covers the others); 2 the results cannot be reported (none, mixed schemas, duplicates).
 """
@@ -34,19 +36,20 @@ def latest_run(outputs: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m sabench.report", description=__doc__)
-    parser.add_argument("path", nargs="?", type=Path, help="run or sweep folder")
+    parser.add_argument("path", nargs="*", type=Path, help="run or sweep folders")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     parser.add_argument("--boot", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
     try:
-        source = args.path or latest_run(Path("outputs"))
-        jobs = compile_report(source, args.out, seed=args.seed, n_boot=args.boot)
+        sources = args.path or [latest_run(Path("outputs"))]
+        jobs = compile_report(sources, args.out, seed=args.seed, n_boot=args.boot)
     except ResultsError as err:
         print(f"sabench.report: error: {err}", file=sys.stderr)
         return 2
     bad = [j for j in jobs if j.status != "complete"]
-    print(f"wrote {args.out / 'summary.md'} and summary.csv from {source} ({len(jobs)} jobs)")
+    names = ", ".join(str(s) for s in sources)
+    print(f"wrote {args.out / 'README.md'} and its tables from {names} ({len(jobs)} jobs)")
     for job in bad:
         print(f"sabench.report: job {job.name} is {job.status}: {job.error}", file=sys.stderr)
     return 3 if bad else 0

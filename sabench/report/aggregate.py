@@ -131,13 +131,29 @@ PAIRED_METRICS: tuple[str, ...] = (
 )
 
 
+def paired_baseline(episodes: pd.DataFrame) -> str | None:
+    """The controller the others are paired against: the shortest path if present, else the
+    first by name (None: fewer than two controllers)."""
+    if "controller" not in episodes:
+        return None
+    names = sorted(set(episodes["controller"]))
+    if len(names) < 2:
+        return None
+    return "dijkstra" if "dijkstra" in names else names[0]
+
+
 def paired_differences(
-    episodes: pd.DataFrame, baseline: str = "dijkstra", seed: int = 0, n_boot: int = 2000
+    episodes: pd.DataFrame,
+    baseline: str = "dijkstra",
+    seed: int = 0,
+    n_boot: int = 2000,
+    pool: tuple[str, ...] = (),
 ) -> pd.DataFrame:
     """Each controller minus ``baseline`` on the very same episodes (same seed, episode, cell).
 
     Episodes are matched on ``(seed, episode)`` within a cell of the other keys, so each
-    difference is between two runs of one world; the CI resamples those pairs.
+    difference is between two runs of one world; the CI resamples those pairs. Keys in ``pool``
+    (``("size",)``) still match the pairs but do not split the rows: their pairs are pooled.
     """
     if "controller" not in episodes or baseline not in set(episodes["controller"]):
         return pd.DataFrame()
@@ -147,6 +163,7 @@ def paired_differences(
     base = episodes[episodes["controller"] == baseline]
     rows = []
     others = episodes[episodes["controller"] != baseline]
+    shown = [k for k in keys if k not in pool]
     for (name, *variant), side in others.groupby(["controller", *own], sort=True):
         other = name + "".join(f", {k}={v}" for k, v in zip(own, variant, strict=True) if v != "-")
         both = side.merge(
@@ -156,9 +173,13 @@ def paired_differences(
             continue
         if not (both["map_id"] == both["map_id_base"]).all():
             raise ValueError("paired episodes with different worlds: the pairing is broken")
-        for cell, group in both.groupby(keys, sort=True):
+        if not shown:
+            both = both.assign(_all="all")
+        for cell, group in both.groupby(shown or ["_all"], sort=True):
             row: dict[str, object] = {"controller": other, "versus": baseline}
-            row.update(dict(zip(keys, cell if isinstance(cell, tuple) else (cell,), strict=True)))
+            if shown:
+                cell_values = cell if isinstance(cell, tuple) else (cell,)
+                row.update(dict(zip(shown, cell_values, strict=True)))
             row["pairs"] = len(group)
             for metric in PAIRED_METRICS:
                 if metric not in group:

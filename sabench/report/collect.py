@@ -17,7 +17,7 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from sabench.errors import ResultsError
-from sabench.runner.io import sha256
+from sabench.runner.status import job_state
 
 #: Columns that identify one paired episode within a cell; a duplicate is refused.
 EPISODE_KEY: tuple[str, ...] = (
@@ -41,8 +41,8 @@ class Job:
 
     Attributes:
         path: The folder (None for a job of the sweep that has no folder).
-        status: ``complete``, ``failed``, ``running`` (started, never finished), ``corrupt``
-            (checksums do not match) or ``missing``.
+        status: ``complete``, ``failed`` (raised, or stopped by Ctrl-C), ``running`` (started,
+            never finished), ``corrupt`` (checksums do not match) or ``missing``.
         overrides: The job's command-line overrides.
         error: Why it is not complete.
         config: The job's composed config, when one was written.
@@ -71,25 +71,17 @@ def _job(path: Path) -> Job:
     overrides = list(_read_yaml(overrides_file) or []) if overrides_file.exists() else []
     config_file = path / ".hydra" / "config.yaml"
     config = _read_yaml(config_file) if config_file.exists() else {}
-    status_file = path / "status.json"
-    if not status_file.exists():
-        return Job(path, "running", overrides, "no status.json: the job never started", config)
-    try:
-        status = json.loads(status_file.read_text())
-    except json.JSONDecodeError as err:
-        return Job(path, "corrupt", overrides, f"status.json unreadable: {err}", config)
-    state = status.get("status")
-    if state == "failed":
-        return Job(path, "failed", overrides, str(status.get("error", "")), config)
-    if state != "complete":
-        return Job(path, "running", overrides, "started but never finished", config)
-    for name, digest in status.get("files", {}).items():
-        file = path / name
-        if not file.exists():
-            return Job(path, "corrupt", overrides, f"{name} is missing", config)
-        if sha256(file) != digest:
-            return Job(path, "corrupt", overrides, f"{name} does not match its checksum", config)
-    return Job(path, "complete", overrides, "", config)
+    state = job_state(path)
+    status = {"empty": "running", "interrupted": "failed"}.get(state.state, state.state)
+    return Job(path, status, overrides, state.reason, config)
+
+
+def episodes_file(path: Path) -> Path | None:
+    """A job's episodes table: ``episodes.csv``, or ``episodes.csv.xz`` (None: another task)."""
+    for name in ("episodes.csv", "episodes.csv.xz"):
+        if (path / name).exists():
+            return path / name
+    return None
 
 
 def _expected(sweep_dir: Path) -> list[list[str]] | None:
@@ -100,8 +92,11 @@ def _expected(sweep_dir: Path) -> list[list[str]] | None:
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    task = (_read_yaml(manifest) or {}).get("hydra", {}).get("overrides", {}).get("task", [])
-    parsed = OverridesParser.create().parse_overrides([str(t) for t in task])
+    hydra_cfg = (_read_yaml(manifest) or {}).get("hydra", {})
+    task = hydra_cfg.get("overrides", {}).get("task", [])
+    # A preset's swept keys (hydra.sweeper.params) come first, as Hydra's basic sweeper has them.
+    params = [f"{k}={v}" for k, v in ((hydra_cfg.get("sweeper") or {}).get("params") or {}).items()]
+    parsed = OverridesParser.create().parse_overrides([*params, *(str(t) for t in task)])
     return [list(point) for point in BasicSweeper.split_arguments(parsed, None)[0]]
 
 
@@ -227,10 +222,11 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     for job in jobs:
         if job.status != "complete" or job.path is None:
             continue
-        if not (job.path / "episodes.csv").exists():
+        file = episodes_file(job.path)
+        if file is None:
             continue  # another task's job (task=horizon)
         meta = json.loads((job.path / "metadata.json").read_text())
-        table = pd.read_csv(job.path / "episodes.csv")
+        table = pd.read_csv(file)
         signature = (str(meta.get("schema")), tuple(table.columns))
         schemas.setdefault(signature, []).append(job.name)
         table.insert(0, "job", job.name)

@@ -98,15 +98,19 @@ def write_summary(
     atomic_write_text(out_dir / "summary.md", summary_markdown(summary, jobs, source, extra))
 
 
-def paired_markdown(pairs: pd.DataFrame) -> str:
-    """Controllers minus the shortest path on the same episodes, with bootstrap CIs."""
+def paired_markdown(pairs: pd.DataFrame, pooled_over: str = "") -> str:
+    """Controllers minus a baseline controller on the same episodes, with bootstrap CIs."""
     fixed = {"controller", "versus", "pairs"}
     keys = [c for c in pairs.columns if c not in fixed and "_diff" not in c]
+    versus = ", ".join(sorted(set(pairs["versus"])))
+    what = "the shortest path" if versus == "dijkstra" else versus
     out = io.StringIO()
-    out.write("## Paired: each controller minus the shortest path, same episodes\n\n")
+    out.write(f"## Paired: each controller minus {what}, same episodes\n\n")
     out.write(
         "Episodes are matched on (seed, episode) within each cell, so each difference is between "
-        "two runs of the same world; mean [95% bootstrap CI over the pairs].\n\n"
+        "two runs of the same world; mean [95% bootstrap CI over the pairs]"
+        + (f"; the pairs of every {pooled_over} are pooled" if pooled_over else "")
+        + ".\n\n"
     )
     metrics = [
         ("steps", "steps"),

@@ -2,7 +2,7 @@
 
 A job folder holds, once complete:
 
-- ``episodes.csv`` (``episodes.csv.gz`` with ``compress=true``): one row per episode (columns in
+- ``episodes.csv`` (``episodes.csv.xz`` with ``compress=true``): one row per episode (columns in
   the README);
 - ``metadata.json``: resolved config, overrides, git commit and dirty flag, package versions,
   torch threads, machine, and the job's own psutil figures;
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-import gzip
+import lzma
 import io
 import sys
 import time
@@ -34,7 +34,7 @@ from sabench.config import RunConfig, controller_config, estimator_config
 from sabench.controllers import SituationalAgent
 from sabench.errors import ResultsError
 from sabench.monitor import ProcessMonitor
-from sabench.runner.episode import EpisodeLabels, run_episode
+from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
 from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.runner.provenance import git_info, machine_info, package_versions
@@ -78,7 +78,7 @@ def prepare_job_dir(out_dir: Path, config: dict[str, Any]) -> bool:
         )
     if state.state != "empty":
         clear_job(out_dir)
-    elif any((out_dir / n).exists() for n in ("episodes.csv", "episodes.csv.gz", "horizons.csv")):
+    elif any((out_dir / n).exists() for n in ("episodes.csv", "episodes.csv.xz", "horizons.csv")):
         raise ResultsError(
             f"{out_dir} holds result files but no status.json; they are not sabench's to "
             "overwrite: choose another output folder or remove them"
@@ -87,7 +87,7 @@ def prepare_job_dir(out_dir: Path, config: dict[str, Any]) -> bool:
 
 
 def _existing_table(out_dir: Path) -> pd.DataFrame:
-    for name in ("episodes.csv", "episodes.csv.gz", "horizons.csv"):
+    for name in ("episodes.csv", "episodes.csv.xz", "horizons.csv"):
         if (out_dir / name).exists():
             return pd.read_csv(out_dir / name)
     return pd.DataFrame()
@@ -200,12 +200,14 @@ def _run(
         rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
-    episodes_file = "episodes.csv.gz" if cfg.compress else "episodes.csv"
-    text = _csv(table)
-    if cfg.compress:  # mtime=0: the same table gives the same bytes, and the same checksum
-        atomic_write_bytes(out_dir / episodes_file, gzip.compress(text.encode(), 9, mtime=0))
+    episodes_file = "episodes.csv.xz" if cfg.compress else "episodes.csv"
+    if cfg.compress:
+        # Timings to 4 significant digits (their noise is far larger), the rest exact; xz has
+        # no timestamp, so the same table gives the same bytes and the same checksum.
+        text = _csv(_round_timings(table))
+        atomic_write_bytes(out_dir / episodes_file, lzma.compress(text.encode(), preset=9))
     else:
-        atomic_write_text(out_dir / episodes_file, text)
+        atomic_write_text(out_dir / episodes_file, _csv(table))
     if steps_log is not None:
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
@@ -354,6 +356,15 @@ def _inloop_table(inloop: dict[int, list[int]], labels: EpisodeLabels) -> pd.Dat
     ]
     columns = ["estimator", "controller", "size", "radius", "since_seen", "checks", "hits"]
     return pd.DataFrame(rows, columns=[*columns, "cell_accuracy", "manhattan_error"])
+
+
+def _round_timings(table: pd.DataFrame) -> pd.DataFrame:
+    """The table with its timing columns rounded to 4 significant digits."""
+    out = table.copy()
+    for column in TIMING_COLUMNS:
+        if column in out:
+            out[column] = [float(f"{v:.4g}") for v in out[column]]
+    return out
 
 
 def _csv(table: pd.DataFrame) -> str:

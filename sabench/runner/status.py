@@ -31,7 +31,7 @@ from sabench.runner.io import sha256
 JOB_FILES: tuple[str, ...] = (
     "status.json",
     "episodes.csv",
-    "episodes.csv.gz",
+    "episodes.csv.xz",
     "metadata.json",
     "steps.csv",
     "inloop.csv",

@@ -1,0 +1,387 @@
+"""The paper-claims scorecard: each claim of the paper's results section as a computed check.
+
+Every check reads result tables, states its criterion, gives the measured figure and a verdict:
+``supported``, ``not supported``, ``inconclusive`` (the data cannot tell at the stated
+confidence), or ``not measured`` (no result of the needed shape was given to the report). Nothing
+here is typed in: change the results and the verdicts follow.
+
+=================================================  ==========================================
+claim (paper Sec. IV)                              check
+=================================================  ==========================================
+time to destination grows linearly with size       per controller, least squares of the mean
+                                                   time over size: slope > 0 and R^2 >= 0.95
+                                                   (not supported: slope <= 0 or R^2 < 0.8)
+collisions fall as size grows                      slope of collisions per episode over size,
+                                                   95% CI below 0 (above 0: not supported)
+learning controllers converge to the shortest      slope of the paired relative excess over the
+path as size grows                                 shortest path, (t - t_sp) / t_sp, over size:
+                                                   95% CI below 0 (above 0: not supported)
+time to destination and collisions roughly         spread (max - min) over radius of the
+constant over radius                               per-size normalised mean, 95% bootstrap CI
+                                                   within 10% (beyond 10%: not supported)
+memory and CPU grow with radius                    relative growth over the radius range from
+                                                   a least-squares slope of per-size normalised
+                                                   figures: CI above 5% (within +-5%, or below:
+                                                   not supported)
+the estimator stays within the risk threshold      GRU trust horizon h* at R_max: |h* - 7| <= 1
+for about seven steps                              (h* <= 4 or >= 10: not supported)
+=================================================  ==========================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+
+#: Verdicts, in the order the report sorts them.
+VERDICTS: tuple[str, ...] = ("supported", "not supported", "inconclusive", "not measured")
+#: R^2 above which a linear fit counts as linear, and below which it does not.
+LINEAR_R2: tuple[float, float] = (0.95, 0.8)
+#: Largest spread over radius (relative) that still reads as "roughly constant".
+CONSTANT_TOLERANCE = 0.10
+#: Smallest growth over the radius range (relative) that counts as growing.
+GROWTH_MIN = 0.05
+#: The paper's trust horizon and the tolerance of "about".
+PAPER_HORIZON, HORIZON_TOLERANCE = 7, 1
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the scorecard.
+
+    Attributes:
+        claim: The paper's claim, in words.
+        subject: What was checked (a controller, a figure), or ``all``.
+        measured: The measured figure, in words with numbers.
+        criterion: The rule that gives the verdict.
+        verdict: One of :data:`VERDICTS`.
+        source: The results it was computed from.
+    """
+
+    claim: str
+    subject: str
+    measured: str
+    criterion: str
+    verdict: str
+    source: str = ""
+
+
+def _fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
+    """Least squares ``y = a + b x``: ``(a, b, se_b, r2)``."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    keep = ~(np.isnan(x) | np.isnan(y))
+    x, y = x[keep], y[keep]
+    if x.size < 3 or np.ptp(x) == 0:
+        return float("nan"), float("nan"), float("nan"), float("nan")
+    b, a = np.polyfit(x, y, 1)
+    resid = y - (a + b * x)
+    ss_res = float(resid @ resid)
+    ss_tot = float(((y - y.mean()) ** 2).sum())
+    se = float(np.sqrt(ss_res / (x.size - 2) / ((x - x.mean()) ** 2).sum()))
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 1.0
+    return float(a), float(b), se, r2
+
+
+def _sign_verdict(lo: float, hi: float, want: str) -> str:
+    """``supported`` if the CI lies on the wanted side of 0, ``not supported`` if on the other."""
+    if np.isnan(lo) or np.isnan(hi):
+        return "inconclusive"
+    below, above = hi < 0, lo > 0
+    if want == "negative":
+        return "supported" if below else "not supported" if above else "inconclusive"
+    return "supported" if above else "not supported" if below else "inconclusive"
+
+
+def _combine(verdicts: list[str]) -> str:
+    """One verdict of several subjects: all supported, any not supported, else inconclusive."""
+    if not verdicts:
+        return "not measured"
+    if all(v == "supported" for v in verdicts):
+        return "supported"
+    if any(v == "not supported" for v in verdicts):
+        return "not supported"
+    return "inconclusive"
+
+
+def not_measured(claim: str, why: str) -> Check:
+    """The row of a claim no given result can check."""
+    return Check(claim, "all", why, "", "not measured")
+
+
+def _time(episodes: pd.DataFrame) -> pd.Series:
+    return episodes["steps"].where(episodes["success"].astype(bool))
+
+
+CLAIM_LINEAR = "time to destination grows linearly with size"
+
+
+def linear_time(episodes: pd.DataFrame, source: str = "") -> list[Check]:
+    """Per controller: least squares of the mean time to destination against size."""
+    criterion = (
+        f"slope > 0 and R^2 >= {LINEAR_R2[0]} (not supported: slope <= 0 or R^2 < {LINEAR_R2[1]})"
+    )
+    rows, verdicts = [], []
+    frame = episodes.assign(time=_time(episodes))
+    for controller, group in frame.groupby("controller", sort=True):
+        means = group.groupby("size")["time"].mean()
+        a, b, _, r2 = _fit(means.index.to_numpy(), means.to_numpy())
+        if np.isnan(b):
+            verdict = "inconclusive"
+        elif b > 0 and r2 >= LINEAR_R2[0]:
+            verdict = "supported"
+        elif b <= 0 or r2 < LINEAR_R2[1]:
+            verdict = "not supported"
+        else:
+            verdict = "inconclusive"
+        verdicts.append(verdict)
+        measured = (
+            f"{b:.3f} steps per cell of L (intercept {a:.1f}), R^2 = {r2:.4f} over "
+            f"{means.size} sizes {int(means.index.min())}..{int(means.index.max())}"
+        )
+        rows.append(Check(CLAIM_LINEAR, str(controller), measured, criterion, verdict, source))
+    if not rows:
+        return [not_measured(CLAIM_LINEAR, "no navigation results over several sizes")]
+    return [_summary_row(CLAIM_LINEAR, rows, criterion, source), *rows]
+
+
+def _summary_row(claim: str, rows: list[Check], criterion: str, source: str) -> Check:
+    verdict = _combine([r.verdict for r in rows])
+    counts = ", ".join(f"{r.subject}: {r.verdict}" for r in rows)
+    return Check(claim, "all", counts, criterion, verdict, source)
+
+
+CLAIM_COLLISIONS = "collisions fall as size grows"
+
+
+def collisions_fall(
+    episodes: pd.DataFrame, source: str = "", controllers: list[str] | None = None
+) -> list[Check]:
+    """Per controller: the slope of collisions per episode over size, with its 95% CI."""
+    criterion = "95% CI of the slope of collisions per episode over size below 0"
+    rows = []
+    for controller, group in episodes.groupby("controller", sort=True):
+        if controllers is not None and controller not in controllers:
+            continue
+        _, b, se, _ = _fit(group["size"].to_numpy(), group["collisions"].to_numpy())
+        lo, hi = b - 1.96 * se, b + 1.96 * se
+        by_size = group.groupby("size")["collisions"].mean()
+        measured = (
+            f"slope {b:+.2e} per cell [{lo:+.2e}, {hi:+.2e}]; {by_size.iloc[0]:.3f} collisions per "
+            f"episode at L={int(by_size.index[0])}, {by_size.iloc[-1]:.3f} at "
+            f"L={int(by_size.index[-1])} ({len(group)} episodes)"
+        )
+        verdict = _sign_verdict(lo, hi, "negative")
+        rows.append(Check(CLAIM_COLLISIONS, str(controller), measured, criterion, verdict, source))
+    if not rows:
+        return [not_measured(CLAIM_COLLISIONS, "no navigation results over several sizes")]
+    return [_summary_row(CLAIM_COLLISIONS, rows, criterion, source), *rows]
+
+
+CLAIM_CONVERGE = "learning controllers converge to the shortest path as size grows"
+
+
+def converge(episodes: pd.DataFrame, source: str = "", baseline: str = "dijkstra") -> list[Check]:
+    """Per learning controller: slope over size of its paired relative excess over the baseline."""
+    criterion = (
+        f"95% CI of the slope over size of the paired (t - t_{baseline}) / t_{baseline} below 0"
+    )
+    if baseline not in set(episodes["controller"]):
+        return [not_measured(CLAIM_CONVERGE, f"no {baseline} episodes to pair with")]
+    keys = ["size", "radius", "seed", "episode"]
+    base = episodes[episodes["controller"] == baseline][[*keys, "steps"]]
+    rows = []
+    for controller, group in episodes.groupby("controller", sort=True):
+        if controller == baseline:
+            continue
+        both = group[[*keys, "steps"]].merge(base, on=keys, suffixes=("", "_base"))
+        excess = (both["steps"] - both["steps_base"]) / both["steps_base"]
+        _, b, se, _ = _fit(both["size"].to_numpy(), excess.to_numpy())
+        lo, hi = b - 1.96 * se, b + 1.96 * se
+        by_size = excess.groupby(both["size"]).mean()
+        measured = (
+            f"slope {b:+.2e} per cell [{lo:+.2e}, {hi:+.2e}]; excess {100 * by_size.iloc[0]:.1f}% "
+            f"at L={int(by_size.index[0])}, {100 * by_size.iloc[-1]:.1f}% at "
+            f"L={int(by_size.index[-1])} ({len(both)} pairs)"
+        )
+        verdict = _sign_verdict(lo, hi, "negative")
+        rows.append(Check(CLAIM_CONVERGE, str(controller), measured, criterion, verdict, source))
+    if not rows:
+        return [not_measured(CLAIM_CONVERGE, "no learning controller beside the shortest path")]
+    return [_summary_row(CLAIM_CONVERGE, rows, criterion, source), *rows]
+
+
+CLAIM_CONSTANT = "time to destination and collisions roughly constant over radius"
+
+
+def radius_spread(
+    episodes: pd.DataFrame, column: str, seed: int = 0, n_boot: int = 400
+) -> tuple[float, float, float, np.ndarray]:
+    """Spread over radius of a metric's per-size normalised mean, with a bootstrap 95% CI.
+
+    For each size, the mean at each radius is divided by that size's mean over all radii; the
+    profiles are averaged over sizes and the spread is ``max - min`` over radius. The bootstrap
+    resamples episode indices, the same indices at every radius, so the pairing across radius
+    (episode i is one world at every radius) is kept.
+
+    Returns:
+        ``(spread, lo, hi, profile)`` with the profile indexed by the sorted radii.
+    """
+    frame = episodes[["size", "radius", "episode", column]].dropna()
+    cube = frame.pivot_table(index=["size", "radius"], columns="episode", values=column)
+    sizes = sorted(frame["size"].unique())
+    radii = sorted(frame["radius"].unique())
+    full = pd.MultiIndex.from_product([sizes, radii], names=["size", "radius"])
+    values = cube.reindex(full).to_numpy().reshape(len(sizes), len(radii), -1)
+
+    def profile(v: np.ndarray) -> np.ndarray:
+        means = np.nanmean(v, axis=-1)  # (..., size, radius)
+        norm = np.nanmean(means, axis=-1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rel = np.where(norm > 0, means / norm, 1.0)
+        return np.nanmean(rel, axis=-2)  # (..., radius)
+
+    point = profile(values)
+    rng = np.random.default_rng([seed, 7])
+    n = values.shape[-1]
+    spreads = []
+    for _ in range(0, n_boot, 50):
+        idx = rng.integers(0, n, size=(50, n))
+        sample = np.moveaxis(values[:, :, idx], 2, 0)  # (50, size, radius, n)
+        prof = profile(sample)
+        spreads.append(prof.max(axis=-1) - prof.min(axis=-1))
+    boot = np.concatenate(spreads)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return float(point.max() - point.min()), float(lo), float(hi), point
+
+
+def constant_over_radius(episodes: pd.DataFrame, source: str = "", seed: int = 0) -> list[Check]:
+    """Per controller and metric: is the normalised spread over radius within the tolerance?"""
+    tol = CONSTANT_TOLERANCE
+    criterion = (
+        f"95% CI of the spread over radius of the per-size normalised mean within {tol:.0%} "
+        f"(CI beyond {tol:.0%}: not supported)"
+    )
+    frame = episodes.assign(time=_time(episodes))
+    rows = []
+    for controller, group in frame.groupby("controller", sort=True):
+        if group["radius"].nunique() < 3:
+            continue
+        for column, label in (("time", "time to destination"), ("collisions", "collisions")):
+            spread, lo, hi, prof = radius_spread(group, column, seed=seed)
+            verdict = "supported" if hi <= tol else "not supported" if lo > tol else "inconclusive"
+            shape = ", ".join(f"{p:.2f}" for p in prof)
+            measured = (
+                f"spread {spread:.1%} [{lo:.1%}, {hi:.1%}]; normalised mean by radius "
+                f"{int(group['radius'].min())}..{int(group['radius'].max())}: {shape}"
+            )
+            rows.append(
+                Check(
+                    CLAIM_CONSTANT, f"{controller}: {label}", measured, criterion, verdict, source
+                )
+            )
+    if not rows:
+        return [not_measured(CLAIM_CONSTANT, "no navigation results over three or more radii")]
+    return [_summary_row(CLAIM_CONSTANT, rows, criterion, source), *rows]
+
+
+CLAIM_GROWTH = "memory and CPU grow with radius"
+#: The figures the growth claim is checked on: (column of the cell table, label).
+GROWTH_FIGURES: tuple[tuple[str, str], ...] = (
+    ("cpu_percent_psutil", "CPU, psutil cpu_percent over the job"),
+    ("memory_percent_psutil", "memory, psutil memory_percent at the job's end"),
+    ("decision_cpu_us_per_step", "CPU, the o-agent's decision CPU per step"),
+    ("decision_mem_kb", "memory, the o-agent's decision memory"),
+)
+
+
+def radius_growth(cells: pd.DataFrame, column: str) -> tuple[float, float, float]:
+    """Relative growth over the radius range of a per-size normalised figure, with a 95% CI.
+
+    Each size's figures are divided by their mean over radius, and a least-squares line over
+    radius through all the cells gives the slope; growth = slope x (r_max - r_min).
+    """
+    frame = cells[["size", "radius", column]].dropna()
+    norm = frame.groupby("size")[column].transform("mean")
+    y = (frame[column] / norm.where(norm > 0)).to_numpy()
+    x = frame["radius"].to_numpy(float)
+    _, b, se, _ = _fit(x, y)
+    span = float(np.ptp(x)) if x.size else float("nan")
+    return b * span, (b - 1.96 * se) * span, (b + 1.96 * se) * span
+
+
+def grows_with_radius(cells: pd.DataFrame, source: str = "") -> list[Check]:
+    """Per controller and figure: does it grow over the radius range by more than GROWTH_MIN?"""
+    g = GROWTH_MIN
+    criterion = (
+        f"95% CI of the relative growth over the radius range above {g:.0%} "
+        f"(CI within +-{g:.0%}, or below 0: not supported)"
+    )
+    rows = []
+    for controller, group in cells.groupby("controller", sort=True):
+        if group["radius"].nunique() < 3:
+            continue
+        for column, label in GROWTH_FIGURES:
+            if column not in group or group[column].isna().all():
+                continue
+            growth, lo, hi = radius_growth(group, column)
+            if lo > g:
+                verdict = "supported"
+            elif hi < 0 or (-g < lo and hi < g):
+                verdict = "not supported"
+            else:
+                verdict = "inconclusive"
+            measured = (
+                f"{growth:+.1%} [{lo:+.1%}, {hi:+.1%}] from the smallest to the largest radius"
+            )
+            rows.append(
+                Check(CLAIM_GROWTH, f"{controller}: {label}", measured, criterion, verdict, source)
+            )
+    if not rows:
+        return [not_measured(CLAIM_GROWTH, "no navigation results over three or more radii")]
+    # The paper's psutil figures and the o-agent's own figures answer the claim separately.
+    summaries = []
+    for kind, label in (("psutil", "psutil figures"), ("o-agent", "the o-agent's own figures")):
+        part = [r for r in rows if (kind == "psutil") == ("psutil" in r.subject)]
+        if part:
+            row = _summary_row(CLAIM_GROWTH, part, criterion, source)
+            summaries.append(Check(CLAIM_GROWTH, f"all: {label}", *_rest(row)))
+    return [*summaries, *rows]
+
+
+def _rest(row: Check) -> tuple[str, str, str, str]:
+    return row.measured, row.criterion, row.verdict, row.source
+
+
+CLAIM_HORIZON = "the estimator stays within the risk threshold for about seven steps"
+
+
+def horizon_claim(trust: pd.DataFrame, r_max: float, source: str = "") -> list[Check]:
+    """The GRU's trust horizon at ``r_max`` against the paper's seven steps."""
+    criterion = (
+        f"|h* - {PAPER_HORIZON}| <= {HORIZON_TOLERANCE} at R_max = {r_max:g} "
+        f"(h* <= {PAPER_HORIZON - 3} or >= {PAPER_HORIZON + 3}: not supported)"
+    )
+    if trust.empty or "gru" not in set(trust.get("estimator", [])):
+        return [not_measured(CLAIM_HORIZON, "no horizon study of the GRU")]
+    rows = trust[(trust["estimator"] == "gru") & np.isclose(trust["threshold"], r_max)]
+    if rows.empty:
+        return [not_measured(CLAIM_HORIZON, f"no trust horizon at R_max = {r_max:g}")]
+    out = []
+    for _, row in rows.iterrows():
+        h, h_ci = int(row["trust_horizon"]), int(row["trust_horizon_upper_ci"])
+        if abs(h - PAPER_HORIZON) <= HORIZON_TOLERANCE:
+            verdict = "supported"
+        elif h <= PAPER_HORIZON - 3 or h >= PAPER_HORIZON + 3:
+            verdict = "not supported"
+        else:
+            verdict = "inconclusive"
+        measured = f"h* = {h} (from the risk's upper 95% bound: {h_ci}) at R_max = {r_max:g}"
+        out.append(Check(CLAIM_HORIZON, "gru", measured, criterion, verdict, source))
+    return out
+
+
+def table(checks: list[Check]) -> pd.DataFrame:
+    """The scorecard as a table, one row per check."""
+    return pd.DataFrame([asdict(c) for c in checks])

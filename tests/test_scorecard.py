@@ -1,0 +1,152 @@
+"""The paper-claims scorecard on synthetic tables whose answers are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sabench.report import scorecard
+
+
+def _episodes(
+    time_of, collisions_of, controllers=("dqn",), sizes=(15, 30, 45, 60), radii=(0,), n=200
+) -> pd.DataFrame:
+    """Episodes with ``steps = time_of(controller, size, radius, rng)`` and Poisson collisions."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for c in controllers:
+        for size in sizes:
+            for radius in radii:
+                for episode in range(n):
+                    rows.append(
+                        {
+                            "controller": c,
+                            "size": size,
+                            "radius": radius,
+                            "seed": 0,
+                            "episode": episode,
+                            "success": True,
+                            "steps": max(1.0, time_of(c, size, radius, episode, rng)),
+                            "collisions": rng.poisson(collisions_of(c, size, radius)),
+                        }
+                    )
+    return pd.DataFrame(rows)
+
+
+def _verdict(checks: list[scorecard.Check], subject: str = "all") -> str:
+    return next(c.verdict for c in checks if c.subject == subject)
+
+
+def test_linear_time_is_supported_for_a_line_and_refused_for_a_curve() -> None:
+    line = _episodes(lambda c, L, r, e, rng: 0.7 * L + rng.normal(0, 2), lambda c, L, r: 0.1)
+    assert _verdict(scorecard.linear_time(line)) == "supported"
+    # A U-shape over size: not linear (R^2 of the line far below 0.8).
+    curve = _episodes(
+        lambda c, L, r, e, rng: 0.05 * (L - 37.5) ** 2 + 10 + rng.normal(0, 1), lambda c, L, r: 0.1
+    )
+    assert _verdict(scorecard.linear_time(curve)) == "not supported"
+    falling = _episodes(lambda c, L, r, e, rng: 100 - L + rng.normal(0, 1), lambda c, L, r: 0.1)
+    assert _verdict(scorecard.linear_time(falling)) == "not supported"
+
+
+@pytest.mark.parametrize(
+    ("rate", "expected"),
+    [
+        (lambda c, L, r: 0.5 * 15 / L, "supported"),
+        (lambda c, L, r: 0.01 * L, "not supported"),
+        (lambda c, L, r: 0.2, "inconclusive"),
+    ],
+)
+def test_collisions_fall(rate, expected: str) -> None:
+    episodes = _episodes(lambda c, L, r, e, rng: L, rate, n=400)
+    assert _verdict(scorecard.collisions_fall(episodes)) == expected
+
+
+def test_convergence_to_the_shortest_path_is_paired() -> None:
+    # The learning controller's detour shrinks with size: 20% at L=15, ~0 at L=60.
+    def time_of(c: str, L: int, r: int, e: int, rng: np.random.Generator) -> float:
+        world = 0.7 * L + (e % 7)  # the same world for both controllers
+        return world * (1.0 + (0.3 * 15 / L - 0.075 if c == "dqn" else 0.0))
+
+    episodes = _episodes(time_of, lambda c, L, r: 0.1, controllers=("dijkstra", "dqn"))
+    checks = scorecard.converge(episodes)
+    assert _verdict(checks) == "supported"
+    assert "dqn" in {c.subject for c in checks}
+    # A constant detour does not converge.
+    flat = _episodes(
+        lambda c, L, r, e, rng: (
+            (0.7 * L + e % 7) * (1.1 if c == "dqn" else 1.0) + rng.normal(0, 0.5)
+        ),
+        lambda c, L, r: 0.1,
+        controllers=("dijkstra", "dqn"),
+    )
+    assert _verdict(scorecard.converge(flat)) in ("inconclusive", "not supported")
+    assert _verdict(scorecard.converge(flat.assign(controller="dqn"))) == "not measured"
+
+
+def test_constant_over_radius() -> None:
+    radii = (0, 1, 2, 3)
+    flat = _episodes(
+        lambda c, L, r, e, rng: 0.7 * L + (e % 5), lambda c, L, r: 0.3, radii=radii, n=300
+    )
+    checks = scorecard.constant_over_radius(flat)
+    assert _verdict(checks, "dqn: time to destination") == "supported"
+    # Time doubles from radius 0 to 3: far from constant.
+    rising = _episodes(
+        lambda c, L, r, e, rng: (0.7 * L + e % 5) * (1 + r / 3), lambda c, L, r: 0.3, radii=radii
+    )
+    assert _verdict(scorecard.constant_over_radius(rising), "dqn: time to destination") == (
+        "not supported"
+    )
+    few = _episodes(lambda c, L, r, e, rng: L, lambda c, L, r: 0.3, radii=(0, 1))
+    assert _verdict(scorecard.constant_over_radius(few)) == "not measured"
+
+
+def test_growth_with_radius_on_cell_tables() -> None:
+    rows = []
+    for size in (15, 30, 60):
+        for radius in range(8):
+            rows.append(
+                {
+                    "controller": "game",
+                    "size": size,
+                    "radius": radius,
+                    "decision_cpu_us_per_step": 5.0 * (1 + 0.2 * radius) * (size / 15) ** 0.1,
+                    "decision_mem_kb": 10.0 + 0.001 * (radius % 2),  # flat
+                    "cpu_percent_psutil": 99.0 + (radius * 7 % 3),  # flat with noise
+                    "memory_percent_psutil": 1.0,
+                }
+            )
+    checks = scorecard.grows_with_radius(pd.DataFrame(rows))
+    by = {c.subject: c.verdict for c in checks}
+    assert by["game: CPU, the o-agent's decision CPU per step"] == "supported"
+    assert by["game: memory, the o-agent's decision memory"] == "not supported"
+    assert by["game: CPU, psutil cpu_percent over the job"] == "not supported"
+    assert by["all: the o-agent's own figures"] == "not supported"  # memory is flat
+    assert by["all: psutil figures"] == "not supported"
+
+
+@pytest.mark.parametrize(
+    ("h", "expected"),
+    [
+        (7, "supported"),
+        (6, "supported"),
+        (5, "inconclusive"),
+        (1, "not supported"),
+        (10, "not supported"),
+    ],
+)
+def test_horizon_claim(h: int, expected: str) -> None:
+    trust = pd.DataFrame(
+        [
+            {"estimator": "gru", "threshold": 0.3, "trust_horizon": h, "trust_horizon_upper_ci": h},
+            {"estimator": "gru", "threshold": 0.5, "trust_horizon": 9, "trust_horizon_upper_ci": 9},
+        ]
+    )
+    checks = scorecard.horizon_claim(trust, 0.3)
+    assert [c.verdict for c in checks] == [expected]
+    assert f"h* = {h}" in checks[0].measured
+    assert (
+        scorecard.horizon_claim(trust.assign(estimator="kalman"), 0.3)[0].verdict == "not measured"
+    )
