@@ -9,9 +9,19 @@ RUN_ARGS ?= -m radius=0,3,7
 HORIZON_ARGS ?= task=horizon -m estimator=gru,kalman,last_action,stationary,oracle
 # The controllers' evidence sweep (shortest path, game-theoretic, DQN; paired episodes).
 CONTROLLER_ARGS ?= -m controller=dijkstra,game,dqn radius=0,3,7 episodes=500
+# How `make paper` and `make baseline` launch a preset's jobs: one per core, on this machine.
+LAUNCHER ?= hydra/launcher=joblib
+# The paper's figures (conf/experiment/) and where `make paper` puts them.
+PAPER    := paper_fig4 paper_fig5 paper_fig6
+PAPER_OUT = $(foreach e,$(PAPER),outputs/multirun/experiment=$(e))
+# Where `make baseline-check` re-runs the smoke presets (a new folder each time).
+ifndef CHECK_DIR
+CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
+endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon train test test-slow lint format bench report baseline clean
+.PHONY: help install run horizon paper train test test-slow lint format bench report baseline \
+	baseline-check clean
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -34,6 +44,12 @@ horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), 
 	$(PY) -m sabench.run $(HORIZON_ARGS)
 	$(PY) -m sabench.report
 
+paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then the report into reports/
+	$(PY) -m sabench.run experiment=paper_fig4 $(LAUNCHER) progress=false
+	$(PY) -m sabench.run experiment=paper_fig5 $(LAUNCHER) progress=false
+	$(PY) -m sabench.run experiment=paper_fig6 $(LAUNCHER) progress=false
+	$(PY) -m sabench.report $(PAPER_OUT) --out reports
+
 train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
 	$(PY) -m sabench.train controller=dqn -m radius=0,1,2,3,4,5,6,7 --out baselines/models --force
@@ -55,18 +71,29 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 bench: $(STAMP) ## Measure env and runner speed (prints a table; never a test)
 	$(PY) -m sabench.bench
 
-report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/
-	$(PY) -m sabench.report baselines/default --out reports
-	$(PY) -m sabench.report baselines/horizon --out reports/horizon
+report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)
+	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
-baseline: $(STAMP) ## Re-run the reference sweeps into baselines/ (default, horizon, controllers)
-	rm -rf baselines/default baselines/horizon baselines/controllers
-	$(PY) -m sabench.run $(RUN_ARGS) progress=false hydra.sweep.dir=baselines/default
-	$(PY) -m sabench.run $(HORIZON_ARGS) progress=false hydra.sweep.dir=baselines/horizon
-	$(PY) -m sabench.run $(CONTROLLER_ARGS) progress=false hydra.sweep.dir=baselines/controllers
-	find baselines/default baselines/horizon baselines/controllers -name run.log -delete
+baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers)
+	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers
+	for e in $(PAPER); do \
+	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
+	    hydra.sweep.dir=baselines/$$e || exit 1; done
+	for e in smoke smoke_horizon; do \
+	  $(PY) -m sabench.run experiment=$$e compress=true progress=false \
+	    hydra.sweep.dir=baselines/smoke/$$e || exit 1; done
+	$(PY) -m sabench.run $(CONTROLLER_ARGS) compress=true progress=false \
+	  hydra.sweep.dir=baselines/controllers
+	# Hydra's own record of its settings and the empty logs are not needed to report.
+	find baselines -name run.log -delete -o -name hydra.yaml -path '*/.hydra/*' -delete
 	$(MAKE) report
+
+baseline-check: $(STAMP) ## Re-run the smoke presets and compare their outcomes with baselines/smoke
+	$(PY) -m sabench.run experiment=smoke progress=false hydra.sweep.dir=$(CHECK_DIR)/smoke
+	$(PY) -m sabench.run experiment=smoke_horizon progress=false \
+	  hydra.sweep.dir=$(CHECK_DIR)/smoke_horizon
+	$(PY) -m sabench.compare baselines/smoke $(CHECK_DIR)
 
 clean: ## Remove outputs/ and caches (keeps .venv)
 	rm -rf outputs .pytest_cache .ruff_cache

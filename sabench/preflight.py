@@ -193,6 +193,13 @@ def sweep_name(overrides: list[str]) -> str:
     return name
 
 
+def job_dir_name(dirname: str) -> str:
+    """``hydra.sweep.subdir`` of a job from Hydra's ``override_dirname`` (the resolver
+    ``sabench_job_dir``): ``default`` for none, and a ``/`` in a value (a path) becomes ``_``
+    instead of nesting folders."""
+    return dirname.replace("/", "_") or "default"
+
+
 def job_subdir(point: list[str], exclude: list[str]) -> str:
     """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``)."""
     lines = sorted(
@@ -200,7 +207,7 @@ def job_subdir(point: list[str], exclude: list[str]) -> str:
         for o in point
         if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in exclude
     )
-    return ",".join(lines) or "default"
+    return job_dir_name(",".join(lines))
 
 
 @dataclass
@@ -340,10 +347,18 @@ def plan(argv: Sequence[str]) -> Plan | None:
             key, _, value = line.partition("=")
             if value not in groups[key]:
                 raise ConfigError(f"'{key}' must be one of {groups[key]} (got {value!r})")
+        # Hydra's own keys given on the command line (folder names, launcher) count too.
+        hydra_lines = [
+            o.input_line
+            for o in parsed
+            if o.get_key_element().startswith("hydra") and not o.is_sweep_override()
+        ]
         try:
-            head = compose(config_name, overrides=choices or None, return_hydra_config=True)
+            head = compose(
+                config_name, overrides=[*choices, *hydra_lines] or None, return_hydra_config=True
+            )
         except (HydraException, OmegaConfBaseException) as err:
-            raise ConfigError(_describe(err, " ".join(choices))) from None
+            raise ConfigError(_describe(err, " ".join([*choices, *hydra_lines]))) from None
         params = [f"{k}={v}" for k, v in (head.hydra.sweeper.get("params") or {}).items()]
         multirun = multirun or str(head.hydra.mode) in ("MULTIRUN", "RunMode.MULTIRUN")
         exclude = list(head.hydra.job.config.override_dirname.exclude_keys)

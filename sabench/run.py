@@ -26,14 +26,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
-from sabench.preflight import Plan, flags_first, plan
+from sabench.preflight import Plan, flags_first, job_dir_name, plan
 from sabench.runner import run_job
 from sabench.runner.io import atomic_write_json
 from sabench.runner.status import job_state
 
-OmegaConf.register_new_resolver(
-    "sabench_job_dir", lambda dirname: dirname or "default", replace=True
-)
+OmegaConf.register_new_resolver("sabench_job_dir", job_dir_name, replace=True)
 register_configs()
 
 

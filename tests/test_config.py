@@ -117,4 +117,3 @@ def test_a_job_folder_of_another_config_is_refused_before_hydra_writes(tmp_path:
     assert preflight([f"hydra.run.dir={tmp_path / 'new'}"]) == 1
     # Other jobs of the same sweep folder are no obstacle.
     assert preflight(["-m", "radius=2,3", f"hydra.sweep.dir={tmp_path / 'old'}"]) == 2
-

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-import lzma
 import io
+import lzma
 import sys
 import time
 import traceback
