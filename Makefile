@@ -13,7 +13,7 @@ CONTROLLER_ARGS ?= -m controller=dijkstra,game,dqn radius=0,3,7 episodes=500
 LAUNCHER ?= hydra/launcher=joblib
 # The paper's figures (conf/experiment/) and where `make paper` puts them.
 PAPER    := paper_fig4 paper_fig5 paper_fig6
-PAPER_OUT = $(foreach e,$(PAPER),outputs/multirun/experiment=$(e))
+PAPER_OUT = $(foreach e,$(PAPER),outputs/paper/$(e))
 # Where `make baseline-check` re-runs the smoke presets (a new folder each time).
 ifndef CHECK_DIR
 CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
@@ -45,9 +45,9 @@ horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), 
 	$(PY) -m sabench.report
 
 paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then the report into reports/
-	$(PY) -m sabench.run experiment=paper_fig4 $(LAUNCHER) progress=false
-	$(PY) -m sabench.run experiment=paper_fig5 $(LAUNCHER) progress=false
-	$(PY) -m sabench.run experiment=paper_fig6 $(LAUNCHER) progress=false
+	for e in $(PAPER); do \
+	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) progress=false \
+	    hydra.sweep.dir=outputs/paper/$$e || exit 1; done
 	$(PY) -m sabench.report $(PAPER_OUT) --out reports
 
 train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 into baselines/models
@@ -68,15 +68,16 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 	$(VENV)/bin/ruff check --fix sabench tests
 	$(VENV)/bin/ruff format sabench tests
 
-bench: $(STAMP) ## Measure env and runner speed (prints a table; never a test)
-	$(PY) -m sabench.bench
+bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tables; ~17 min)
+	$(PY) -m sabench.bench $(BENCH_ARGS)
 
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)
 	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
 baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers)
-	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers
+	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
+	  baselines/default baselines/horizon
 	for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || exit 1; done

@@ -5,16 +5,28 @@ gives a ratio to a reference measured in the same run (a bare numpy grid step wi
 and no line of sight, the floor any grid env in Python pays).
 
 Examples:
-    python -m sabench.bench            # all tables, about a minute
-    python -m sabench.bench --quick    # shorter runs, for a smoke check
+    python -m sabench.bench                     # every section, about 17 minutes on 2 cores
+    python -m sabench.bench --sections micro    # the env, runner and controller tables (1 min)
+    python -m sabench.bench --sections presets  # the paper presets end to end (about 5 min)
+    python -m sabench.bench --sections train    # training every model they need (about 11 min)
+    python -m sabench.bench --quick             # shorter micro runs, for a smoke check
+
+The ``presets`` and ``train`` sections run the real commands (``python -m sabench.run
+experiment=paper_fig5 hydra/launcher=joblib``, ``python -m sabench.train ...``) into a temporary
+folder and time them from outside, start-up and Hydra's launching included.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -255,12 +267,135 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
     return rows
 
 
+#: Presets timed end to end by the ``presets`` section, in this order.
+PRESETS: tuple[str, ...] = ("paper_fig5", "paper_fig4", "paper_fig6")
+#: Every model the presets need: (what, command-line arguments of ``python -m sabench.train``).
+TRAININGS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("GRU estimator", ("estimator=gru",)),
+    ("DQN, radius 0..7", ("controller=dqn", "-m", "radius=0,1,2,3,4,5,6,7")),
+)
+
+
+def bench_preset(preset: str, folder: Path, launcher: str = "joblib") -> dict[str, float]:
+    """Run a preset end to end in a fresh folder; wall time and what the jobs did."""
+    sweep = folder / preset
+    cmd = [
+        sys.executable,
+        "-m",
+        "sabench.run",
+        f"experiment={preset}",
+        f"hydra/launcher={launcher}",
+        "progress=false",
+        f"hydra.sweep.dir={sweep}",
+    ]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
+    jobs = [json.loads(m.read_text()) for m in sweep.glob("*/metadata.json")]
+    figures = [j.get("job", {}) for j in jobs]
+    return {
+        "wall_s": wall,
+        "jobs": len(jobs),
+        "episodes": sum(int(j.get("episodes", 0)) for j in jobs),
+        "steps": sum(int(f.get("steps", 0)) for f in figures),
+        "job_wall_s": sum(float(f.get("wall_s", 0.0)) for f in figures),
+        "decision_cpu_s": sum(float(f.get("decision_cpu_s", 0.0)) for f in figures),
+    }
+
+
+def bench_training(args: tuple[str, ...], folder: Path) -> float:
+    """Wall seconds of one ``python -m sabench.train`` command into a fresh model folder."""
+    cmd = [sys.executable, "-m", "sabench.train", *args, "--out", str(folder), "--force"]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
+    return time.perf_counter() - t0
+
+
+def _presets_section() -> None:
+    print("## Paper presets end to end (models trained already; one job per core, joblib)\n")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="sabench-bench-") as tmp:
+        for preset in PRESETS:
+            m = bench_preset(preset, Path(tmp))
+            rows.append(
+                [
+                    preset,
+                    m["jobs"],
+                    f"{m['episodes']:,}",
+                    f"{m['steps']:,}",
+                    f"{m['wall_s']:.1f}",
+                    f"{m['job_wall_s']:.1f}",
+                    f"{m['decision_cpu_s']:.1f}",
+                    f"{m['wall_s'] / 60:.2f}",
+                ]
+            )
+    print(
+        markdown_table(
+            [
+                "preset",
+                "jobs",
+                "episodes",
+                "steps",
+                "wall s (whole command)",
+                "sum of jobs' own wall s",
+                "o-agent decision CPU s",
+                "minutes",
+            ],
+            rows,
+        )
+    )
+    print(
+        "Target (paper issue): paper_fig5 and paper_fig4 each within 10 minutes on a 2-core "
+        "machine. The whole command includes Python and torch start-up, the preflight of every "
+        "job, Hydra composing each job's config and the workers' start.\n"
+    )
+
+
+def _train_section() -> None:
+    print("## Training every model the presets need (from scratch, into a fresh folder)\n")
+    rows = []
+    total = 0.0
+    with tempfile.TemporaryDirectory(prefix="sabench-train-") as tmp:
+        for what, args in TRAININGS:
+            wall = bench_training(args, Path(tmp))
+            total += wall
+            rows.append([what, f"python -m sabench.train {' '.join(args)}", f"{wall:.1f}"])
+    rows.append(["all", "", f"{total:.1f} ({total / 60:.1f} min)"])
+    print(markdown_table(["model", "command", "wall s"], rows))
+    print("Target (paper issue): every model within 20 minutes on a 2-core machine.\n")
+
+
+SECTIONS: tuple[str, ...] = ("micro", "presets", "train")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the tables."""
     parser = argparse.ArgumentParser(prog="python -m sabench.bench", description=__doc__)
-    parser.add_argument("--quick", action="store_true", help="0.5 s per row instead of 3 s")
+    parser.add_argument("--quick", action="store_true", help="0.5 s per micro row instead of 3 s")
+    parser.add_argument(
+        "--sections",
+        default=",".join(SECTIONS),
+        help=f"comma-separated, of {', '.join(SECTIONS)} (default: all)",
+    )
     args = parser.parse_args(argv)
-    seconds = 0.5 if args.quick else 3.0
+    sections = [x.strip() for x in args.sections.split(",") if x.strip()]
+    unknown = sorted(set(sections) - set(SECTIONS))
+    if unknown:
+        parser.error(f"--sections: unknown {unknown}; choose from {list(SECTIONS)}")
+    if "micro" in sections:
+        _micro(0.5 if args.quick else 3.0)
+    if "presets" in sections:
+        _presets_section()
+    if "train" in sections:
+        _train_section()
+
+
+def _micro(seconds: float) -> None:
+    """The env, maps, runner, DQN inference and controller tables."""
 
     print("## Env: random actions, resets included (steps/s)\n")
     rows = []

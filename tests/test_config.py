@@ -117,3 +117,31 @@ def test_a_job_folder_of_another_config_is_refused_before_hydra_writes(tmp_path:
     assert preflight([f"hydra.run.dir={tmp_path / 'new'}"]) == 1
     # Other jobs of the same sweep folder are no obstacle.
     assert preflight(["-m", "radius=2,3", f"hydra.sweep.dir={tmp_path / 'old'}"]) == 2
+
+
+def test_presets_are_sweeps_named_after_the_command() -> None:
+    from sabench.preflight import plan
+
+    fig5 = plan(["experiment=paper_fig5"])
+    assert fig5 is not None and fig5.multirun  # hydra.mode: MULTIRUN, no -m needed
+    assert len(fig5.points) == 3 * 18
+    assert str(fig5.folder) == "outputs/multirun/experiment=paper_fig5"
+    sizes = sorted({int(o.split("=")[1]) for p in fig5.points for o in p if o.startswith("size=")})
+    assert sizes == list(range(15, 101, 5))
+    # A key on the command line replaces the preset's sweep of it.
+    narrowed = plan(["experiment=paper_fig4", "-m", "radius=0,7", "size=20"])
+    assert narrowed is not None and len(narrowed.points) == 2 * 2
+    assert narrowed.job_dirs[0].name == "controller=dqn,experiment=paper_fig4,radius=0,size=20"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["experiment=paper_fig9"], "'experiment' must be one of"),
+        (["experiment=paper_fig4,paper_fig5"], "run one experiment at a time"),
+        (["experiment=paper_fig5", "episodes=0"], "'episodes' must be"),
+    ],
+)
+def test_bad_presets_are_refused(argv: list[str], needle: str) -> None:
+    with pytest.raises(ConfigError, match=needle):
+        preflight(argv)

@@ -150,3 +150,13 @@ def test_a_failing_job_is_marked_failed(tmp_path: Path, monkeypatch: pytest.Monk
     assert status["status"] == "failed"
     assert "simulated crash" in status["traceback"]
     assert not (tmp_path / "job" / "episodes.csv").exists()
+
+
+def test_result_folders_do_not_make_the_checkout_dirty() -> None:
+    from sabench.runner.provenance import _is_output
+
+    assert _is_output("reports/README.md")
+    assert _is_output("baselines/paper_fig4/controller=dqn,radius=0/metadata.json")
+    assert not _is_output("baselines/models/dqn-177c59594135.pt")  # weights change results
+    assert not _is_output("sabench/runner/job.py")
+    assert not _is_output("conf/experiment/paper_fig4.yaml")

@@ -29,7 +29,11 @@ PACKAGES: tuple[str, ...] = (
 
 
 def git_info(repo: Path | None = None) -> dict[str, Any]:
-    """``{"commit": sha or None, "dirty": bool or None}`` of the checkout holding sabench."""
+    """``{"commit": sha or None, "dirty": bool or None}`` of the checkout holding sabench.
+
+    ``dirty`` means a tracked file of the code, the configs or the models differs from the
+    commit; changed result files under ``reports/`` and ``baselines/`` do not count.
+    """
     where = repo or Path(__file__).resolve().parents[2]
     try:
         commit = subprocess.run(
@@ -44,7 +48,18 @@ def git_info(repo: Path | None = None) -> dict[str, Any]:
         ).stdout
     except (OSError, subprocess.CalledProcessError):
         return {"commit": None, "dirty": None}
-    return {"commit": commit, "dirty": bool(status.strip())}
+    changed = [line[3:] for line in status.splitlines() if line.strip()]
+    return {"commit": commit, "dirty": any(not _is_output(path) for path in changed)}
+
+
+def _is_output(path: str) -> bool:
+    """A tracked path that results are written to (``make baseline`` rewrites them), so a change
+    there is no change of the code: the reports and the result folders of ``baselines/``, but
+    not ``baselines/models/``, whose weights change results."""
+    path = path.strip('"').split(" -> ")[-1]
+    if path.startswith("reports/"):
+        return True
+    return path.startswith("baselines/") and not path.startswith("baselines/models/")
 
 
 def package_versions() -> dict[str, str | None]:
