@@ -116,6 +116,7 @@ hydra:
     - controller=dijkstra,game,dqn
     - radius=0,3,7
     - episodes=500
+    - compress=true
     - progress=false
   job:
     name: run
@@ -132,15 +133,16 @@ hydra:
         item_sep: ','
         exclude_keys:
         - progress
+        - compress
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/blclone
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /tmp/blclone/conf
       schema: file
       provider: main
     - path: ''
@@ -148,6 +150,7 @@ hydra:
       provider: schema
     output_dir: ???
     choices:
+      experiment: null
       estimator: none
       controller: dijkstra
       env: grid
@@ -170,6 +173,7 @@ trust_horizon: 7
 record_steps: false
 torch_threads: 1
 progress: false
+compress: true
 env:
   obstacle_density: 0.1
   n_xagents: 1

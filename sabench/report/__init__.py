@@ -261,6 +261,11 @@ def compile_report(
     sources = [source] if isinstance(source, Path) else list(source)
     if not sources:
         raise ResultsError("no source folder to report")
+    if len(sources) > 1:  # a report of one source used to write its files on top
+        for name in REPORT_FILES:
+            (out_dir / name).unlink(missing_ok=True)
+        for stale in out_dir.glob("fig4_*.png"):
+            stale.unlink()
     results = []
     for src, name in zip(sources, _section_names(sources), strict=True):
         prefix = f"{name}/" if name else ""

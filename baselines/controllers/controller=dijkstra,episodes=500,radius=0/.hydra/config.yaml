@@ -7,6 +7,7 @@ trust_horizon: 7
 record_steps: false
 torch_threads: 1
 progress: false
+compress: true
 env:
   obstacle_density: 0.1
   n_xagents: 1

@@ -1,4 +1,5 @@
 - controller=dijkstra
 - radius=7
 - episodes=500
+- compress=True
 - progress=False

@@ -1,4 +1,5 @@
 - controller=game
 - radius=0
 - episodes=500
+- compress=True
 - progress=False

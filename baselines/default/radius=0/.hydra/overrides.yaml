@@ -1,2 +1,0 @@
-- radius=0
-- progress=False

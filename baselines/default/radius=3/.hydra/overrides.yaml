@@ -1,2 +1,0 @@
-- radius=3
-- progress=False

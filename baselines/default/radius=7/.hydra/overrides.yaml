@@ -1,2 +1,0 @@
-- radius=7
-- progress=False

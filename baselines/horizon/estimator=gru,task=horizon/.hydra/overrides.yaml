@@ -1,3 +1,0 @@
-- task=horizon
-- estimator=gru
-- progress=False

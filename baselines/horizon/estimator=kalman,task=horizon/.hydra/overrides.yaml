@@ -1,3 +1,0 @@
-- task=horizon
-- estimator=kalman
-- progress=False

@@ -1,3 +1,0 @@
-- task=horizon
-- estimator=last_action
-- progress=False

@@ -1,3 +1,0 @@
-- task=horizon
-- estimator=oracle
-- progress=False

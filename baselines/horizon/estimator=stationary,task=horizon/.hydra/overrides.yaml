@@ -1,3 +1,0 @@
-- task=horizon
-- estimator=stationary
-- progress=False

@@ -1,0 +1,6 @@
+- controller=dqn
+- size=90
+- radius=0
+- experiment=paper_fig4
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=dqn
+- size=25
+- radius=3
+- experiment=paper_fig4
+- compress=True
+- progress=False

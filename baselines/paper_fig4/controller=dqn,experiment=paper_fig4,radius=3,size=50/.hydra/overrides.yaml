@@ -1,0 +1,6 @@
+- controller=dqn
+- size=50
+- radius=3
+- experiment=paper_fig4
+- compress=True
+- progress=False

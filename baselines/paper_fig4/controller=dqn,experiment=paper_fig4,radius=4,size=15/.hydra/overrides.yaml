@@ -1,0 +1,6 @@
+- controller=dqn
+- size=15
+- radius=4
+- experiment=paper_fig4
+- compress=True
+- progress=False

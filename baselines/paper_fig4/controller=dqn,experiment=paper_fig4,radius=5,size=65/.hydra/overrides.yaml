@@ -1,0 +1,6 @@
+- controller=dqn
+- size=65
+- radius=5
+- experiment=paper_fig4
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=dqn
+- size=35
+- radius=6
+- experiment=paper_fig4
+- compress=True
+- progress=False

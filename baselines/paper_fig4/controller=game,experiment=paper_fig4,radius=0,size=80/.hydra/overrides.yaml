@@ -1,0 +1,6 @@
+- controller=game
+- size=80
+- radius=0
+- experiment=paper_fig4
+- compress=True
+- progress=False

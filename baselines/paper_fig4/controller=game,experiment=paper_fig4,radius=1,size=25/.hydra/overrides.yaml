@@ -1,0 +1,6 @@
+- controller=game
+- size=25
+- radius=1
+- experiment=paper_fig4
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=game
+- size=75
+- radius=3
+- experiment=paper_fig4
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=game
+- size=60
+- radius=4
+- experiment=paper_fig4
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=game
+- size=90
+- radius=5
+- experiment=paper_fig4
+- compress=True
+- progress=False

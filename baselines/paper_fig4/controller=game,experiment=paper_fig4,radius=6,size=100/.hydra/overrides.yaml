@@ -1,0 +1,6 @@
+- controller=game
+- size=100
+- radius=6
+- experiment=paper_fig4
+- compress=True
+- progress=False

@@ -1,0 +1,5 @@
+- controller=dijkstra
+- size=70
+- experiment=paper_fig5
+- compress=True
+- progress=False

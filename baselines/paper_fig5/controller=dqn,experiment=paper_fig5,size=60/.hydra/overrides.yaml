@@ -1,0 +1,5 @@
+- controller=dqn
+- size=60
+- experiment=paper_fig5
+- compress=True
+- progress=False

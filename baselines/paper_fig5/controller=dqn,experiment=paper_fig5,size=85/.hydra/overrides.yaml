@@ -1,0 +1,5 @@
+- controller=dqn
+- size=85
+- experiment=paper_fig5
+- compress=True
+- progress=False

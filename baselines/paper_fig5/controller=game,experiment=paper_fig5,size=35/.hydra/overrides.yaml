@@ -1,0 +1,5 @@
+- controller=game
+- size=35
+- experiment=paper_fig5
+- compress=True
+- progress=False

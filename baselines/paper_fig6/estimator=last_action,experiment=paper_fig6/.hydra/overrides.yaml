@@ -1,0 +1,4 @@
+- estimator=last_action
+- experiment=paper_fig6
+- compress=True
+- progress=False

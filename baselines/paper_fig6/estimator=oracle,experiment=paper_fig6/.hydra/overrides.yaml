@@ -1,0 +1,4 @@
+- estimator=oracle
+- experiment=paper_fig6
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=dqn
+- size=12
+- radius=4
+- experiment=smoke
+- compress=True
+- progress=False

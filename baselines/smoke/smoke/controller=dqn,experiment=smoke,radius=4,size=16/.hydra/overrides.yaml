@@ -1,0 +1,6 @@
+- controller=dqn
+- size=16
+- radius=4
+- experiment=smoke
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=game
+- size=16
+- radius=0
+- experiment=smoke
+- compress=True
+- progress=False

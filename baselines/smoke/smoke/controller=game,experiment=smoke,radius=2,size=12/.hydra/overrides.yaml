@@ -1,0 +1,6 @@
+- controller=game
+- size=12
+- radius=2
+- experiment=smoke
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- controller=game
+- size=8
+- radius=4
+- experiment=smoke
+- compress=True
+- progress=False

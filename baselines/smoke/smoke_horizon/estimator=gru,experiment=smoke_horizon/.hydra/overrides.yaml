@@ -1,0 +1,4 @@
+- estimator=gru
+- experiment=smoke_horizon
+- compress=True
+- progress=False

@@ -1,0 +1,47 @@
+task: horizon
+seed: 0
+episodes: 100
+size: 10
+radius: 3
+trust_horizon: 7
+record_steps: false
+torch_threads: 1
+progress: false
+compress: true
+env:
+  obstacle_density: 0.1
+  n_xagents: 1
+  epsilon: 0.1
+  max_steps: null
+  xagent_policy: epsilon_shortest
+  reward_progress: 1.0
+  reward_step: 0.1
+  reward_collision: 10.0
+  reward_goal: 10.0
+horizon_study:
+  episodes: 20
+  length: null
+  anchor_every: 2
+  min_history: 4
+risk:
+  severities:
+  - 0.0
+  - 0.5
+  - 1.0
+  near_distance: 1
+  threshold: 0.3
+  thresholds:
+  - 0.1
+  - 0.2
+  - 0.3
+  - 0.5
+controller:
+  name: dijkstra
+estimator:
+  name: kalman
+  horizon: 10
+  update_every: 1
+  process_var: 0.5
+  measurement_var: 0.05
+  init_pos_var: 0.05
+  init_vel_var: 1.0

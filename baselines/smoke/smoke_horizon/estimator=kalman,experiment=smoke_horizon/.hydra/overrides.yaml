@@ -1,0 +1,4 @@
+- estimator=kalman
+- experiment=smoke_horizon
+- compress=True
+- progress=False

@@ -1,0 +1,4 @@
+- estimator=last_action
+- experiment=smoke_horizon
+- compress=True
+- progress=False

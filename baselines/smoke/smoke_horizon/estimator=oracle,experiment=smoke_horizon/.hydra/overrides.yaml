@@ -1,0 +1,4 @@
+- estimator=oracle
+- experiment=smoke_horizon
+- compress=True
+- progress=False

@@ -1,0 +1,4 @@
+- estimator=stationary
+- experiment=smoke_horizon
+- compress=True
+- progress=False
