@@ -45,10 +45,11 @@ horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), 
 	$(PY) -m sabench.report
 
 paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then the report into reports/
-	for e in $(PAPER); do \
+	@# A failed job never stops the others: the report shows its cell as failed, then make fails.
+	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) progress=false \
-	    hydra.sweep.dir=outputs/paper/$$e || exit 1; done
-	$(PY) -m sabench.report $(PAPER_OUT) --out reports
+	    hydra.sweep.dir=outputs/paper/$$e || status=1; done; \
+	$(PY) -m sabench.report $(PAPER_OUT) --out reports || status=1; exit $$status
 
 train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
@@ -78,9 +79,9 @@ report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (n
 baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers)
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
 	  baselines/default baselines/horizon
-	for e in $(PAPER); do \
+	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
-	    hydra.sweep.dir=baselines/$$e || exit 1; done
+	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status
 	for e in smoke smoke_horizon; do \
 	  $(PY) -m sabench.run experiment=$$e compress=true progress=false \
 	    hydra.sweep.dir=baselines/smoke/$$e || exit 1; done

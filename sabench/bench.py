@@ -298,7 +298,10 @@ def bench_preset(preset: str, folder: Path, launcher: str = "joblib") -> dict[st
     return {
         "wall_s": wall,
         "jobs": len(jobs),
-        "episodes": sum(int(j.get("episodes", 0)) for j in jobs),
+        # Navigation jobs count episodes; horizon-study jobs count held-out trajectories.
+        "episodes": sum(
+            int(j.get("episodes") or j["config"]["horizon_study"]["episodes"]) for j in jobs
+        ),
         "steps": sum(int(f.get("steps", 0)) for f in figures),
         "job_wall_s": sum(float(f.get("wall_s", 0.0)) for f in figures),
         "decision_cpu_s": sum(float(f.get("decision_cpu_s", 0.0)) for f in figures),
@@ -338,7 +341,7 @@ def _presets_section() -> None:
             [
                 "preset",
                 "jobs",
-                "episodes",
+                "episodes (trajectories)",
                 "steps",
                 "wall s (whole command)",
                 "sum of jobs' own wall s",

@@ -56,7 +56,10 @@ def _differ(a: pd.DataFrame, b: pd.DataFrame) -> str:
             same = x.astype(str) == y.astype(str)
         if not same.all():
             row = int((~same).to_numpy().argmax())
-            return f"column {column} differs first in row {row}: {x.iloc[row]!r} vs {y.iloc[row]!r}"
+            return (
+                f"column {column} differs first in row {row}: {x.iloc[row]!r} (baseline) vs "
+                f"{y.iloc[row]!r} (new)"
+            )
     return ""
 
 
@@ -79,7 +82,7 @@ def compare(baseline: Path, new: Path) -> list[str]:
             problems.append(f"{name}: different result files {sorted(ta)} / {sorted(tb)}")
             continue
         for table in sorted(ta):
-            why = _differ(tb[table], ta[table])
+            why = _differ(ta[table], tb[table])
             if why:
                 problems.append(f"{name}/{table}: {why}")
     return problems

@@ -26,7 +26,14 @@ from omegaconf.errors import OmegaConfBaseException
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError
-from sabench.runner.status import RESUME_NEUTRAL, config_changes, job_state, recorded_config
+from sabench.runner.status import (
+    RESUME_NEUTRAL,
+    config_changes,
+    job_state,
+    live_owner,
+    recorded_config,
+    recorded_git,
+)
 
 #: The folder of the YAML configs (``conf/`` at the top of the checkout).
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -200,14 +207,15 @@ def job_dir_name(dirname: str) -> str:
     return dirname.replace("/", "_") or "default"
 
 
-def job_subdir(point: list[str], exclude: list[str]) -> str:
-    """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``)."""
+def job_subdir(point: list[str], exclude: list[str], item_sep: str = ",", kv_sep: str = "=") -> str:
+    """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``: its
+    ``override_dirname`` through :func:`job_dir_name`)."""
     lines = sorted(
         o
         for o in point
         if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in exclude
     )
-    return job_dir_name(",".join(lines))
+    return job_dir_name(item_sep.join(lines).replace("=", kv_sep))
 
 
 @dataclass
@@ -221,6 +229,7 @@ class Plan:
         sweep_dir_given: Whether the command line named the folder itself.
         job_dirs: Each job's folder (empty for a single run in a new folder).
         states: Each job folder's state (:func:`sabench.runner.status.job_state`).
+        kept_commits: The git commits the complete (kept) jobs were run at, with their counts.
     """
 
     multirun: bool
@@ -229,6 +238,7 @@ class Plan:
     sweep_dir_given: bool = False
     job_dirs: list[Path] = field(default_factory=list)
     states: list[str] = field(default_factory=list)
+    kept_commits: dict[str, int] = field(default_factory=dict)
 
     @property
     def to_run(self) -> int:
@@ -258,6 +268,11 @@ def _check_existing(job_dir: Path, cfg: DictConfig, where: str) -> str:
                 f" ({'; '.join(changes) or 'no readable config'}){where}; results are never "
                 "overwritten: choose a new hydra.sweep.dir (or hydra.run.dir) or remove that folder"
             )
+    elif live_owner(state) is not None:
+        raise ConfigError(
+            f"{job_dir} is being run by {live_owner(state)}{where}: is the same sweep running "
+            "already? Wait for it or stop it, then run this command again"
+        )
     elif state.state == "empty" and any(
         (job_dir / n).exists() for n in ("episodes.csv", "episodes.csv.xz", "horizons.csv")
     ):
@@ -366,9 +381,25 @@ def plan(argv: Sequence[str]) -> Plan | None:
         if sweeps and not multirun:
             raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
         points = expand([*params, *overrides], multirun) if multirun else expand(overrides, False)
-        given = _given_dir(overrides, "hydra.sweep.dir" if multirun else "hydra.run.dir")
+        for line in hydra_lines:
+            if line.split("=", 1)[0] == "hydra.sweep.subdir":
+                raise ConfigError(
+                    f"'{line}': sabench names each job's folder after its overrides, and resuming "
+                    "a sweep relies on it; move the sweep with hydra.sweep.dir instead"
+                )
+        dir_key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+        given = _given_dir(overrides, dir_key)
+        if given is not None and "${" in str(given):
+            # ${oc.env:SCRATCH}/..., ${now:...}: resolved once here, and Hydra is handed the
+            # resolved folder, so the plan and the run agree on it.
+            try:
+                given = Path(str(OmegaConf.select(head, dir_key)))
+            except OmegaConfBaseException as err:
+                raise ConfigError(_describe(err, f"{dir_key}={given}")) from None
         folder = given or (Path("outputs/multirun") / sweep_name(overrides) if multirun else None)
         result = Plan(multirun, points, folder, given is not None)
+        dirname = head.hydra.job.config.override_dirname
+        seps = (str(dirname.item_sep), str(dirname.kv_sep))
         checked: set[tuple[str, ...]] = set()
         bases: dict[tuple[str, ...], DictConfig] = {}
         for point in points:
@@ -392,9 +423,12 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 raise ConfigError(f"{err}{where}") from None
             if folder is None:
                 continue
-            job_dir = folder / job_subdir(point, exclude) if multirun else folder
+            job_dir = folder / job_subdir(point, exclude, *seps) if multirun else folder
             result.job_dirs.append(job_dir)
             result.states.append(_check_existing(job_dir, cfg, where))
+            if result.states[-1] == "complete":
+                commit = (recorded_git(job_dir) or {}).get("commit") or "?"
+                result.kept_commits[commit] = result.kept_commits.get(commit, 0) + 1
     return result
 
 

@@ -16,7 +16,9 @@ command then exits with status 1. Each job writes its folder through :func:`sabe
 
 from __future__ import annotations
 
+import os
 import sys
+import traceback
 from pathlib import Path
 
 import hydra
@@ -29,6 +31,7 @@ from sabench.errors import ConfigError, SabenchError
 from sabench.preflight import Plan, flags_first, job_dir_name, plan
 from sabench.runner import run_job
 from sabench.runner.io import atomic_write_json
+from sabench.runner.provenance import git_info
 from sabench.runner.status import job_state
 
 OmegaConf.register_new_resolver("sabench_job_dir", job_dir_name, replace=True)
@@ -57,7 +60,11 @@ def _job(cfg: DictConfig) -> None:
         if job_state(out_dir).state == "empty":  # failed before run_job wrote its marker
             atomic_write_json(
                 out_dir / "status.json",
-                {"status": "failed", "error": f"{type(err).__name__}: {err}"},
+                {
+                    "status": "failed",
+                    "error": f"{type(err).__name__}: {err}",
+                    "traceback": traceback.format_exc(),
+                },
             )
         if not multirun:
             if isinstance(err, SabenchError):
@@ -78,6 +85,8 @@ def _finish(result: Plan) -> int:
     for folder, state in bad:
         why = state.reason.splitlines()[0] if state.reason else ""
         _say(f"job {folder.name} is {state.state}: {why}")
+    if result.folder is not None and result.folder.exists():
+        os.utime(result.folder)  # the newest sweep for `python -m sabench.report`, even if kept
     if bad:
         _say(
             f"{len(bad)} of {len(result.job_dirs)} jobs are not complete in {result.folder}; "
@@ -95,15 +104,27 @@ def main() -> None:
     except ConfigError as err:
         _say(f"error: {err}")
         raise SystemExit(2) from None
-    if result is not None and result.multirun and not result.sweep_dir_given:
-        # Name the sweep folder after the command line, so the same command resumes it.
-        argv.append(f"hydra.sweep.dir='{result.folder}'")
+    if result is not None and result.folder is not None:
+        # The folder the plan checked is the one Hydra gets: named after the command line when
+        # none is given (so the same command resumes it), resolved when it holds ${...}.
+        key = "hydra.sweep.dir" if result.multirun else "hydra.run.dir"
+        argv = [a for a in argv if a.split("=", 1)[0] != key]
+        folder = str(result.folder).replace("\\", "\\\\").replace("'", "\\'")
+        argv.append(f"{key}='{folder}'")
     if result is not None and result.multirun:
         kept = len(result.points) - result.to_run
         _say(
             f"{len(result.points)} jobs in {result.folder}: {result.to_run} to run"
             + (f", {kept} complete already (kept)" if kept else "")
         )
+        now = git_info().get("commit") or "?"
+        older = {c: n for c, n in result.kept_commits.items() if c != now}
+        if older:
+            which = ", ".join(f"{n} at {c[:12]}" for c, n in sorted(older.items()))
+            _say(
+                f"note: kept jobs were run at another commit than {now[:12]} ({which}); the "
+                "report lists every commit, and a new hydra.sweep.dir runs them all afresh"
+            )
     sys.argv[1:] = argv
     try:
         _job()

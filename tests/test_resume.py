@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from sabench.report.collect import find_jobs, load_episodes
 from sabench.runner.status import job_state
@@ -179,3 +180,25 @@ def test_the_smoke_presets_end_to_end_match_the_baseline(tmp_path: Path) -> None
     assert (tmp_path / "rep" / "smoke" / "fig5.png").exists()
     card = pd.read_csv(tmp_path / "rep" / "scorecard.csv")
     assert set(card["verdict"]) <= {"supported", "not supported", "inconclusive"}
+
+
+def test_a_job_still_running_elsewhere_is_not_cleared(tmp_path: Path) -> None:
+    from sabench.errors import ConfigError
+    from sabench.preflight import plan
+    from sabench.runner.status import owner
+
+    job = tmp_path / "sweep" / "radius=1,size=8"
+    job.mkdir(parents=True)
+    alive = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        marker = {"status": "running", **owner(), "pid": alive.pid}
+        (job / "status.json").write_text(json.dumps(marker))
+        argv = ["-m", "radius=1", "size=8", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+        with pytest.raises(ConfigError, match=f"is being run by pid {alive.pid}"):
+            plan(argv)
+    finally:
+        alive.kill()
+        alive.wait()
+    # Once its process is gone (as after a SIGKILL) the job is simply run again.
+    result = plan(argv)
+    assert result is not None and result.states == ["running"] and result.to_run == 1

@@ -126,15 +126,22 @@ def test_an_unfinished_job_is_cleared_and_run_again(tmp_path: Path, damage: str)
     pd.testing.assert_frame_equal(without_timing(clean), without_timing(again))
 
 
-def test_compressed_episodes_are_byte_reproducible(tmp_path: Path) -> None:
+def test_compressed_episodes_are_deterministic_and_exact_but_for_timings(tmp_path: Path) -> None:
+    from sabench.runner.job import write_episodes
+
     run_job(tiny_config(compress=True), tmp_path / "a")
-    run_job(tiny_config(compress=True), tmp_path / "b")
     status = json.loads((tmp_path / "a" / "status.json").read_text())
     assert set(status["files"]) == {"episodes.csv.xz", "metadata.json"}
-    a = pd.read_csv(tmp_path / "a" / "episodes.csv.xz")
-    b = pd.read_csv(tmp_path / "b" / "episodes.csv.xz")
-    pd.testing.assert_frame_equal(without_timing(a), without_timing(b))
     assert not (tmp_path / "a" / "episodes.csv").exists()
+    a = pd.read_csv(tmp_path / "a" / "episodes.csv.xz")
+    plain = run_tiny(tmp_path / "plain")
+    pd.testing.assert_frame_equal(without_timing(a), without_timing(plain))
+    # The same table gives the same bytes (no timestamp in the file).
+    for out in ("x", "y"):
+        (tmp_path / out).mkdir()
+        write_episodes(tmp_path / out, plain, compress=True)
+    x, y = ((tmp_path / o / "episodes.csv.xz").read_bytes() for o in ("x", "y"))
+    assert x == y
 
 
 def test_a_failing_job_is_marked_failed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

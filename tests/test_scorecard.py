@@ -26,6 +26,7 @@ def _episodes(
                             "radius": radius,
                             "seed": 0,
                             "episode": episode,
+                            "map_id": f"{size}-{episode}",
                             "success": True,
                             "steps": max(1.0, time_of(c, size, radius, episode, rng)),
                             "collisions": rng.poisson(collisions_of(c, size, radius)),
@@ -55,11 +56,15 @@ def test_linear_time_is_supported_for_a_line_and_refused_for_a_curve() -> None:
     [
         (lambda c, L, r: 0.5 * 15 / L, "supported"),
         (lambda c, L, r: 0.01 * L, "not supported"),
-        (lambda c, L, r: 0.2, "inconclusive"),
+        # Constant: the fall is known to be smaller than 10% of the mean.
+        (lambda c, L, r: 0.2, "not supported"),
+        # Too rare to tell a fall of 10% from none.
+        (lambda c, L, r: 0.003, "inconclusive"),
     ],
 )
 def test_collisions_fall(rate, expected: str) -> None:
-    episodes = _episodes(lambda c, L, r, e, rng: L, rate, n=400)
+    sizes = (15, 25, 35, 45, 55, 65, 75, 85)
+    episodes = _episodes(lambda c, L, r, e, rng: L, rate, sizes=sizes, n=10_000)
     assert _verdict(scorecard.collisions_fall(episodes)) == expected
 
 
@@ -69,7 +74,8 @@ def test_convergence_to_the_shortest_path_is_paired() -> None:
         world = 0.7 * L + (e % 7)  # the same world for both controllers
         return world * (1.0 + (0.3 * 15 / L - 0.075 if c == "dqn" else 0.0))
 
-    episodes = _episodes(time_of, lambda c, L, r: 0.1, controllers=("dijkstra", "dqn"))
+    sizes = (15, 20, 30, 40, 50, 60)
+    episodes = _episodes(time_of, lambda c, L, r: 0.1, controllers=("dijkstra", "dqn"), sizes=sizes)
     checks = scorecard.converge(episodes)
     assert _verdict(checks) == "supported"
     assert "dqn" in {c.subject for c in checks}
@@ -80,8 +86,9 @@ def test_convergence_to_the_shortest_path_is_paired() -> None:
         ),
         lambda c, L, r: 0.1,
         controllers=("dijkstra", "dqn"),
+        sizes=sizes,
     )
-    assert _verdict(scorecard.converge(flat)) in ("inconclusive", "not supported")
+    assert _verdict(scorecard.converge(flat)) == "not supported"  # 10% at every size
     assert _verdict(scorecard.converge(flat.assign(controller="dqn"))) == "not measured"
 
 
@@ -150,3 +157,29 @@ def test_horizon_claim(h: int, expected: str) -> None:
     assert (
         scorecard.horizon_claim(trust.assign(estimator="kalman"), 0.3)[0].verdict == "not measured"
     )
+
+
+def test_a_parabola_with_a_high_r2_is_not_linear() -> None:
+    sizes = tuple(range(15, 101, 5))
+    parabola = _episodes(
+        lambda c, L, r, e, rng: 0.004 * L**2, lambda c, L, r: 0.1, sizes=sizes, n=5
+    )
+    checks = scorecard.linear_time(parabola)
+    assert "R^2 = 0.96" in checks[1].measured  # a high R^2 alone would have passed it
+    assert _verdict(checks) == "not supported"
+
+
+def test_a_constant_but_rare_collision_rate_is_not_refused_as_varying() -> None:
+    # 0.06 -> 0.009 collisions per episode over size, the same at every radius (as in Fig. 4).
+    sizes = tuple(range(15, 101, 5))
+    episodes = _episodes(
+        lambda c, L, r, e, rng: L,
+        lambda c, L, r: 0.9 / L,
+        sizes=sizes,
+        radii=tuple(range(8)),
+        n=500,
+    )
+    row = next(
+        c for c in scorecard.constant_over_radius(episodes) if c.subject == "dqn: collisions"
+    )
+    assert row.verdict != "not supported", row.measured

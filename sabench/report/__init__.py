@@ -170,7 +170,7 @@ def _compile_source(
     episodes = load_episodes(jobs)
     for name in REPORT_FILES:  # a report never keeps a file of an earlier one
         (out_dir / name).unlink(missing_ok=True)
-    for stale in out_dir.glob("fig4_*.png"):
+    for stale in [*out_dir.glob("fig4_*.png"), *out_dir.glob("fig4_*_pivots.csv")]:
         stale.unlink()
     summary = (
         summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
@@ -187,6 +187,13 @@ def _compile_source(
     if paper.is_fig5(episodes):
         text, _ = paper.fig5_section(episodes, out_dir, prefix, seed=seed, n_boot=n_boot)
         readme.append(text)
+    elif not episodes.empty and paper.other_keys(episodes) and episodes["size"].nunique() > 1:
+        readme.append(
+            "The Fig. 4 / Fig. 5 analogues and the scorecard leave this source out: besides "
+            f"controller, size and radius, {', '.join(paper.other_keys(episodes))} vary, and "
+            "they would be averaged together. Report each setting as its own sweep; every cell "
+            f"is in `{prefix}summary.md`.\n\n"
+        )
     baseline = paired_baseline(episodes) if not episodes.empty else None
     if baseline is not None:
         pairs = paired_differences(episodes, baseline=baseline, seed=seed, n_boot=n_boot)
@@ -264,7 +271,7 @@ def compile_report(
     if len(sources) > 1:  # a report of one source used to write its files on top
         for name in REPORT_FILES:
             (out_dir / name).unlink(missing_ok=True)
-        for stale in out_dir.glob("fig4_*.png"):
+        for stale in [*out_dir.glob("fig4_*.png"), *out_dir.glob("fig4_*_pivots.csv")]:
             stale.unlink()
     results = []
     for src, name in zip(sources, _section_names(sources), strict=True):
@@ -281,7 +288,11 @@ def compile_report(
 
 def _pick(results: list[SourceResult], ok: Callable[[pd.DataFrame], bool], prefer=None):  # type: ignore[no-untyped-def]
     """The source whose episodes fit ``ok``: one that ``prefer`` likes, else the largest."""
-    fits = [r for r in results if not r.episodes.empty and ok(r.episodes)]
+    fits = [
+        r
+        for r in results
+        if not r.episodes.empty and not paper.other_keys(r.episodes) and ok(r.episodes)
+    ]
     if prefer is not None and any(prefer(r.episodes) for r in fits):
         fits = [r for r in fits if prefer(r.episodes)]
     return max(fits, key=lambda r: len(r.episodes)) if fits else None
@@ -354,9 +365,8 @@ def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) 
     for r in results:
         complete = [j for j in r.jobs if j.status == "complete"]
         meta = _first_metadata(complete)
-        git = meta.get("git") or {}
         machine = meta.get("machine") or {}
-        commit = (git.get("commit") or "?")[:12] + (" (dirty)" if git.get("dirty") else "")
+        commit = ", ".join(_commits(complete)) or "?"
         cpus, ram = machine.get("cpu_count_logical", "?"), machine.get("memory_total_gb", "?")
         where = f"{cpus} CPUs, {ram} GB"
         rows.append([f"`{r.source}`", len(complete), len(r.jobs) - len(complete), commit, where])
@@ -385,6 +395,21 @@ def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) 
         out.write(f"# Results of `{r.source}`\n\n")
         out.write(r.markdown or "No navigation or horizon results of a figure's shape here.\n\n")
     return out.getvalue()
+
+
+def _commits(jobs: list[Job]) -> list[str]:
+    """Every commit (with its dirty flag) the jobs were run at, with how many jobs each: a
+    resumed sweep can hold jobs of several."""
+    counts: dict[str, int] = {}
+    for job in jobs:
+        if job.path is None or not (job.path / "metadata.json").exists():
+            continue
+        git = json.loads((job.path / "metadata.json").read_text()).get("git") or {}
+        label = (git.get("commit") or "?")[:12] + (" (dirty)" if git.get("dirty") else "")
+        counts[label] = counts.get(label, 0) + 1
+    if len(counts) == 1:
+        return list(counts)
+    return [f"{label} ({n} jobs)" for label, n in sorted(counts.items())]
 
 
 def _first_metadata(jobs: list[Job]) -> dict:  # type: ignore[type-arg]

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from sabench.report.aggregate import _rng, bootstrap_ci
+from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
 from sabench.report.collect import Job
 from sabench.report.render import markdown_table
 from sabench.runner.io import atomic_write_bytes, atomic_write_text
@@ -59,16 +59,27 @@ def job_figures(jobs: list[Job]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["job", *(r for r in rows[0] if r != "job")] if rows else [])
 
 
+#: The axes of the figures; any other key that varies in a source would be pooled.
+FIGURE_AXES: tuple[str, ...] = ("controller", "size", "radius")
+
+
+def other_keys(episodes: pd.DataFrame) -> list[str]:
+    """Keys that split cells besides controller, size and radius (a second estimator, a swept
+    ``env.n_xagents``...). The figures and the scorecard take only sources without any: they
+    would otherwise average, and pair, episodes of different settings."""
+    return [k for k in cell_keys(episodes) if k not in FIGURE_AXES and episodes[k].nunique() > 1]
+
+
 def is_fig4(episodes: pd.DataFrame) -> bool:
-    """Whether a source has the Fig. 4 shape (several sizes and several radii)."""
-    return (
-        not episodes.empty and episodes["size"].nunique() > 1 and episodes["radius"].nunique() > 1
-    )
+    """Whether a source has the Fig. 4 shape (several sizes and several radii, nothing else)."""
+    if episodes.empty or other_keys(episodes):
+        return False
+    return episodes["size"].nunique() > 1 and episodes["radius"].nunique() > 1
 
 
 def is_fig5(episodes: pd.DataFrame) -> bool:
     """Whether a source has the Fig. 5 shape (several sizes, the shortest path and another)."""
-    if episodes.empty or episodes["size"].nunique() < 2:
+    if episodes.empty or other_keys(episodes) or episodes["size"].nunique() < 2:
         return False
     controllers = set(episodes["controller"])
     return SHORTEST in controllers and len(controllers) > 1
@@ -125,10 +136,18 @@ def _heatmaps(cells: pd.DataFrame, controller: str, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def _pivot_markdown(cells: pd.DataFrame, column: str, digits: str = "{:.1f}") -> str:
+def _pivot(cells: pd.DataFrame, column: str, sizes: list[int], radii: list[int]) -> pd.DataFrame:
+    """Size x radius of one figure; a cell without a complete job is NaN."""
     grid = cells.pivot(index="size", columns="radius", values=column)
+    return grid.reindex(index=sizes, columns=radii)
+
+
+def _pivot_markdown(grid: pd.DataFrame, digits: str = "{:.1f}") -> str:
     header = ["L \\ r", *[str(c) for c in grid.columns]]
-    rows = [[str(size), *[digits.format(v) for v in row]] for size, row in grid.iterrows()]
+    rows = [
+        [str(size), *["no result" if np.isnan(v) else digits.format(v) for v in row]]
+        for size, row in grid.iterrows()
+    ]
     return markdown_table(header, rows)
 
 
@@ -177,7 +196,9 @@ def fig4_section(
         "`cpu_percent` moves in 10 ms clock ticks, so per-episode readings (episodes last "
         "milliseconds) are noise; here it is one reading per job, over the job's whole run "
         "(seconds). Both are dominated by the Python process itself (interpreter, torch, numpy) "
-        "and by the job running flat out on one core. The o-agent's *own* figures are its decision "
+        "and by the job running flat out on one core; and since a worker process runs many jobs "
+        "one after another (the radius innermost), its resident memory also holds what earlier "
+        "jobs left in the process's caches. The o-agent's *own* figures are its decision "
         "CPU (thread CPU of its decisions, apart from simulating the world) per step and the "
         "memory its components hold. The table below shows which figure carries a radius trend: "
         "each figure's mean over sizes at each radius, relative to the smallest radius.\n\n"
@@ -193,18 +214,39 @@ def fig4_section(
         )
     )
     out.write("\n")
+    # Every cell of the sweep, so one whose job failed shows as such rather than vanishing.
+    sizes = sorted(
+        {int(v) for v in episodes["size"]}
+        | {int(j.config.get("size", 0)) for j in jobs if j.config.get("size")}
+    )
+    radii = sorted({int(v) for v in episodes["radius"]})
     for controller, group in cells.groupby("controller", sort=True):
         name = f"fig4_{controller}.png"
         _heatmaps(group, str(controller), out_dir / name)
+        pivots = []
+        for column, label, how in FIG4_FIGURES:
+            if column in group:
+                grid = _pivot(group, column, sizes, radii)
+                pivots.append(grid.reset_index().assign(figure=label, aggregation=how))
+        _write_csv(out_dir / f"fig4_{controller}_pivots.csv", pd.concat(pivots))
         out.write(f"### {controller}\n\n![Fig. 4 analogue, {controller}]({prefix}{name})\n\n")
-        out.write(f"Time to destination (steps, mean over successful episodes), {controller}:\n\n")
-        out.write(_pivot_markdown(group, "time_to_destination"))
-        out.write(f"\nTotal collisions out of {n} runs, {controller}:\n\n")
-        out.write(_pivot_markdown(group, "collisions_total", "{:.0f}"))
-        out.write(f"\nDecision CPU (µs per step), {controller}:\n\n")
-        out.write(_pivot_markdown(group, "decision_cpu_us_per_step"))
-        out.write("\n")
-    out.write(f"All figures of every cell: `{prefix}fig4_cells.csv`.\n\n")
+        for column, title, digits in (
+            (
+                "time_to_destination",
+                "Time to destination (steps, mean over successful episodes)",
+                "{:.1f}",
+            ),
+            ("collisions_total", f"Total collisions out of {n} runs", "{:.0f}"),
+            ("decision_cpu_us_per_step", "Decision CPU (µs per step)", "{:.1f}"),
+        ):
+            out.write(f"{title}, {controller}:\n\n")
+            out.write(_pivot_markdown(_pivot(group, column, sizes, radii), digits))
+            out.write("\n")
+    out.write(
+        "*no result*: the cell's job did not complete (see the jobs not complete above). All six "
+        f"figures as size x radius pivots: `{prefix}fig4_<controller>_pivots.csv`; every cell in "
+        f"long form: `{prefix}fig4_cells.csv`.\n\n"
+    )
     return out.getvalue(), cells
 
 
@@ -216,7 +258,7 @@ def fig5_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.
     """
     frame = episodes.assign(time=episodes["steps"].where(episodes["success"].astype(bool)))
     keys = ["radius", "size", "seed", "episode"]
-    base = frame[frame["controller"] == SHORTEST][[*keys, "time"]]
+    base = frame[frame["controller"] == SHORTEST][[*keys, "time", "map_id"]]
     rows = []
     for (controller, radius, size), group in frame.groupby(
         ["controller", "radius", "size"], sort=True
@@ -233,7 +275,10 @@ def fig5_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.
             "time_lo": lo,
             "time_hi": hi,
         }
-        both = group[[*keys, "time"]].merge(base, on=keys, suffixes=("", "_base")).dropna()
+        both = group[[*keys, "time", "map_id"]].merge(base, on=keys, suffixes=("", "_base"))
+        if not (both["map_id"] == both["map_id_base"]).all():
+            raise ValueError("paired episodes with different worlds: the pairing is broken")
+        both = both.dropna(subset=["time", "time_base"])
         if not both.empty:
             a, b = both["time"].to_numpy(float), both["time_base"].to_numpy(float)
             rng = _rng(seed, "fig5-ratio", controller, radius, size)

@@ -9,16 +9,21 @@ here is typed in: change the results and the verdicts follow.
 claim (paper Sec. IV)                              check
 =================================================  ==========================================
 time to destination grows linearly with size       per controller, least squares of the mean
-                                                   time over size: slope > 0 and R^2 >= 0.95
-                                                   (not supported: slope <= 0 or R^2 < 0.8)
-collisions fall as size grows                      slope of collisions per episode over size,
-                                                   95% CI below 0 (above 0: not supported)
-learning controllers converge to the shortest      slope of the paired relative excess over the
-path as size grows                                 shortest path, (t - t_sp) / t_sp, over size:
-                                                   95% CI below 0 (above 0: not supported)
-time to destination and collisions roughly         spread (max - min) over radius of the
-constant over radius                               per-size normalised mean, 95% bootstrap CI
-                                                   within 10% (beyond 10%: not supported)
+                                                   time over size: slope > 0, R^2 >= 0.95 and a
+                                                   quadratic that hardly bends (curvature share
+                                                   <= 0.2; not supported: slope <= 0, R^2 < 0.8
+                                                   or share > 0.5)
+collisions fall as size grows                      fitted change of the per-size mean over the
+                                                   size range, relative to the mean: 95% CI
+                                                   below -10% (above -10%: not supported)
+learning controllers converge to the shortest      the paired excess (t - t_sp) / t_sp shrinks
+path as size grows                                 with size (slope CI below 0) and is within 2%
+                                                   at the largest size (not supported: no
+                                                   shrink and still above 2%)
+time to destination and collisions roughly         spread (max - min) over radius of the pooled
+constant over radius                               mean relative to its mean, basic bootstrap
+                                                   95% CI within 10% (beyond 10%: not
+                                                   supported); radius >= 1 also apart
 memory and CPU grow with radius                    relative growth over the radius range from
                                                    a least-squares slope of per-size normalised
                                                    figures: CI above 5% (within +-5%, or below:
@@ -26,6 +31,9 @@ memory and CPU grow with radius                    relative growth over the radi
 the estimator stays within the risk threshold      GRU trust horizon h* at R_max: |h* - 7| <= 1
 for about seven steps                              (h* <= 4 or >= 10: not supported)
 =================================================  ==========================================
+
+Trends over size are fitted on one mean per size, never on episodes as if independent: in a
+Fig. 4 sweep episode i of a size is the same world at every radius.
 """
 
 from __future__ import annotations
@@ -34,11 +42,19 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 #: Verdicts, in the order the report sorts them.
 VERDICTS: tuple[str, ...] = ("supported", "not supported", "inconclusive", "not measured")
 #: R^2 above which a linear fit counts as linear, and below which it does not.
 LINEAR_R2: tuple[float, float] = (0.95, 0.8)
+#: Curvature share (:func:`_curvature_share`) up to which a fit is straight, and beyond which
+#: it is curved.
+CURVATURE: tuple[float, float] = (0.2, 0.5)
+#: Smallest fall of collisions over the size range (relative to their mean) that counts.
+FALL_MIN = 0.10
+#: Relative excess over the shortest path that counts as converged.
+CONVERGED = 0.02
 #: Largest spread over radius (relative) that still reads as "roughly constant".
 CONSTANT_TOLERANCE = 0.10
 #: Smallest growth over the radius range (relative) that counts as growing.
@@ -117,28 +133,52 @@ def _time(episodes: pd.DataFrame) -> pd.Series:
 CLAIM_LINEAR = "time to destination grows linearly with size"
 
 
+def _curvature_share(x: np.ndarray, y: np.ndarray) -> float:
+    """How far a quadratic bends over the range of ``x``, relative to the line's rise.
+
+    ``|c| (x_max - x_min)^2 / |b| (x_max - x_min)`` for the quadratic ``a + b x + c x^2`` and the
+    line's slope ``b``: 0 for a straight line, 0.74 for ``t = 0.004 L^2`` over 15..100.
+    """
+    span = float(np.ptp(x))
+    c = float(np.polyfit(x, y, 2)[0])
+    b = float(np.polyfit(x, y, 1)[0])
+    return abs(c) * span**2 / (abs(b) * span) if b else float("inf")
+
+
 def linear_time(episodes: pd.DataFrame, source: str = "") -> list[Check]:
-    """Per controller: least squares of the mean time to destination against size."""
+    """Per controller: least squares of the mean time to destination against size.
+
+    Linear means a rising line that explains the means (R^2) and a quadratic that hardly bends
+    away from it (curvature share, :func:`_curvature_share`): a parabola can have a high R^2.
+    """
+    (r2_ok, r2_bad), (bend_ok, bend_bad) = LINEAR_R2, CURVATURE
     criterion = (
-        f"slope > 0 and R^2 >= {LINEAR_R2[0]} (not supported: slope <= 0 or R^2 < {LINEAR_R2[1]})"
+        f"slope > 0, R^2 >= {r2_ok} and curvature share <= {bend_ok} (not supported: slope <= 0, "
+        f"R^2 < {r2_bad} or curvature share > {bend_bad})"
     )
     rows, verdicts = [], []
     frame = episodes.assign(time=_time(episodes))
     for controller, group in frame.groupby("controller", sort=True):
-        means = group.groupby("size")["time"].mean()
+        means = group.groupby("size")["time"].mean().dropna()
         a, b, _, r2 = _fit(means.index.to_numpy(), means.to_numpy())
-        if np.isnan(b):
+        bend = (
+            _curvature_share(means.index.to_numpy(float), means.to_numpy())
+            if means.size >= 4
+            else float("nan")
+        )
+        if np.isnan(b) or np.isnan(bend):
             verdict = "inconclusive"
-        elif b > 0 and r2 >= LINEAR_R2[0]:
+        elif b > 0 and r2 >= r2_ok and bend <= bend_ok:
             verdict = "supported"
-        elif b <= 0 or r2 < LINEAR_R2[1]:
+        elif b <= 0 or r2 < r2_bad or bend > bend_bad:
             verdict = "not supported"
         else:
             verdict = "inconclusive"
         verdicts.append(verdict)
         measured = (
-            f"{b:.3f} steps per cell of L (intercept {a:.1f}), R^2 = {r2:.4f} over "
-            f"{means.size} sizes {int(means.index.min())}..{int(means.index.max())}"
+            f"{b:.3f} steps per cell of L (intercept {a:.1f}), R^2 = {r2:.4f}, curvature share "
+            f"{bend:.2f}, over {means.size} sizes "
+            f"{int(means.index.min())}..{int(means.index.max())}"
         )
         rows.append(Check(CLAIM_LINEAR, str(controller), measured, criterion, verdict, source))
     if not rows:
@@ -152,27 +192,48 @@ def _summary_row(claim: str, rows: list[Check], criterion: str, source: str) -> 
     return Check(claim, "all", counts, criterion, verdict, source)
 
 
+def _change_over_range(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
+    """Fitted change of ``y`` from ``min(x)`` to ``max(x)`` with a 95% t-interval: ``(d, lo, hi,
+    mean of y)``. The fit runs on one point per ``x`` (a per-size mean), so episodes that share a
+    world across radii never count as independent and a bent trend widens the interval."""
+    _, b, se, _ = _fit(x, y)
+    span = float(np.ptp(x))
+    q = float(stats.t.ppf(0.975, max(x.size - 2, 1)))
+    return b * span, (b - q * se) * span, (b + q * se) * span, float(np.nanmean(y))
+
+
 CLAIM_COLLISIONS = "collisions fall as size grows"
 
 
 def collisions_fall(
     episodes: pd.DataFrame, source: str = "", controllers: list[str] | None = None
 ) -> list[Check]:
-    """Per controller: the slope of collisions per episode over size, with its 95% CI."""
-    criterion = "95% CI of the slope of collisions per episode over size below 0"
+    """Per controller: the fitted relative change of collisions per episode over the sizes."""
+    m = FALL_MIN
+    criterion = (
+        f"the 95% CI of the fitted change of collisions per episode from the smallest to the "
+        f"largest size, relative to their mean, below -{m:.0%} (above -{m:.0%}: not supported)"
+    )
     rows = []
     for controller, group in episodes.groupby("controller", sort=True):
         if controllers is not None and controller not in controllers:
             continue
-        _, b, se, _ = _fit(group["size"].to_numpy(), group["collisions"].to_numpy())
-        lo, hi = b - 1.96 * se, b + 1.96 * se
         by_size = group.groupby("size")["collisions"].mean()
+        if by_size.size < 3:
+            continue
+        d, lo, hi, mean = _change_over_range(by_size.index.to_numpy(float), by_size.to_numpy())
+        if mean > 0:
+            rel, rlo, rhi = d / mean, lo / mean, hi / mean
+            verdict = "supported" if rhi < -m else "not supported" if rlo > -m else "inconclusive"
+        else:
+            rel = rlo = rhi = float("nan")
+            verdict = "inconclusive"  # no collision at any size: nothing to fall
         measured = (
-            f"slope {b:+.2e} per cell [{lo:+.2e}, {hi:+.2e}]; {by_size.iloc[0]:.3f} collisions per "
-            f"episode at L={int(by_size.index[0])}, {by_size.iloc[-1]:.3f} at "
-            f"L={int(by_size.index[-1])} ({len(group)} episodes)"
+            f"fitted change {d:+.4f} [{lo:+.4f}, {hi:+.4f}] collisions per episode over L = "
+            f"{int(by_size.index[0])}..{int(by_size.index[-1])}, {rel:+.0%} [{rlo:+.0%}, "
+            f"{rhi:+.0%}] of their mean {mean:.4f}; measured {by_size.iloc[0]:.3f} at the "
+            f"smallest size, {by_size.iloc[-1]:.3f} at the largest ({len(group)} episodes)"
         )
-        verdict = _sign_verdict(lo, hi, "negative")
         rows.append(Check(CLAIM_COLLISIONS, str(controller), measured, criterion, verdict, source))
     if not rows:
         return [not_measured(CLAIM_COLLISIONS, "no navigation results over several sizes")]
@@ -183,29 +244,46 @@ CLAIM_CONVERGE = "learning controllers converge to the shortest path as size gro
 
 
 def converge(episodes: pd.DataFrame, source: str = "", baseline: str = "dijkstra") -> list[Check]:
-    """Per learning controller: slope over size of its paired relative excess over the baseline."""
+    """Per learning controller: does its paired relative excess over the baseline shrink to ~0?"""
+    near = CONVERGED
     criterion = (
-        f"95% CI of the slope over size of the paired (t - t_{baseline}) / t_{baseline} below 0"
+        f"the paired excess (t - t_{baseline}) / t_{baseline} shrinks with size (95% CI of the "
+        f"slope of its per-size means below 0) and is within {near:.0%} at the largest size "
+        f"(upper 95% bound); not supported: the slope's CI is not below 0 and the excess at the "
+        f"largest size stays above {near:.0%}"
     )
     if baseline not in set(episodes["controller"]):
         return [not_measured(CLAIM_CONVERGE, f"no {baseline} episodes to pair with")]
     keys = ["size", "radius", "seed", "episode"]
-    base = episodes[episodes["controller"] == baseline][[*keys, "steps"]]
+    base = episodes[episodes["controller"] == baseline][[*keys, "steps", "map_id"]]
     rows = []
     for controller, group in episodes.groupby("controller", sort=True):
         if controller == baseline:
             continue
-        both = group[[*keys, "steps"]].merge(base, on=keys, suffixes=("", "_base"))
+        both = group[[*keys, "steps", "map_id"]].merge(base, on=keys, suffixes=("", "_base"))
+        if not (both["map_id"] == both["map_id_base"]).all():
+            raise ValueError("paired episodes with different worlds: the pairing is broken")
         excess = (both["steps"] - both["steps_base"]) / both["steps_base"]
-        _, b, se, _ = _fit(both["size"].to_numpy(), excess.to_numpy())
-        lo, hi = b - 1.96 * se, b + 1.96 * se
         by_size = excess.groupby(both["size"]).mean()
+        if by_size.size < 3:
+            continue
+        _, b, se, _ = _fit(by_size.index.to_numpy(float), by_size.to_numpy())
+        q = float(stats.t.ppf(0.975, by_size.size - 2))
+        lo, hi = b - q * se, b + q * se
+        last = excess[both["size"] == by_size.index[-1]]
+        end_hi = float(last.mean() + 1.96 * last.std(ddof=1) / np.sqrt(last.size))
+        end_lo = float(last.mean() - 1.96 * last.std(ddof=1) / np.sqrt(last.size))
+        if hi < 0 and end_hi <= near:
+            verdict = "supported"
+        elif lo >= 0 or (hi >= 0 and end_lo > near):
+            verdict = "not supported"
+        else:
+            verdict = "inconclusive"
         measured = (
-            f"slope {b:+.2e} per cell [{lo:+.2e}, {hi:+.2e}]; excess {100 * by_size.iloc[0]:.1f}% "
-            f"at L={int(by_size.index[0])}, {100 * by_size.iloc[-1]:.1f}% at "
+            f"slope {b:+.2e} per cell [{lo:+.2e}, {hi:+.2e}]; excess {by_size.iloc[0]:.1%} at "
+            f"L={int(by_size.index[0])}, {by_size.iloc[-1]:.1%} [{end_lo:.1%}, {end_hi:.1%}] at "
             f"L={int(by_size.index[-1])} ({len(both)} pairs)"
         )
-        verdict = _sign_verdict(lo, hi, "negative")
         rows.append(Check(CLAIM_CONVERGE, str(controller), measured, criterion, verdict, source))
     if not rows:
         return [not_measured(CLAIM_CONVERGE, "no learning controller beside the shortest path")]
@@ -218,12 +296,14 @@ CLAIM_CONSTANT = "time to destination and collisions roughly constant over radiu
 def radius_spread(
     episodes: pd.DataFrame, column: str, seed: int = 0, n_boot: int = 400
 ) -> tuple[float, float, float, np.ndarray]:
-    """Spread over radius of a metric's per-size normalised mean, with a bootstrap 95% CI.
+    """Spread over radius of a metric's mean, relative to its mean over radii, with a 95% CI.
 
-    For each size, the mean at each radius is divided by that size's mean over all radii; the
-    profiles are averaged over sizes and the spread is ``max - min`` over radius. The bootstrap
-    resamples episode indices, the same indices at every radius, so the pairing across radius
-    (episode i is one world at every radius) is kept.
+    The per-radius mean is pooled over sizes (every size weighs as much as its own mean, so rare
+    events at large sizes do not make noisy ratios), divided by its mean over radius; the spread
+    is ``max - min`` of that profile. A maximum minus a minimum of noisy means is biased upward,
+    so the interval is the basic bootstrap interval ``[2s - q97.5, 2s - q2.5]``, which corrects
+    that bias to first order. The bootstrap resamples episode indices, the same at every radius
+    and size, keeping the pairing (episode i is one world at every radius).
 
     Returns:
         ``(spread, lo, hi, profile)`` with the profile indexed by the sorted radii.
@@ -237,10 +317,10 @@ def radius_spread(
 
     def profile(v: np.ndarray) -> np.ndarray:
         means = np.nanmean(v, axis=-1)  # (..., size, radius)
-        norm = np.nanmean(means, axis=-1, keepdims=True)
+        pooled = np.nansum(means, axis=-2)  # (..., radius)
+        norm = pooled.mean(axis=-1, keepdims=True)
         with np.errstate(invalid="ignore", divide="ignore"):
-            rel = np.where(norm > 0, means / norm, 1.0)
-        return np.nanmean(rel, axis=-2)  # (..., radius)
+            return np.where(norm > 0, pooled / norm, 1.0)
 
     point = profile(values)
     rng = np.random.default_rng([seed, 7])
@@ -252,38 +332,44 @@ def radius_spread(
         prof = profile(sample)
         spreads.append(prof.max(axis=-1) - prof.min(axis=-1))
     boot = np.concatenate(spreads)
-    lo, hi = np.quantile(boot, [0.025, 0.975])
-    return float(point.max() - point.min()), float(lo), float(hi), point
+    q_lo, q_hi = np.quantile(boot, [0.025, 0.975])
+    spread = float(point.max() - point.min())
+    return spread, max(0.0, 2 * spread - float(q_hi)), 2 * spread - float(q_lo), point
 
 
 def constant_over_radius(episodes: pd.DataFrame, source: str = "", seed: int = 0) -> list[Check]:
-    """Per controller and metric: is the normalised spread over radius within the tolerance?"""
+    """Per controller and metric: is the spread over radius within the tolerance?
+
+    Checked over every radius, and over radius >= 1 apart: radius 0 is blind (the o-agent never
+    sees an x-agent), so it can drive a verdict on its own.
+    """
     tol = CONSTANT_TOLERANCE
     criterion = (
-        f"95% CI of the spread over radius of the per-size normalised mean within {tol:.0%} "
-        f"(CI beyond {tol:.0%}: not supported)"
+        f"the 95% CI (basic bootstrap) of the spread over radius of the pooled mean, relative to "
+        f"its mean over radius, within {tol:.0%} (CI beyond {tol:.0%}: not supported)"
     )
     frame = episodes.assign(time=_time(episodes))
     rows = []
     for controller, group in frame.groupby("controller", sort=True):
-        if group["radius"].nunique() < 3:
-            continue
-        for column, label in (("time", "time to destination"), ("collisions", "collisions")):
-            spread, lo, hi, prof = radius_spread(group, column, seed=seed)
-            verdict = "supported" if hi <= tol else "not supported" if lo > tol else "inconclusive"
-            shape = ", ".join(f"{p:.2f}" for p in prof)
-            measured = (
-                f"spread {spread:.1%} [{lo:.1%}, {hi:.1%}]; normalised mean by radius "
-                f"{int(group['radius'].min())}..{int(group['radius'].max())}: {shape}"
-            )
-            rows.append(
-                Check(
-                    CLAIM_CONSTANT, f"{controller}: {label}", measured, criterion, verdict, source
+        for where, part in (("", group), (", r >= 1", group[group["radius"] >= 1])):
+            if part["radius"].nunique() < 3:
+                continue
+            for column, label in (("time", "time to destination"), ("collisions", "collisions")):
+                spread, lo, hi, prof = radius_spread(part, column, seed=seed)
+                verdict = (
+                    "supported" if hi <= tol else "not supported" if lo > tol else "inconclusive"
                 )
-            )
+                shape = ", ".join(f"{p:.2f}" for p in prof)
+                measured = (
+                    f"spread {spread:.1%} [{lo:.1%}, {hi:.1%}]; relative mean by radius "
+                    f"{int(part['radius'].min())}..{int(part['radius'].max())}: {shape}"
+                )
+                subject = f"{controller}: {label}{where}"
+                rows.append(Check(CLAIM_CONSTANT, subject, measured, criterion, verdict, source))
     if not rows:
         return [not_measured(CLAIM_CONSTANT, "no navigation results over three or more radii")]
-    return [_summary_row(CLAIM_CONSTANT, rows, criterion, source), *rows]
+    every = [r for r in rows if "r >= 1" not in r.subject]
+    return [_summary_row(CLAIM_CONSTANT, every, criterion, source), *rows]
 
 
 CLAIM_GROWTH = "memory and CPU grow with radius"

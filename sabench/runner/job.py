@@ -38,7 +38,14 @@ from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
 from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.runner.provenance import git_info, machine_info, package_versions
-from sabench.runner.status import clear_job, config_changes, job_state, recorded_config
+from sabench.runner.status import (
+    clear_job,
+    config_changes,
+    job_state,
+    live_owner,
+    owner,
+    recorded_config,
+)
 
 #: Version of the result files' layout per task; the report refuses to mix versions.
 RESULT_SCHEMA = "sabench.navigate/1"
@@ -76,6 +83,9 @@ def prepare_job_dir(out_dir: Path, config: dict[str, Any]) -> bool:
             "results are never overwritten: choose another output folder "
             "(hydra.run.dir / hydra.sweep.dir) or remove that one"
         )
+    alive = live_owner(state)
+    if alive is not None:
+        raise ResultsError(f"{out_dir} is being run by {alive}; wait for it or stop it first")
     if state.state != "empty":
         clear_job(out_dir)
     elif any((out_dir / n).exists() for n in ("episodes.csv", "episodes.csv.xz", "horizons.csv")):
@@ -135,7 +145,7 @@ def run_job(
         return _existing_table(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = _now()
-    atomic_write_json(out_dir / "status.json", {"status": "running", "started": started})
+    atomic_write_json(out_dir / "status.json", {"status": "running", "started": started, **owner()})
     try:
         run = _run_horizon if cfg.task == "horizon" else _run
         table = run(cfg, out_dir, record, overrides or [], started)
@@ -200,14 +210,7 @@ def _run(
         rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
-    episodes_file = "episodes.csv.xz" if cfg.compress else "episodes.csv"
-    if cfg.compress:
-        # Timings to 4 significant digits (their noise is far larger), the rest exact; xz has
-        # no timestamp, so the same table gives the same bytes and the same checksum.
-        text = _csv(_round_timings(table))
-        atomic_write_bytes(out_dir / episodes_file, lzma.compress(text.encode(), preset=9))
-    else:
-        atomic_write_text(out_dir / episodes_file, _csv(table))
+    episodes_file = write_episodes(out_dir, table, cfg.compress)
     if steps_log is not None:
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
@@ -356,6 +359,21 @@ def _inloop_table(inloop: dict[int, list[int]], labels: EpisodeLabels) -> pd.Dat
     ]
     columns = ["estimator", "controller", "size", "radius", "since_seen", "checks", "hits"]
     return pd.DataFrame(rows, columns=[*columns, "cell_accuracy", "manhattan_error"])
+
+
+def write_episodes(out_dir: Path, table: pd.DataFrame, compress: bool) -> str:
+    """Write the episodes table atomically; return its file name.
+
+    ``compress``: ``episodes.csv.xz``, with the timing columns to 4 significant digits (their
+    run-to-run noise is far larger) and every other column exact. xz writes no timestamp, so the
+    same table always gives the same bytes.
+    """
+    if not compress:
+        atomic_write_text(out_dir / "episodes.csv", _csv(table))
+        return "episodes.csv"
+    text = _csv(_round_timings(table))
+    atomic_write_bytes(out_dir / "episodes.csv.xz", lzma.compress(text.encode(), preset=9))
+    return "episodes.csv.xz"
 
 
 def _round_timings(table: pd.DataFrame) -> pd.DataFrame:

@@ -21,6 +21,8 @@ States:
 from __future__ import annotations
 
 import json
+import os
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,6 +96,16 @@ def recorded_config(folder: Path) -> dict[str, Any] | None:
     return config if isinstance(config, dict) else None
 
 
+def recorded_git(folder: Path) -> dict[str, Any] | None:
+    """The git commit and dirty flag a complete job recorded (None: none readable)."""
+    try:
+        meta = json.loads((folder / "metadata.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    git = meta.get("git")
+    return git if isinstance(git, dict) else None
+
+
 def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
     if isinstance(node, dict):
         out: dict[str, Any] = {}
@@ -123,3 +135,30 @@ def clear_job(folder: Path) -> None:
         (folder / name).unlink(missing_ok=True)
     for tmp in folder.glob(".*.tmp"):
         tmp.unlink(missing_ok=True)
+
+
+def owner() -> dict[str, Any]:
+    """Who runs a job: written into the ``running`` marker."""
+    return {"host": socket.gethostname(), "pid": os.getpid()}
+
+
+def live_owner(state: JobState) -> str | None:
+    """``pid N on HOST`` if a ``running`` job's process is alive on this machine, else None.
+
+    A job killed by SIGKILL leaves ``running`` behind with a dead pid: that one may be re-run.
+    One whose process still lives (the same sweep started twice) must not be cleared under it.
+    A marker from another host cannot be checked from here and is treated as stale.
+    """
+    status = state.status or {}
+    if state.state != "running" or status.get("host") != socket.gethostname():
+        return None
+    pid = status.get("pid")
+    if not isinstance(pid, int) or pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass  # alive, owned by someone else
+    return f"pid {pid} on {status['host']}"
