@@ -39,7 +39,8 @@ def _episodes(sweep: Path) -> pd.DataFrame:
 SWEEP = ("-m", "radius=0,1,2,3,4,5", "size=30", "episodes=400", "controller=game")
 
 
-def test_resume_after_sigkill_reruns_only_unfinished_jobs(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "Ctrl-C"])
+def test_resume_after_a_kill_reruns_only_unfinished_jobs(tmp_path: Path, sig: int) -> None:
     sweep = tmp_path / "sweep"
     proc = subprocess.Popen(
         _cmd(*SWEEP, f"hydra.sweep.dir={sweep}"),
@@ -55,9 +56,14 @@ def test_resume_after_sigkill_reruns_only_unfinished_jobs(tmp_path: Path) -> Non
         if len(done) >= 2:
             break
         time.sleep(0.02)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    os.killpg(proc.pid, sig)
+    code = proc.wait(timeout=120)
     assert 2 <= len(done) < 6, "the sweep must be killed in the middle"
+    if sig == signal.SIGINT:  # Ctrl-C: the running job says so, and the command exits 130
+        assert code == 130
+        states = {job_state(d).state for d in sweep.glob("*") if d.is_dir()}
+        # The job under way says interrupted (unless the signal fell between two jobs).
+        assert states <= {"complete", "interrupted", "empty"}
     kept = {d.name: (d / "status.json").read_bytes() for d in done}
 
     again = _run(*SWEEP, f"hydra.sweep.dir={sweep}", cwd=tmp_path)
