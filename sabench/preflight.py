@@ -25,15 +25,8 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from sabench.config import register_configs, to_run_config
-from sabench.errors import ConfigError
-from sabench.runner.status import (
-    RESUME_NEUTRAL,
-    config_changes,
-    job_state,
-    live_owner,
-    recorded_config,
-    recorded_git,
-)
+from sabench.errors import ConfigError, ResultsError
+from sabench.runner.status import RESUME_NEUTRAL, check_folder, recorded_git
 
 #: The folder of the YAML configs (``conf/`` at the top of the checkout).
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -257,30 +250,12 @@ def _given_dir(overrides: list[str], key: str) -> Path | None:
 
 
 def _check_existing(job_dir: Path, cfg: DictConfig, where: str) -> str:
-    """The state of an existing job folder; refuse one that holds another config's results."""
-    state = job_state(job_dir)
-    if state.state == "complete":
-        old = recorded_config(job_dir)
-        changes = config_changes(old or {}, OmegaConf.to_container(cfg, resolve=True))  # type: ignore[arg-type]
-        if old is None or changes:
-            raise ConfigError(
-                f"{job_dir} holds a complete job of another config"
-                f" ({'; '.join(changes) or 'no readable config'}){where}; results are never "
-                "overwritten: choose a new hydra.sweep.dir (or hydra.run.dir) or remove that folder"
-            )
-    elif live_owner(state) is not None:
-        raise ConfigError(
-            f"{job_dir} is being run by {live_owner(state)}{where}: is the same sweep running "
-            "already? Wait for it or stop it, then run this command again"
-        )
-    elif state.state == "empty" and any(
-        (job_dir / n).exists() for n in ("episodes.csv", "episodes.csv.xz", "horizons.csv")
-    ):
-        raise ConfigError(
-            f"{job_dir} holds result files but no status.json{where}; they are not sabench's "
-            "to overwrite: choose another folder or remove them"
-        )
-    return state.state
+    """The state of an existing job folder (:func:`sabench.runner.status.check_folder`)."""
+    try:
+        config = OmegaConf.to_container(cfg, resolve=True)
+        return check_folder(job_dir, config).state  # type: ignore[arg-type]
+    except ResultsError as err:
+        raise ConfigError(f"{err}{where}") from None
 
 
 def _check_models(cfg: object, point: list[str]) -> None:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import sys
-import traceback
 from pathlib import Path
 
 import hydra
@@ -30,9 +29,8 @@ from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
 from sabench.preflight import Plan, flags_first, job_dir_name, plan
 from sabench.runner import run_job
-from sabench.runner.io import atomic_write_json
 from sabench.runner.provenance import git_info
-from sabench.runner.status import job_state
+from sabench.runner.status import job_state, mark_failed
 
 OmegaConf.register_new_resolver("sabench_job_dir", job_dir_name, replace=True)
 register_configs()
@@ -58,14 +56,7 @@ def _job(cfg: DictConfig) -> None:
         )
     except Exception as err:
         if job_state(out_dir).state == "empty":  # failed before run_job wrote its marker
-            atomic_write_json(
-                out_dir / "status.json",
-                {
-                    "status": "failed",
-                    "error": f"{type(err).__name__}: {err}",
-                    "traceback": traceback.format_exc(),
-                },
-            )
+            mark_failed(out_dir, err)
         if not multirun:
             if isinstance(err, SabenchError):
                 _say(f"error: {err}")

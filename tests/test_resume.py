@@ -60,10 +60,10 @@ def test_resume_after_a_kill_reruns_only_unfinished_jobs(tmp_path: Path, sig: in
     code = proc.wait(timeout=120)
     assert 2 <= len(done) < 6, "the sweep must be killed in the middle"
     if sig == signal.SIGINT:  # Ctrl-C: the running job says so, and the command exits 130
-        assert code == 130
-        states = {job_state(d).state for d in sweep.glob("*") if d.is_dir()}
+        states = {d.name: job_state(d).state for d in sweep.glob("*") if d.is_dir()}
+        assert code == 130, states
         # The job under way says interrupted (unless the signal fell between two jobs).
-        assert states <= {"complete", "interrupted", "empty"}
+        assert set(states.values()) <= {"complete", "interrupted", "empty"}, states
     kept = {d.name: (d / "status.json").read_bytes() for d in done}
 
     again = _run(*SWEEP, f"hydra.sweep.dir={sweep}", cwd=tmp_path)

@@ -196,10 +196,16 @@ def _change_over_range(x: np.ndarray, y: np.ndarray) -> tuple[float, float, floa
     """Fitted change of ``y`` from ``min(x)`` to ``max(x)`` with a 95% t-interval: ``(d, lo, hi,
     mean of y)``. The fit runs on one point per ``x`` (a per-size mean), so episodes that share a
     world across radii never count as independent and a bent trend widens the interval."""
-    _, b, se, _ = _fit(x, y)
+    b, lo, hi = _slope_ci(x, y)
     span = float(np.ptp(x))
+    return b * span, lo * span, hi * span, float(np.nanmean(y))
+
+
+def _slope_ci(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares slope of ``y`` over ``x`` with its 95% t-interval: ``(b, lo, hi)``."""
+    _, b, se, _ = _fit(x, y)
     q = float(stats.t.ppf(0.975, max(x.size - 2, 1)))
-    return b * span, (b - q * se) * span, (b + q * se) * span, float(np.nanmean(y))
+    return b, b - q * se, b + q * se
 
 
 CLAIM_COLLISIONS = "collisions fall as size grows"
@@ -267,9 +273,7 @@ def converge(episodes: pd.DataFrame, source: str = "", baseline: str = "dijkstra
         by_size = excess.groupby(both["size"]).mean()
         if by_size.size < 3:
             continue
-        _, b, se, _ = _fit(by_size.index.to_numpy(float), by_size.to_numpy())
-        q = float(stats.t.ppf(0.975, by_size.size - 2))
-        lo, hi = b - q * se, b + q * se
+        b, lo, hi = _slope_ci(by_size.index.to_numpy(float), by_size.to_numpy())
         last = excess[both["size"] == by_size.index[-1]]
         end_hi = float(last.mean() + 1.96 * last.std(ddof=1) / np.sqrt(last.size))
         end_lo = float(last.mean() - 1.96 * last.std(ddof=1) / np.sqrt(last.size))

@@ -23,7 +23,6 @@ import io
 import lzma
 import sys
 import time
-import traceback
 from pathlib import Path
 from typing import Any
 
@@ -32,20 +31,12 @@ from tqdm import tqdm
 
 from sabench.config import RunConfig, controller_config, estimator_config
 from sabench.controllers import SituationalAgent
-from sabench.errors import ResultsError
 from sabench.monitor import ProcessMonitor
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
 from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.runner.provenance import git_info, machine_info, package_versions
-from sabench.runner.status import (
-    clear_job,
-    config_changes,
-    job_state,
-    live_owner,
-    owner,
-    recorded_config,
-)
+from sabench.runner.status import check_folder, clear_job, mark_failed, owner
 
 #: Version of the result files' layout per task; the report refuses to mix versions.
 RESULT_SCHEMA = "sabench.navigate/1"
@@ -70,29 +61,13 @@ def prepare_job_dir(out_dir: Path, config: dict[str, Any]) -> bool:
     the caller skips it. An unfinished, failed, interrupted or corrupt one is cleared for a re-run.
 
     Raises:
-        ResultsError: if ``out_dir`` holds a complete job of another config.
+        ResultsError: from :func:`sabench.runner.status.check_folder`.
     """
-    state = job_state(out_dir)
+    state = check_folder(out_dir, config)
     if state.state == "complete":
-        old = recorded_config(out_dir)
-        changes = config_changes(old or {}, config)
-        if old is not None and not changes:
-            return True
-        raise ResultsError(
-            f"{out_dir} holds a complete job of another config ({'; '.join(changes)}); "
-            "results are never overwritten: choose another output folder "
-            "(hydra.run.dir / hydra.sweep.dir) or remove that one"
-        )
-    alive = live_owner(state)
-    if alive is not None:
-        raise ResultsError(f"{out_dir} is being run by {alive}; wait for it or stop it first")
+        return True
     if state.state != "empty":
         clear_job(out_dir)
-    elif any((out_dir / n).exists() for n in ("episodes.csv", "episodes.csv.xz", "horizons.csv")):
-        raise ResultsError(
-            f"{out_dir} holds result files but no status.json; they are not sabench's to "
-            "overwrite: choose another output folder or remove them"
-        )
     return False
 
 
@@ -145,21 +120,14 @@ def run_job(
         return _existing_table(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = _now()
-    atomic_write_json(out_dir / "status.json", {"status": "running", "started": started, **owner()})
-    try:
+    try:  # the marker too: a Ctrl-C right after it must not leave a job that looks running
+        atomic_write_json(
+            out_dir / "status.json", {"status": "running", "started": started, **owner()}
+        )
         run = _run_horizon if cfg.task == "horizon" else _run
         table = run(cfg, out_dir, record, overrides or [], started)
     except BaseException as err:
-        atomic_write_json(
-            out_dir / "status.json",
-            {
-                "status": "interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
-                "started": started,
-                "ended": _now(),
-                "error": f"{type(err).__name__}: {err}",
-                "traceback": traceback.format_exc(),
-            },
-        )
+        mark_failed(out_dir, err, started)
         raise
     return table
 

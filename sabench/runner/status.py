@@ -20,14 +20,17 @@ States:
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import os
 import socket
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sabench.runner.io import sha256
+from sabench.errors import ResultsError
+from sabench.runner.io import atomic_write_json, sha256
 
 #: Files a job may write besides Hydra's ``.hydra/`` folder; removed before a job is re-run.
 JOB_FILES: tuple[str, ...] = (
@@ -86,23 +89,23 @@ def job_state(folder: Path) -> JobState:
     return JobState("complete", "", status)
 
 
-def recorded_config(folder: Path) -> dict[str, Any] | None:
-    """The resolved config a complete job recorded in its metadata.json (None: none readable)."""
+def _metadata(folder: Path) -> dict[str, Any]:
     try:
         meta = json.loads((folder / "metadata.json").read_text())
     except (OSError, json.JSONDecodeError):
-        return None
-    config = meta.get("config")
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def recorded_config(folder: Path) -> dict[str, Any] | None:
+    """The resolved config a complete job recorded in its metadata.json (None: none readable)."""
+    config = _metadata(folder).get("config")
     return config if isinstance(config, dict) else None
 
 
 def recorded_git(folder: Path) -> dict[str, Any] | None:
     """The git commit and dirty flag a complete job recorded (None: none readable)."""
-    try:
-        meta = json.loads((folder / "metadata.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    git = meta.get("git")
+    git = _metadata(folder).get("git")
     return git if isinstance(git, dict) else None
 
 
@@ -127,6 +130,57 @@ def config_changes(old: dict[str, Any], new: dict[str, Any], limit: int = 3) -> 
     return (
         changes if len(changes) <= limit else [*changes[:limit], f"... {len(changes) - limit} more"]
     )
+
+
+#: Result files that only a job writes; a folder with one and no status.json is not sabench's.
+RESULT_NAMES: tuple[str, ...] = ("episodes.csv", "episodes.csv.xz", "horizons.csv")
+
+
+def check_folder(folder: Path, config: dict[str, Any]) -> JobState:
+    """The state of a job folder about to run a job of ``config``, refusing what must be kept.
+
+    Raises:
+        ResultsError: if the folder holds a complete job of another config (naming the keys
+            that changed), is being run by a live process on this machine, or holds result
+            files with no completion marker.
+    """
+    state = job_state(folder)
+    if state.state == "complete":
+        old = recorded_config(folder)
+        changes = config_changes(old or {}, config)
+        if old is None or changes:
+            raise ResultsError(
+                f"{folder} holds a complete job of another config"
+                f" ({'; '.join(changes) or 'no readable config'}); results are never "
+                "overwritten: choose a new hydra.sweep.dir (or hydra.run.dir) or remove that folder"
+            )
+    elif (alive := live_owner(state)) is not None:
+        raise ResultsError(
+            f"{folder} is being run by {alive}: is the same sweep running already? Wait for it "
+            "or stop it, then run this command again"
+        )
+    elif state.state == "empty" and any((folder / n).exists() for n in RESULT_NAMES):
+        raise ResultsError(
+            f"{folder} holds result files but no status.json; they are not sabench's to "
+            "overwrite: choose another folder or remove them"
+        )
+    return state
+
+
+def mark_failed(folder: Path, err: BaseException, started: str | None = None) -> None:
+    """Write the ``failed`` (or, for Ctrl-C, ``interrupted``) marker with the traceback.
+
+    Call it from the ``except`` block that caught ``err``.
+    """
+    marker = {
+        "status": "interrupted" if isinstance(err, KeyboardInterrupt) else "failed",
+        "error": f"{type(err).__name__}: {err}",
+        "traceback": traceback.format_exc(),
+    }
+    if started is not None:
+        marker["started"] = started
+    marker["ended"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    atomic_write_json(folder / "status.json", marker)
 
 
 def clear_job(folder: Path) -> None:
