@@ -18,7 +18,7 @@ task: navigate
 seed: 0
 # Episodes per job.
 episodes: 100
-# Grid side L (cells); SPEC.md default max_steps is 4 * size.
+# Grid side L (cells); the default max_steps is 4 * size (docs/model.md).
 size: 15
 # Observation radius r: the o-agent sees the (2r+1) x (2r+1) window around it; 0 = blind.
 radius: 3
@@ -44,7 +44,7 @@ horizon_study:
   # Observations before the first scored rollout.
   min_history: 4
 
-# Risk R(h) = sum_i P(E_i) S(E_i) over the events hit / near / miss (SPEC.md "Risk").
+# Risk R(h) = sum_i P(E_i) S(E_i) over the events hit / near / miss (docs/model.md "Risk").
 risk:
   # Severities of hit (predicted cell right), near (within near_distance) and miss.
   severities: [0.0, 0.5, 1.0]

@@ -1,12 +1,13 @@
-"""Risk of acting on an estimate (paper eq. 15; SPEC.md, "Risk"). Pure functions on arrays.
+"""Risk of acting on an estimate (paper eq. 15; docs/model.md, "Risk"). Pure functions on arrays.
 
 ``R(h) = sum_i P(E_i) * S(E_i)``: at horizon ``h`` the estimator's point prediction (the mode of
 its cell distribution) is compared with the x-agent's true cell and falls in one event by the
 Manhattan distance between them: ``hit`` (0), ``near`` (at most ``near_distance``) or ``miss``
 (farther). ``P(E_i)`` is the event's frequency over held-out samples and ``S(E_i)`` its severity
 (defaults 0, 0.5, 1). The trust horizon ``h*`` is the largest ``h`` such that ``R(h') <= R_max``
-for every ``h' <= h``: SPEC.md says "the largest h with R(h) <= R_max", and the two agree whenever
-risk grows with the horizon; the prefix reading never trusts a horizon beyond one that failed.
+for every ``h' <= h``. Read as "the largest h with R(h) <= R_max" the two agree whenever risk
+grows with the horizon; the prefix reading never trusts a horizon beyond one that failed
+(docs/model.md, "Risk").
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-#: A grid cell as ``(row, col)``; row 0 is the top row (SPEC.md, "World").
+#: A grid cell as ``(row, col)``; row 0 is the top row (docs/model.md, "World").
 Cell = tuple[int, int]
 #: A boolean array of shape ``(size, size)``.
 BoolGrid = npt.NDArray[np.bool_]

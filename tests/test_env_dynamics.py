@@ -1,5 +1,5 @@
-"""Step rules (SPEC.md, "Step" and "x-agents"): collisions, x-agent moves, episode end, rewards,
-seeding and pairing."""
+"""Step rules (docs/model.md, "Step" and "x-agents"): collisions, x-agent moves, episode end,
+rewards, seeding and pairing."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The o-agent's observation (SPEC.md, "Observation of the o-agent") on hand-built maps."""
+"""The o-agent's observation (docs/model.md, "Observation of the o-agent") on hand-built maps."""
 
 from __future__ import annotations
 

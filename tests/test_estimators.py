@@ -1,4 +1,4 @@
-"""The estimators (SPEC.md "Estimators"): known answers, the GRU life cycle, its model files."""
+"""The estimators (docs/model.md "Estimators"): known answers, the GRU life cycle, model files."""
 
 from __future__ import annotations
 

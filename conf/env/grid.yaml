@@ -1,4 +1,4 @@
-# The paper's grid world (SPEC.md, "World", "x-agents"); size and radius are top-level keys.
+# The paper's grid world (docs/model.md, "World", "x-agents"); size and radius are top-level keys.
 # Schema: sabench.config.EnvConfig.
 defaults:
   - base_grid
@@ -11,7 +11,7 @@ n_xagents: 1
 epsilon: 0.1
 # Step limit; null means 4 * size.
 max_steps: null
-# x-agent behaviour: epsilon_shortest (SPEC default), patrol or random_walk.
+# x-agent behaviour: epsilon_shortest (the default, docs/model.md), patrol or random_walk.
 xagent_policy: epsilon_shortest
 # Reward per step of shortest-path distance gained.
 reward_progress: 1.0

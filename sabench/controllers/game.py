@@ -12,7 +12,7 @@ For each of its four moves ``a`` the o-agent scores ``u_o(a) = -delta_d(a) - chi
 
 The x-agent's next-cell distribution is the estimator's prediction; with no estimator
 (``estimator=none``) an observed x-agent is assumed to take any legal move with equal chance.
-The move with the highest utility wins; ties go to the shortest-path move (SPEC.md).
+The move with the highest utility wins; ties go to the shortest-path move (docs/model.md).
 """
 
 from __future__ import annotations

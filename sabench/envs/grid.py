@@ -63,7 +63,7 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
     """An o-agent crossing an ``L x L`` grid among non-coordinating x-agents.
 
     ## Description
-    The model of Alcorn & Hammad as pinned down by ``SPEC.md``. Each episode draws a map with
+    The model of Alcorn & Hammad as described in ``docs/model.md``. Each episode draws a map with
     ``round(obstacle_density * L**2)`` static obstacles, then a start and a goal for the o-agent and
     for each of ``n_xagents`` x-agents, redrawing any start/goal pair without a static path. Moves
     are simultaneous. x-agents follow a fixed policy (``xagent_policy``, default
@@ -76,7 +76,7 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
     paper writes the dimension as ``r**2 + 1``; its own matrix (eq. 3-5) has ``(2r+1)**2`` entries
     plus ``d_rel``, which is the reading taken here. An x-agent is observed when it is inside the
     window and the Bresenham line from the o-agent to it crosses no obstacle. With ``r = 0`` the
-    window is the o-agent's own cell and nothing is ever observed (SPEC.md).
+    window is the o-agent's own cell and nothing is ever observed (docs/model.md).
 
     ## Action space
     ``Discrete(4)``: 0 up, 1 left, 2 down, 3 right (paper, Sec. III-C). There is no wait action.
@@ -329,7 +329,7 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         obs[-2] = (gr - r) / self.size
         obs[-1] = (gc - c) / self.size
         rad = self.radius
-        if rad == 0 or not self._xpos:  # r = 0 observes nothing (SPEC.md)
+        if rad == 0 or not self._xpos:  # r = 0 observes nothing (docs/model.md)
             self._visible = ()
             return obs
         visible: list[int] = []

@@ -125,7 +125,7 @@ class NextHopField:
     The BFS runs outward from the goal, so each cell's predecessor is its neighbour one step
     closer to the goal. Among several such neighbours the one the BFS discovered first wins; the
     BFS expands neighbours in action order (up, left, down, right), so ties are broken in a
-    fixed order that depends only on the map and the goal (SPEC.md, "x-agents").
+    fixed order that depends only on the map and the goal (docs/model.md, "x-agents").
 
     Distances are filled lazily by walking predecessor chains and memoised, so an agent that
     walks along its path pays O(1) per step after the first query.

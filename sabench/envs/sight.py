@@ -1,4 +1,5 @@
-"""Line of sight (SPEC.md, "Observation"): Bresenham lines between cells, cached per offset."""
+"""Line of sight (docs/model.md, "Observation"): Bresenham lines between cells, cached per offset.
+"""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 Every policy moves one cell per step (no wait action, so an x-agent never stops) and never into
 a wall or an obstacle. Its randomness comes only from the :class:`UniformStream` it is given,
 which no other part of the world draws from: the x-agent's trajectory is a pure function of the
-episode seed, whatever the o-agent does (SPEC.md, "Measured per episode", pairing).
+episode seed, whatever the o-agent does (docs/model.md, "Measured per episode", pairing).
 
 The registry :data:`XAGENT_POLICIES` is the one place to add a behaviour; the env's
 ``xagent_policy`` argument names one of its keys.
@@ -92,9 +92,12 @@ class XAgentPolicy(ABC):
 
 
 class EpsilonShortest(XAgentPolicy):
-    """SPEC.md's default: with probability ``1 - epsilon`` a step along a shortest path to the
-    x-agent's goal (ties in a fixed order), else a uniformly random legal move. On reaching its
-    goal it draws a new one among the cells it can reach, so it never stagnates."""
+    """The default x-agent (docs/model.md, "x-agents").
+
+    With probability ``1 - epsilon`` a step along a shortest path to the x-agent's goal (ties in a
+    fixed order), else a uniformly random legal move. On reaching its goal it draws a new one,
+    uniformly among the other cells it can reach, so it never stagnates.
+    """
 
     name = "epsilon_shortest"
 

@@ -1,4 +1,4 @@
-"""Estimators of hidden x-agents (SPEC.md, "Estimators").
+"""Estimators of hidden x-agents (docs/model.md, "Estimators").
 
 :data:`ESTIMATORS` is the one registry: the key is the option of the ``estimator`` config group
 (``conf/estimator/<key>.yaml``), the value the schema dataclass whose ``build()`` makes it.

@@ -1,4 +1,4 @@
-"""The estimator interface: what the o-agent believes about an x-agent (SPEC.md, "Estimators").
+"""The estimator interface: what the o-agent believes about an x-agent (docs/model.md, Estimators).
 
 All estimators share one life cycle:
 
@@ -134,7 +134,7 @@ def propagate(world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float
     """One step of a cell distribution under an action distribution.
 
     At each cell, the probability of an illegal action is spread over the legal ones in
-    proportion to theirs (x-agents never move into walls or obstacles; SPEC.md "x-agents").
+    proportion to theirs (x-agents never move into walls or obstacles; docs/model.md "x-agents").
     """
     probs = [float(x) for x in action_probs]
     out: CellDist = {}

@@ -122,7 +122,7 @@ class GRUEstimator(Estimator):
 
 @dataclass
 class GRUData:
-    """Where the GRU's training trajectories come from (SPEC.md x-agents; seeds split by name)."""
+    """Where the GRU's training trajectories come from (docs/model.md "x-agents"; seeds by name)."""
 
     #: Grid side of the training worlds.
     size: int = 15

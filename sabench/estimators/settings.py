@@ -29,7 +29,7 @@ class EstimatorSettings:
 
     #: Registry key (sabench/estimators/__init__.py).
     name: str = "none"
-    #: Horizons 1..H of every rollout (SPEC.md default 10).
+    #: Horizons 1..H of every rollout (docs/model.md default 10).
     horizon: int = 10
     #: Steps between two rollouts of one x-agent (paper Sec. III-A: predict n, update every n).
     update_every: int = 1

@@ -1,4 +1,4 @@
-"""One master seed drives every random source (SPEC.md, "Measured per episode").
+"""One master seed drives every random source (docs/model.md, "Measured per episode").
 
 The episode seed depends only on ``(seed, episode)``: never on the controller, the estimator or
 the radius, so episode ``i`` of seed ``s`` is the same world everywhere and comparisons are paired.
