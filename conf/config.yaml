@@ -5,9 +5,9 @@ defaults:
   # The world: obstacles, x-agents, rewards (conf/env/).
   - env: grid
   # Who decides when an x-agent is observed or estimated (conf/controller/).
-  - controller: dijkstra
+  - controller: game
   # What the o-agent believes about a hidden x-agent (conf/estimator/).
-  - estimator: none
+  - estimator: gru
   - _self_
   # A preset sweep that reproduces one of the paper's figures (conf/experiment/); none by default.
   - experiment: null
@@ -39,9 +39,10 @@ horizon_study:
   episodes: 100
   # Steps per trajectory; null means 4 * size.
   length: null
-  # Score a rollout every this many steps.
-  anchor_every: 2
-  # Observations before the first scored rollout.
+  # Score the rollout in use every this many steps (1: every step). The rollout is requested at
+  # every step regardless, as in navigation; must share no factor with estimator.update_every.
+  anchor_every: 1
+  # Observations before the first rollout request (and the first anchor).
   min_history: 4
 
 # Risk R(h) = sum_i P(E_i) S(E_i) over the events hit / near / miss (docs/model.md "Risk").

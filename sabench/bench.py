@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sabench.controllers import DijkstraController, SituationalAgent
+from sabench.controllers import DijkstraController, FlowSettings, SituationalAgent
 from sabench.envs import GridWorldEnv
 from sabench.envs.maps import GridMap, draw_obstacles
 from sabench.estimators import NoEstimator
@@ -49,7 +49,7 @@ class EnvCase:
     n_xagents: int
 
 
-#: The headline case of the foundation issue first (size 64, radius 5, 20% obstacles, 1 x-agent).
+#: The headline case first (size 64, radius 5, 20% obstacles, 1 x-agent): the env's speed target.
 ENV_CASES: tuple[EnvCase, ...] = (
     EnvCase(64, 5, 0.2, 1),
     EnvCase(15, 3, 0.1, 1),
@@ -188,12 +188,15 @@ def bench_dqn_inference(radius: int, seconds: float) -> dict[str, float] | None:
 
     from sabench.controllers import DQNConfig
     from sabench.controllers.dqn import load_qnet
+    from sabench.estimators import ESTIMATORS
 
     cfg = DQNConfig(train_if_missing=False)
-    path = cfg.model_path(radius)
+    # The pretrained models are those of the default flow: the GRU live, trust horizon 7.
+    flow = FlowSettings(estimator=ESTIMATORS["gru"](), trust_horizon=7)
+    path = cfg.model_path(radius, flow)
     if not path.exists():
         return None
-    net = load_qnet(cfg, radius, path)
+    net = load_qnet(cfg, radius, path, flow)
     dim = net.obs_dim
     rng = np.random.default_rng(0)
     obs = (rng.random((256, dim)) < 0.2).astype(np.float32)
@@ -241,7 +244,8 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
         if hasattr(ecfg, "train_if_missing"):
             ecfg.train_if_missing = False
         try:
-            agent = SituationalAgent(ccfg.build(radius), ecfg.build(), trust_horizon=7)
+            flow = FlowSettings(estimator=ecfg, trust_horizon=7)
+            agent = SituationalAgent(ccfg.build(radius, flow), ecfg.build(), trust_horizon=7)
         except Exception as err:  # a missing pretrained model: say so in the table
             rows.append([controller, estimator, f"n/a ({type(err).__name__})", "", "", ""])
             continue
@@ -352,7 +356,7 @@ def _presets_section() -> None:
         )
     )
     print(
-        "Target (paper issue): paper_fig5 and paper_fig4 each within 10 minutes on a 2-core "
+        "Target: paper_fig5 and paper_fig4 each within 10 minutes on a 2-core "
         "machine. The whole command includes Python and torch start-up, the preflight of every "
         "job, Hydra composing each job's config and the workers' start.\n"
     )
@@ -369,7 +373,7 @@ def _train_section() -> None:
             rows.append([what, f"python -m sabench.train {' '.join(args)}", f"{wall:.1f}"])
     rows.append(["all", "", f"{total:.1f} ({total / 60:.1f} min)"])
     print(markdown_table(["model", "command", "wall s"], rows))
-    print("Target (paper issue): every model within 20 minutes on a 2-core machine.\n")
+    print("Target: every model the presets need within 20 minutes on a 2-core machine.\n")
 
 
 SECTIONS: tuple[str, ...] = ("micro", "presets", "train")
@@ -434,7 +438,7 @@ def _micro(seconds: float) -> None:
         )
     )
     print(
-        "Target (foundation issue) for the first row: >= 150,000 steps/s overall and <= 1 ms per "
+        "Target for the first row (the headline case): >= 150,000 steps/s overall and <= 1 ms per "
         "reset. 'bare grid': a numpy grid step with no x-agent and no line of sight, same run.\n"
     )
 
@@ -497,7 +501,7 @@ def _micro(seconds: float) -> None:
             rows,
         )
     )
-    print("Target (controllers issue): at most 15 µs per DQN decision, actions identical to SB3.\n")
+    print("Target: at most 15 µs per DQN decision, actions identical to SB3.\n")
 
     print("## Controllers: decision CPU of the o-agent (size 15, radius 3, 1 x-agent)\n")
     print(

@@ -15,7 +15,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from sabench.controllers import CONTROLLERS, ControllerConfig
+from sabench.controllers import CONTROLLERS, ControllerConfig, FlowSettings
 from sabench.envs import GridWorldEnv, check_env_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
@@ -70,9 +70,10 @@ class HorizonSettings:
     episodes: int = 100
     #: Steps per trajectory; null means 4 * size.
     length: int | None = None
-    #: Score a rollout every this many steps.
-    anchor_every: int = 2
-    #: Observations before the first scored rollout.
+    #: Score the rollout in use every this many steps (1: every step). The rollout is requested
+    #: at every step whatever this is; must share no factor with estimator.update_every.
+    anchor_every: int = 1
+    #: Observations before the first rollout request (and the first anchor).
     min_history: int = 4
 
 
@@ -244,6 +245,14 @@ def validate(cfg: RunConfig) -> None:
                 f"'horizon_study.length' {length} is too short for estimator.horizon={H} and "
                 f"horizon_study.min_history={hs.min_history}"
             )
+        if math.gcd(hs.anchor_every, cfg.estimator.update_every) > 1:
+            # Anchors in step with the refresh meet rollouts of only some ages (anchor_every =
+            # update_every: only fresh ones) and would hide what update_every costs.
+            raise ConfigError(
+                f"'horizon_study.anchor_every' ({hs.anchor_every}) and 'estimator.update_every' "
+                f"({cfg.estimator.update_every}) share a factor, so anchors would line up with the "
+                "rollout refresh; choose an anchor_every coprime with update_every (1 always is)"
+            )
 
 
 def controller_config(cfg: RunConfig) -> ControllerConfig:
@@ -254,3 +263,8 @@ def controller_config(cfg: RunConfig) -> ControllerConfig:
 def estimator_config(cfg: RunConfig) -> EstimatorConfig:
     """The run's estimator schema, typed."""
     return cfg.estimator  # type: ignore[no-any-return]
+
+
+def flow_settings(cfg: RunConfig) -> FlowSettings:
+    """What decides which steps the run's decision flow hands the controller."""
+    return FlowSettings(estimator=cfg.estimator, trust_horizon=cfg.trust_horizon)

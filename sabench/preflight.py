@@ -24,7 +24,7 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from sabench.config import register_configs, to_run_config
+from sabench.config import flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
 from sabench.runner.status import RESUME_NEUTRAL, check_folder, recorded_git
 
@@ -264,7 +264,11 @@ def _check_models(cfg: object, point: list[str]) -> None:
         part = getattr(cfg, group)
         if getattr(part, "train_if_missing", True) or not hasattr(part, "model_path"):
             continue
-        path = part.model_path(cfg.radius) if group == "controller" else part.model_path()  # type: ignore[attr-defined]
+        path = (
+            part.model_path(cfg.radius, flow_settings(cfg))  # type: ignore[attr-defined]
+            if group == "controller"
+            else part.model_path()  # type: ignore[attr-defined]
+        )
         if not path.exists():
             args = " ".join(p for p in point if not p.startswith("hydra"))
             raise ConfigError(

@@ -15,7 +15,7 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 
 from sabench import models
-from sabench.config import register_configs, to_run_config
+from sabench.config import flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ModelError
 from sabench.preflight import CONF_DIR, expand, preflight
 from sabench.runner.job import set_torch_threads
@@ -41,10 +41,18 @@ def main(argv: list[str] | None = None) -> int:
             # Fixed threads: float sums in torch depend on them, and training must repeat exactly.
             set_torch_threads(cfg.torch_threads)
             paths = []
-            if hasattr(cfg.controller, "train_model"):
-                paths.append(cfg.controller.train_model(cfg.radius, args.out, force=args.force))
+            trains_controller = hasattr(cfg.controller, "train_model")
             if hasattr(cfg.estimator, "train_model"):
-                paths.append(cfg.estimator.train_model(args.out, force=args.force))
+                # With a trainable controller the estimator is what its flow runs on: trained
+                # if missing, but --force retrains only the controller.
+                force = args.force and not trains_controller
+                paths.append(cfg.estimator.train_model(args.out, force=force))
+            if trains_controller:
+                paths.append(
+                    cfg.controller.train_model(
+                        cfg.radius, args.out, force=args.force, flow=flow_settings(cfg)
+                    )
+                )
             if not paths:
                 raise ConfigError(
                     f"controller={cfg.controller.name} and estimator={cfg.estimator.name} have "

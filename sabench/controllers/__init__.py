@@ -10,6 +10,7 @@ from sabench.controllers.base import (
     Briefing,
     Controller,
     ControllerConfig,
+    FlowSettings,
     Percept,
     XAgentBelief,
 )
@@ -18,7 +19,7 @@ from sabench.controllers.dqn import DQNConfig, DQNController
 from sabench.controllers.flow import BRANCH_NAMES, Branch, SituationalAgent
 from sabench.controllers.game import GameConfig, GameController
 
-#: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius)``).
+#: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius, flow)``).
 CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig, "game": GameConfig, "dqn": DQNConfig}
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "DQNController",
     "DijkstraConfig",
     "DijkstraController",
+    "FlowSettings",
     "GameConfig",
     "GameController",
     "Percept",

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import ClassVar, Protocol
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar, Protocol
 
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.types import Cell, ObsArray
@@ -102,6 +102,42 @@ class Controller(ABC):
         return 0
 
 
+@dataclass(frozen=True)
+class FlowSettings:
+    """What decides which steps the decision flow hands a controller, and with which beliefs.
+
+    A learned controller (the DQN) is trained inside the same flow it decides in, so its model
+    depends on these: its key includes them.
+
+    Attributes:
+        estimator: The run's estimator config (``estimator=none``: only observed steps).
+        trust_horizon: Steps after the last sighting during which the estimate is acted on.
+    """
+
+    estimator: Any = None
+    trust_horizon: int = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether an estimator hands the controller estimating steps too."""
+        return self.estimator is not None and getattr(self.estimator, "name", "none") != "none"
+
+    def spec(self) -> dict[str, Any] | None:
+        """Everything of the flow that changes what a controller is handed; None without one.
+
+        The estimator's every setting counts (its model's settings, ``horizon``,
+        ``update_every``), except where its model is looked for.
+        """
+        if not self.active:
+            return None
+        est = {
+            k: v
+            for k, v in asdict(self.estimator).items()
+            if k not in ("model_dir", "train_if_missing")
+        }
+        return {"estimator": est, "trust_horizon": self.trust_horizon}
+
+
 class ControllerConfig(Protocol):
     """What every schema of the ``controller`` config group provides (a dataclass per option)."""
 
@@ -111,5 +147,8 @@ class ControllerConfig(Protocol):
     def validate(self) -> None:
         """Raise :class:`~sabench.errors.ConfigError` on an out-of-range value."""
 
-    def build(self, radius: int) -> Controller:
-        """The controller this config describes, for observation radius ``radius``."""
+    def build(self, radius: int, flow: FlowSettings | None = None) -> Controller:
+        """The controller this config describes, for observation radius ``radius``.
+
+        ``flow`` says which steps the decision flow hands it (only a learned controller uses it).
+        """

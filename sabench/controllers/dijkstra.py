@@ -10,7 +10,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
+from sabench.controllers.base import (
+    Briefing,
+    Controller,
+    FlowSettings,
+    Percept,
+    XAgentBelief,
+)
 from sabench.envs.maps import NextHopField
 
 
@@ -35,6 +41,19 @@ class DijkstraController(Controller):
         r, c = percept.pos
         return self._path.next_action(r * self._size + c)
 
+    def memory_bytes(self) -> int:
+        """Nothing of its own: 0 bytes.
+
+        The only state is the shortest-path field handed in at reset, which is the decision
+        flow's plan and counted there
+        (:meth:`~sabench.controllers.flow.SituationalAgent.memory_bytes`),
+        and the grid side.
+
+        Returns:
+            0.
+        """
+        return 0
+
 
 @dataclass
 class DijkstraConfig:
@@ -46,6 +65,6 @@ class DijkstraConfig:
     def validate(self) -> None:
         """Nothing to check."""
 
-    def build(self, radius: int) -> DijkstraController:
+    def build(self, radius: int, flow: FlowSettings | None = None) -> DijkstraController:
         """A :class:`DijkstraController` (the radius does not matter to it)."""
         return DijkstraController()

@@ -3,11 +3,14 @@
 ``MlpPolicy`` with two hidden layers of 128 (paper Sec. IV-A), one model per observation radius
 and environment family (the observation size depends on the radius). The DQN decides only in the
 steps where the flow hands it the decision, and it is trained the same way: the training env
-(:class:`FlowTrainingEnv`) plays the shortest-path branch itself and stops at each step where an
-x-agent is observed; a DQN transition runs from one such decision to the next, its reward the sum
-of the env's rewards in between (a semi-MDP: SB3 discounts once per decision). The env's reward is
-documented in :class:`~sabench.envs.grid.GridWorldEnv`: progress toward the goal, a step cost,
-``-chi`` per collision and a goal bonus.
+(:class:`FlowTrainingEnv`) runs the run's decision flow, with the run's estimator live, plays the
+shortest-path branch itself and stops at each step the flow hands over (an x-agent observed, or
+hidden but seen within ``trust_horizon`` steps); a DQN transition runs from one such decision to
+the next, its reward the sum of the env's rewards in between (a semi-MDP: SB3 discounts once per
+decision). The model's key therefore holds the flow's settings (estimator, ``trust_horizon``,
+``estimator.update_every``): a model trained for one flow is never used in another. The env's
+reward is documented in :class:`~sabench.envs.grid.GridWorldEnv`: progress toward the goal, a
+step cost, ``-chi`` per collision and a goal bonus.
 
 In the estimating branch the DQN sees its observation with the estimator's most likely cell of
 each hidden x-agent marked as occupied: it acts on the prediction.
@@ -31,7 +34,14 @@ import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
-from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
+from sabench.controllers.base import (
+    Briefing,
+    Controller,
+    FlowSettings,
+    Percept,
+    XAgentBelief,
+)
+from sabench.controllers.flow import Branch
 from sabench.envs.maps import NextHopField
 from sabench.errors import ConfigError, ModelError
 
@@ -130,59 +140,99 @@ class DQNController(Controller):
 class FlowTrainingEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
     """The grid world as the DQN sees it inside the decision flow.
 
-    ``reset`` and ``step`` return only at decision points: steps where an x-agent is observed.
-    Between them the shortest-path move is played and the rewards are summed. Episodes in which
-    no x-agent is ever observed give the DQN nothing to decide and are skipped (with a cap). At
-    radius 0 every step is a decision (see :meth:`_advance`).
+    ``reset`` and ``step`` return only at decision points: the steps where the decision flow
+    (:class:`~sabench.controllers.flow.SituationalAgent`) hands the controller the decision,
+    with the observation the DQN then decides on. That is the same flow, with the same
+    estimator live, as in a run: an x-agent observed (branch ``observed``), or hidden but seen
+    within ``trust_horizon`` steps (branch ``estimating``, the estimator's most likely cell of
+    each hidden x-agent marked as occupied). Between decision points the shortest-path move is
+    played and the rewards are summed. Episodes in which the DQN is never handed a decision are
+    skipped (with a cap). At radius 0 every step is a decision (see :meth:`_advance`).
+
+    Args:
+        env_kwargs: Keyword arguments of :class:`~sabench.envs.grid.GridWorldEnv`.
+        flow: The run's flow settings; None or ``estimator=none``: observed steps only.
+        max_skips: Episodes skipped at most in one ``reset``.
     """
 
     metadata = {"render_modes": []}  # noqa: RUF012
 
-    def __init__(self, env_kwargs: dict[str, Any], max_skips: int = 1000) -> None:
+    def __init__(
+        self,
+        env_kwargs: dict[str, Any],
+        flow: FlowSettings | None = None,
+        max_skips: int = 1000,
+    ) -> None:
+        from sabench.controllers.dijkstra import DijkstraController
+        from sabench.controllers.flow import SituationalAgent
         from sabench.envs import GridWorldEnv
+        from sabench.estimators.none import NoEstimator
 
         self.env = GridWorldEnv(**env_kwargs)
         self.observation_space = self.env.observation_space
         self.action_space = self.env.action_space
         self.max_skips = max_skips
-        self._obs: npt.NDArray[np.float32] | None = None
+        flow = flow or FlowSettings()
+        estimator = flow.estimator.build() if flow.active else NoEstimator()
+        # The controller is never asked: the DQN being trained decides where the flow hands over.
+        self.agent = SituationalAgent(DijkstraController(), estimator, flow.trust_horizon)
+        self._percept: Percept | None = None
+        self._branch: Branch | None = None
+        self._t = 0
 
     def _advance(
         self, obs: npt.NDArray[np.float32], info: dict[str, Any]
     ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        """Play shortest-path moves until an x-agent is observed or the episode ends."""
+        """Play shortest-path moves until the flow hands over a decision or the episode ends."""
         total = 0.0
         env = self.env
-        if env.radius == 0:
-            # Blind: the flow never hands the DQN a decision, so the model of radius 0 is never
-            # used; training it on every step keeps the setting from spinning without decisions.
-            return obs, total, False, False, info
-        while not info.get("observed"):
-            r, c = env.agent_pos
-            action = env.goal_field.next_action(r * env.size + c)
-            obs, reward, terminated, truncated, info = env.step(action)
+        agent = self.agent
+        while True:
+            percept = Percept(self._t, obs, env.agent_pos, env.observed_cells())
+            branch, beliefs, planned = agent.prepare(percept)
+            if branch != Branch.SHORTEST or env.radius == 0:
+                # Blind (radius 0): the flow never hands the DQN a decision, so the model of
+                # radius 0 is never used; training it on every step keeps the setting from
+                # spinning without decisions.
+                self._percept, self._branch = percept, branch
+                return (
+                    mark_beliefs(obs, percept.pos, env.radius, beliefs),
+                    total,
+                    False,
+                    False,
+                    info,
+                )
+            agent.record(percept, planned, branch)
+            obs, reward, terminated, truncated, info = env.step(planned)
+            self._t += 1
             total += reward
             if terminated or truncated:
                 return obs, total, terminated, truncated, info
-        return obs, total, False, False, info
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         env_seed = None if seed is None else int(seed)
+        env = self.env
         for _ in range(self.max_skips):
-            obs, info = self.env.reset(seed=env_seed)
+            obs, info = env.reset(seed=env_seed)
             env_seed = None
+            self._t = 0
+            self.agent.reset(Briefing(env.grid_map, env.agent_pos, env.goal, env.radius), env)
             obs, _, terminated, truncated, info = self._advance(obs, info)
             if not (terminated or truncated):
                 return obs, info
-        return obs, info  # a blind setting: hand back a terminal-free start anyway
+        return obs, info  # a setting with no decisions: hand back a terminal-free start anyway
 
     def step(
         self, action: Any
     ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self._percept is not None and self._branch is not None:
+            self.agent.record(self._percept, int(action), self._branch)
+        self._percept = self._branch = None
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self._t += 1
         if terminated or truncated:
             return obs, float(reward), terminated, truncated, info
         obs, more, terminated, truncated, info = self._advance(obs, info)
@@ -295,56 +345,83 @@ class DQNConfig:
         if not 0 < t.gamma <= 1:
             raise ConfigError(f"'controller.train.gamma' must be in (0, 1] (got {t.gamma})")
 
-    def spec(self, radius: int) -> dict[str, Any]:
-        """Everything that changes the model for ``radius`` (its key is a hash of it)."""
-        return {
+    def spec(self, radius: int, flow: FlowSettings | None = None) -> dict[str, Any]:
+        """Everything that changes the model for ``radius`` (its key is a hash of it).
+
+        With an estimator, the flow's settings are part of it (:meth:`FlowSettings.spec`): they
+        decide which steps the DQN is handed and what it sees there. Without one the spec is
+        what it was before estimating steps were trained, so such models keep their keys.
+        """
+        spec: dict[str, Any] = {
             "radius": radius,
             "train_seed": self.train_seed,
             "net_arch": list(self.net_arch),
             "env": asdict(self.env),
             "train": asdict(self.train),
         }
+        flow_spec = (flow or FlowSettings()).spec()
+        if flow_spec is not None:
+            spec["flow"] = flow_spec
+        return spec
 
-    def model_path(self, radius: int, out: Path | None = None) -> Path:
+    def model_path(
+        self, radius: int, flow: FlowSettings | None = None, out: Path | None = None
+    ) -> Path:
         """Where the model of ``radius`` is, or would be saved (``out`` or outputs/models)."""
         from sabench import models
 
-        key = models.model_key("dqn", self.spec(radius))
+        key = models.model_key("dqn", self.spec(radius, flow))
         if out is not None:
             return Path(out) / f"{key}.pt"
         found = models.find(key, models.search_dirs(self.model_dir))
         return found if found is not None else models.TRAINED_MODELS / f"{key}.pt"
 
     def train_model(
-        self, radius: int, out: Path, force: bool = False, progress: bool = True
+        self,
+        radius: int,
+        out: Path,
+        force: bool = False,
+        progress: bool = True,
+        flow: FlowSettings | None = None,
     ) -> Path:
         """Train the model of ``radius`` into ``out`` unless a valid one is there."""
-        path = self.model_path(radius, out)
+        path = self.model_path(radius, flow, out)
         if path.exists() and not force:
-            load_qnet(self, radius, path)
+            load_qnet(self, radius, path, flow)
             return path
-        train_dqn(self, radius, path, progress=progress)
+        train_dqn(self, radius, path, progress=progress, flow=flow)
         return path
 
-    def build(self, radius: int) -> DQNController:
+    def build(self, radius: int, flow: FlowSettings | None = None) -> DQNController:
         """A :class:`DQNController` with the model of ``radius``, trained first if missing.
 
         Raises:
             ModelError: if the model is corrupted, of another observation shape or config, or
                 missing while ``train_if_missing`` is false.
         """
-        path = self.model_path(radius)
+        path = self.model_path(radius, flow)
         if not path.exists() and not path.with_suffix(".json").exists():
             if not self.train_if_missing:
                 raise ModelError(
                     f"no DQN model for radius {radius} ({path.name}); run `python -m sabench.train "
-                    f"controller=dqn radius={radius}` or set controller.train_if_missing=true"
+                    f"controller=dqn radius={radius}` with the run's estimator keys, or set "
+                    "controller.train_if_missing=true"
                 )
-            train_dqn(self, radius, path)
-        return DQNController(load_qnet(self, radius, path), radius)
+            est = flow.estimator.name if flow is not None and flow.active else "none"
+            print(
+                f"sabench: no DQN model for radius {radius} with estimator={est} "
+                f"({path.stem}): training it now ({self.train.total_timesteps} decisions, "
+                f"minutes) into {path.parent}",
+                file=sys.stderr,
+                flush=True,
+            )
+            train_dqn(self, radius, path, flow=flow)
+        return DQNController(load_qnet(self, radius, path, flow), radius)
 
 
-def load_qnet(cfg: DQNConfig, radius: int, path: Path) -> NumpyQNet:
+def load_qnet(
+    cfg: DQNConfig, radius: int, path: Path, flow: FlowSettings | None = None
+) -> NumpyQNet:
     """The q-network at ``path`` after the store's checks and an observation-shape check.
 
     Raises:
@@ -352,7 +429,7 @@ def load_qnet(cfg: DQNConfig, radius: int, path: Path) -> NumpyQNet:
     """
     from sabench import models
 
-    state, sidecar = models.load(path, "dqn", cfg.spec(radius))
+    state, sidecar = models.load(path, "dqn", cfg.spec(radius, flow))
     net = NumpyQNet.from_state(state)
     want = (2 * radius + 1) ** 2 + 2
     if net.obs_dim != want or sidecar.get("obs_dim") != want:
@@ -362,8 +439,17 @@ def load_qnet(cfg: DQNConfig, radius: int, path: Path) -> NumpyQNet:
     return net
 
 
-def train_dqn(cfg: DQNConfig, radius: int, path: Path | None, progress: bool = True) -> Any:
-    """Train SB3's DQN for ``radius`` and save its q-network at ``path`` (with a sidecar).
+def train_dqn(
+    cfg: DQNConfig,
+    radius: int,
+    path: Path | None,
+    progress: bool = True,
+    flow: FlowSettings | None = None,
+) -> Any:
+    """Train SB3's DQN for ``radius`` inside ``flow`` and save its q-network at ``path``.
+
+    The evaluation env of SB3's ``EvalCallback`` is seeded from ``train_seed`` (a stream of its
+    own), so the learning curve in the sidecar repeats.
 
     Returns:
         The SB3 model.
@@ -376,8 +462,12 @@ def train_dqn(cfg: DQNConfig, radius: int, path: Path | None, progress: bool = T
 
     e, t = cfg.env, cfg.train
     kwargs = {"radius": radius, **asdict(e)}
-    env = Monitor(FlowTrainingEnv(kwargs))
-    eval_env = Monitor(FlowTrainingEnv(kwargs))
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env = Monitor(FlowTrainingEnv(kwargs, flow))
+    eval_env = DummyVecEnv([lambda: Monitor(FlowTrainingEnv(kwargs, flow))])
+    # SB3 seeds the training env from seed=; the evaluation env it leaves unseeded.
+    eval_env.seed(int(np.random.SeedSequence([cfg.train_seed, 1]).generate_state(1)[0]))
     model = DQN(
         "MlpPolicy",
         env,
@@ -422,7 +512,7 @@ def train_dqn(cfg: DQNConfig, radius: int, path: Path | None, progress: bool = T
             path,
             state,
             "dqn",
-            cfg.spec(radius),
+            cfg.spec(radius, flow),
             {"obs_dim": (2 * radius + 1) ** 2 + 2, "training": {"eval_curve": curve}},
         )
     return model

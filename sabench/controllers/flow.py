@@ -17,7 +17,8 @@ from enum import IntEnum
 from typing import TYPE_CHECKING
 
 from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
-from sabench.envs.maps import NextHopField
+from sabench.envs.maps import GridMap, NextHopField
+from sabench.types import MOVES
 
 if TYPE_CHECKING:
     from sabench.envs.grid import GridWorldEnv
@@ -46,8 +47,8 @@ class SituationalAgent:
 
     Attributes:
         branch_counts: Steps decided by each branch this episode, in :class:`Branch` order.
-        route_changes: Decisions this episode that left the static shortest path (the action
-            differed from the shortest-path move from the o-agent's cell).
+        route_changes: Moves this episode that did not shorten the static shortest-path distance
+            to the goal (see :meth:`record`).
         estimator_calls: Rollouts the estimator computed this episode (its costly part).
         last_beliefs: The beliefs handed to the controller at the last step (empty if none).
         controller_cpu_s: Thread CPU spent in the controller this episode.
@@ -59,6 +60,7 @@ class SituationalAgent:
         self.estimator = estimator
         self.trust_horizon = trust_horizon
         self._path: NextHopField | None = None
+        self._map: GridMap | None = None
         self._size = 0
         self._last_seen: dict[int, int] = {}
         self.branch_counts = [0, 0, 0]
@@ -78,6 +80,7 @@ class SituationalAgent:
         size = briefing.size
         goal = briefing.goal[0] * size + briefing.goal[1]
         self._path = briefing.map.field_to(goal)
+        self._map = briefing.map
         self._size = size
         self._last_seen = {}
         self.branch_counts = [0, 0, 0]
@@ -96,8 +99,17 @@ class SituationalAgent:
             raise RuntimeError("reset() the agent before using it")
         return self._path
 
-    def act(self, percept: Percept) -> tuple[int, Branch]:
-        """Decide one step: the action id and the branch that chose it."""
+    def prepare(self, percept: Percept) -> tuple[Branch, list[XAgentBelief], int]:
+        """The first half of a step: observe, pick the branch and build the beliefs.
+
+        The estimator folds in this step's observations; nothing is decided yet. The training env
+        of the DQN (:class:`~sabench.controllers.dqn.FlowTrainingEnv`) calls this directly, so that
+        the DQN is handed exactly the steps, and the beliefs, it is handed when it runs.
+
+        Returns:
+            The branch, the beliefs for the controller (empty in the shortest-path branch) and the
+            shortest-path action from the o-agent's cell.
+        """
         path = self.path
         r, c = percept.pos
         planned = path.next_action(r * self._size + c)
@@ -117,34 +129,55 @@ class SituationalAgent:
             for i, seen in self._last_seen.items()
             if 0 < t - seen <= self.trust_horizon
         ]
+        t0 = clock()
         if visible:
             branch = Branch.OBSERVED
-            t0 = clock()
             beliefs = [self._observed(i, cell, t) for i, cell in visible.items()]
             if estimator.active:
                 # Hidden but recently seen x-agents stay in the picture while others are seen.
                 beliefs += [self._estimated(i, age, t) for i, age in recent]
-            t1 = clock()
-            action = self.controller.act(percept, beliefs)
-            self.estimator_cpu_s += t1 - t0
-            self.controller_cpu_s += clock() - t1
+        elif estimator.active and recent:
+            branch = Branch.ESTIMATING
+            beliefs = [self._estimated(i, age, t) for i, age in recent]
         else:
-            if estimator.active and recent:
-                branch = Branch.ESTIMATING
-                t0 = clock()
-                beliefs = [self._estimated(i, age, t) for i, age in recent]
-                t1 = clock()
-                action = self.controller.act(percept, beliefs)
-                self.estimator_cpu_s += t1 - t0
-                self.controller_cpu_s += clock() - t1
-            else:
-                branch = Branch.SHORTEST
-                action = planned
-        self.last_beliefs = beliefs
+            branch = Branch.SHORTEST
+        self.estimator_cpu_s += clock() - t0
+        return branch, beliefs, planned
+
+    def record(self, percept: Percept, action: int, branch: Branch) -> None:
+        """The second half of a step: count the branch and whether the move is a route change.
+
+        A route change is a move that does not shorten the static shortest-path distance to the
+        goal: a step off every shortest path, or a move into a wall or an obstacle (the o-agent
+        stays). On a successful episode ``detour / 2 <= route_changes <= detour``.
+        """
         self.branch_counts[branch] += 1
-        self.estimator_calls = estimator.calls
-        if action != planned:
+        self.estimator_calls = self.estimator.calls
+        # The shortest-path branch's move always shortens the distance: no lookup needed there.
+        if branch != Branch.SHORTEST and not self._shortens(percept.pos, action):
             self.route_changes += 1
+
+    def _shortens(self, pos: tuple[int, int], action: int) -> bool:
+        dr, dc = MOVES[action]
+        to = (pos[0] + dr, pos[1] + dc)
+        if self._map is None or not self._map.is_free(to):
+            return False
+        size = self._size
+        path = self.path
+        return path.distance(to[0] * size + to[1]) < path.distance(pos[0] * size + pos[1])
+
+    def act(self, percept: Percept) -> tuple[int, Branch]:
+        """Decide one step: the action id and the branch that chose it."""
+        branch, beliefs, planned = self.prepare(percept)
+        if branch == Branch.SHORTEST:
+            action = planned
+        else:
+            clock = time.thread_time
+            t0 = clock()
+            action = self.controller.act(percept, beliefs)
+            self.controller_cpu_s += clock() - t0
+        self.last_beliefs = beliefs
+        self.record(percept, action, branch)
         return action, branch
 
     def _observed(self, index: int, cell: tuple[int, int], t: int) -> XAgentBelief:

@@ -18,10 +18,17 @@ The move with the highest utility wins; ties go to the shortest-path move (docs/
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
+from sabench.controllers.base import (
+    Briefing,
+    Controller,
+    FlowSettings,
+    Percept,
+    XAgentBelief,
+)
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError
 from sabench.types import MOVES, Cell
@@ -93,6 +100,20 @@ class GameController(Controller):
             return planned
         return u.index(best)
 
+    def memory_bytes(self) -> int:
+        """Bytes this controller allocated itself: the last step's four utilities.
+
+        The controller builds no field of its own. Not counted: the shortest-path field it is
+        handed at reset, which is the decision flow's plan and counted there
+        (:meth:`~sabench.controllers.flow.SituationalAgent.memory_bytes`),
+        and the briefing's map, borrowed from the world (with the legal moves it memoises).
+
+        Returns:
+            Bytes: the list by ``sys.getsizeof`` and its floats (24 B each).
+        """
+        u = self.last_utilities
+        return sys.getsizeof(u) + sum(sys.getsizeof(x) for x in u)
+
 
 @dataclass
 class GameConfig:
@@ -108,6 +129,6 @@ class GameConfig:
         if isinstance(self.chi, bool) or not (self.chi >= 0 and math.isfinite(self.chi)):
             raise ConfigError(f"'controller.chi' must be a finite number >= 0 (got {self.chi!r})")
 
-    def build(self, radius: int) -> GameController:
+    def build(self, radius: int, flow: FlowSettings | None = None) -> GameController:
         """A :class:`GameController` (the radius does not change it)."""
         return GameController(self.chi)

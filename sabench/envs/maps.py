@@ -9,6 +9,7 @@ Cells are addressed ``(row, col)`` with row 0 at the top; a *flat* cell is ``row
 from __future__ import annotations
 
 import hashlib
+import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -22,6 +23,8 @@ from sabench.types import MOVES, BoolGrid, Cell
 
 #: Predecessor value scipy uses for the root and for unreachable cells.
 NO_PRED = -9999
+#: Bytes of a Python int object that is not one of CPython's shared small ints (64-bit: 28).
+_INT_BYTES = sys.getsizeof(2**20)
 
 
 @lru_cache(maxsize=64)
@@ -230,8 +233,13 @@ class NextHopField:
         return out
 
     def nbytes(self) -> int:
-        """Approximate memory held by this field in bytes."""
-        return int(self.pred.nbytes) + 100 * len(self._dist)  # ~100 B per dict entry
+        """Memory held by this field in bytes, measured when called.
+
+        The predecessor array ``(size**2,)`` int32 by ``nbytes``, the memoised distances' dict by
+        ``sys.getsizeof`` (its table) plus one int object per key (28 B: an upper bound, since
+        CPython shares the ints below 257); the values are mostly such small shared ints.
+        """
+        return int(self.pred.nbytes + sys.getsizeof(self._dist) + _INT_BYTES * len(self._dist))
 
 
 class UniformStream:

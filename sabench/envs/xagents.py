@@ -15,6 +15,7 @@ from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import numpy as np
+import numpy.typing as npt
 
 from sabench.envs.maps import GridMap, NextHopField, UniformStream, World
 
@@ -32,6 +33,10 @@ class XAgentPolicy(ABC):
     """
 
     name: ClassVar[str]
+    #: True when the policy's moves do not depend on its goal (then it has no goal to redraw).
+    goal_free: ClassVar[bool] = False
+    #: True when :meth:`next_goals` is every goal of :meth:`goal_closure` but the one reached.
+    redraw_uniform: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -53,6 +58,18 @@ class XAgentPolicy(ABC):
         w = self._width
         self._pad_offsets = (-w, -1, w, 1)
         self._flat_offsets = (-world.size, -1, world.size, 1)
+
+    def next_goals(self, arrived: int) -> npt.NDArray[np.int64]:
+        """Flat goals, equally likely, that the policy may draw on arriving at flat ``arrived``.
+
+        What an exact predictor (the ``oracle`` estimator) mixes over after a possible arrival:
+        by default every other free cell reachable from ``arrived`` (see :meth:`_new_goal`).
+        """
+        return reachable_from(self.world, arrived, exclude_self=True)
+
+    def goal_closure(self, goal: int) -> npt.NDArray[np.int64]:
+        """Every goal the policy can hold from ``goal`` on, ``goal`` included, ascending."""
+        return reachable_from(self.world, goal)
 
     def random_move(self, cell: int) -> int:
         """A uniformly random legal move from flat ``cell``: the flat cell it leads to."""
@@ -129,6 +146,17 @@ class Patrol(EpsilonShortest):
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         self._fields = {self.goal: self.path}
         self._other = self.start
+        self._ends = (self.start, self.goal)
+
+    redraw_uniform = False
+
+    def next_goals(self, arrived: int) -> npt.NDArray[np.int64]:
+        """The other end of the patrol."""
+        return np.array([e for e in self._ends if e != arrived], dtype=np.int64)
+
+    def goal_closure(self, goal: int) -> npt.NDArray[np.int64]:
+        """Both ends of the patrol."""
+        return np.array(sorted(set(self._ends) | {goal}), dtype=np.int64)
 
     def _new_goal(self, cell: int) -> None:
         goal, self._other = self._other, self.goal
@@ -141,6 +169,7 @@ class RandomWalk(XAgentPolicy):
     """A uniformly random legal move every step (ignores ``epsilon`` and its goal)."""
 
     name = "random_walk"
+    goal_free = True
 
     def move(self, cell: int) -> int:
         return self.random_move(cell)
@@ -148,6 +177,18 @@ class RandomWalk(XAgentPolicy):
     def transition(self, cell: int) -> dict[int, float]:
         legal = self.legal_cells(cell)
         return dict.fromkeys(legal, 1.0 / len(legal))
+
+
+def reachable_from(world: GridMap, cell: int, exclude_self: bool = False) -> npt.NDArray[np.int64]:
+    """Flat free cells reachable from flat ``cell``, ascending (``cell`` itself unless excluded).
+
+    The cells :meth:`EpsilonShortest._new_goal` draws a new goal among, uniformly: it redraws
+    until the goal differs from ``cell`` and has a path to it.
+    """
+    pred = world.field_to(cell).pred
+    reach = pred >= 0
+    reach[cell] = not exclude_self
+    return np.flatnonzero(reach).astype(np.int64)
 
 
 def spawn_xagents(

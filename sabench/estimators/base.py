@@ -17,6 +17,7 @@ the grid raises ``ValueError`` at :meth:`Estimator.observe` (it never reaches a 
 from __future__ import annotations
 
 import math
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -287,12 +288,46 @@ class Estimator(ABC):
         return rollout.cell_dist(h)
 
     def memory_bytes(self) -> int:
-        """Bytes of state this estimator holds (tracks, rollouts, weights)."""
-        per_rollout = 8 * 4 * self.horizon + 100 * 4 * self.horizon
-        return 200 * len(self.tracks) + per_rollout * len(self._rollouts) + self._model_bytes()
+        """Bytes of the state this estimator allocated itself, measured when called.
+
+        Counted: the tracks (each :class:`Track`, its attribute dict, cell tuple and ``extra``
+        dict, by ``sys.getsizeof``), the rollouts held (action distributions ``(H, 4)`` float64
+        by ``nbytes``, the cell distributions made so far: each dict by ``sys.getsizeof`` plus
+        :data:`CELL_ENTRY_BYTES` per entry) and whatever :meth:`_model_bytes` adds (weights,
+        per-map arrays, per-track filter states).
+
+        Not counted, because the estimator only borrows them: the briefing's map
+        (:attr:`world`, with the legal moves it memoises as it is queried) and the env a
+        privileged estimator reads. Array headers (about 100 B each) and Python ints are left out.
+
+        The cost is a few ``sys.getsizeof`` calls per track and per held cell distribution.
+
+        Returns:
+            Bytes.
+        """
+        size = sys.getsizeof
+        total = size(self.tracks) + size(self._rollouts)
+        for track in self.tracks.values():
+            total += size(track) + size(track.__dict__) + size(track.cell) + size(track.extra)
+        for held in self._rollouts.values():
+            rollout = held[1]
+            total += size(held) + size(rollout) + rollout.action_probs.nbytes
+            cells = rollout._cells  # those made so far: counting must not make more
+            total += size(cells) + sum(size(d) + CELL_ENTRY_BYTES * len(d) for d in cells)
+        return int(total + self._model_bytes())
 
     def _model_bytes(self) -> int:
+        """Bytes a subclass allocates beyond the tracks and rollouts (weights, per-map arrays).
+
+        Returns:
+            Bytes (0 here: the base class holds nothing else).
+        """
         return 0
+
+
+#: Bytes of one entry of a :data:`CellDist` beyond the dict's own table: its ``(row, col)`` key
+#: tuple and its float value (CPython, 64-bit: 56 + 24). An upper bound where keys are shared.
+CELL_ENTRY_BYTES = sys.getsizeof((0, 0)) + sys.getsizeof(0.0)
 
 
 class EstimatorConfig(Protocol):

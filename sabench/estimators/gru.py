@@ -15,6 +15,7 @@ renormalised away at each cell.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -116,8 +117,24 @@ class GRUEstimator(Estimator):
         )
 
     def _model_bytes(self) -> int:
-        params = sum(p.numel() * p.element_size() for p in self.net.parameters())
-        return int(params) + 4 * self.net.hidden * len(self.hidden)
+        """Bytes of the weights, the hidden states and the per-map arrays.
+
+        Counted: the parameters of the network (GRU and head) and of the ``GRUCell`` copy of
+        the GRU's weights used online; every track's hidden state ``(1, hidden)`` float32, with
+        the dict holding them by ``sys.getsizeof``; and the arrays built from the briefing's map
+        at reset: the neighbour occupancy ``(L, L, 8)`` float32 and the legal-move mask
+        ``(L, L, 4)`` bool. Not counted: the map itself (the briefing's, borrowed), the Python
+        objects of the torch modules, and the rollouts' action distributions, counted by
+        :meth:`Estimator.memory_bytes` (each rollout's lazy cell step reads that same array).
+
+        Returns:
+            Bytes.
+        """
+        tensors = [*self.net.parameters(), *self.net.buffers()]
+        tensors += [*self.cell.parameters(), *self.cell.buffers(), *self.hidden.values()]
+        weights_and_states = sum(t.numel() * t.element_size() for t in tensors)
+        per_map = self._occ.nbytes + self._legal.nbytes
+        return int(weights_and_states + sys.getsizeof(self.hidden) + per_map)
 
 
 @dataclass

@@ -14,6 +14,7 @@ Gaussian of the predicted velocity (covariance ``P_h[2:, 2:] + I / 4``).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -138,21 +139,51 @@ class KalmanEstimator(Estimator):
         kf, _ = self.filters[index]
         x, p = np.asarray(kf.x, float), np.asarray(kf.P, float)
         probs = np.zeros((self.horizon, 4))
-        moments = []
+        # The position moments per horizon, kept by the rollout for its lazy cell distributions:
+        # two arrays of their own (not views of each step's x and P), so they count as such.
+        means = np.empty((self.horizon, 2))
+        covs = np.empty((self.horizon, 2, 2))
         for h in range(self.horizon):
             x, p = predict_moments(x, p, self.q, 1)
             probs[h] = action_probs(x[2:], p[2:, 2:])
-            moments.append((x[:2], p[:2, :2]))
+            means[h], covs[h] = x[:2], p[:2, :2]
         free = self._free
         return Rollout(
             track.cell,
             track.t,
             probs,
-            extend=lambda h, _prev: gaussian_cells(free, *moments[h - 1]),
+            extend=lambda h, _prev: gaussian_cells(free, means[h - 1], covs[h - 1]),
         )
 
     def _model_bytes(self) -> int:
-        return 4 * 4 * 8 * 3 * len(self.filters)
+        """Bytes of the filters, the free-cell grid and the moments the rollouts hold.
+
+        Counted: the noise and prior matrices ``q``, ``r``, ``p0``; the free-cell grid ``(L, L)``
+        bool made from the briefing's map at reset; every filter's arrays (filterpy keeps about
+        17 small ones: state, covariances, gain, priors, posteriors) by ``nbytes``, and its
+        object, attribute dict and floats by ``sys.getsizeof``; and per held rollout the means
+        ``(H, 2)`` and covariances ``(H, 2, 2)`` float64 its lazy cell distributions read (the
+        closure holding them is not counted). The map itself is the briefing's, borrowed, and is
+        not counted (see :meth:`Estimator.memory_bytes`).
+
+        Returns:
+            Bytes.
+        """
+        size = sys.getsizeof
+        total = self.q.nbytes + self.r.nbytes + self.p0.nbytes + self._free.nbytes
+        total += size(self.filters)
+        for held in self.filters.values():
+            kf = held[0]
+            attrs = vars(kf)
+            total += size(held) + size(kf) + size(attrs)
+            for v in attrs.values():
+                if isinstance(v, np.ndarray):
+                    total += v.nbytes
+                elif isinstance(v, float):
+                    total += size(v)
+        # Shapes fixed by _rollout: (H, 2) + (H, 2, 2) float64 per held rollout.
+        total += len(self._rollouts) * self.horizon * (2 + 4) * 8
+        return int(total)
 
 
 @dataclass

@@ -9,7 +9,11 @@ from sabench.estimators.settings import EstimatorSettings
 
 
 class NoEstimator(Estimator):
-    """Believes nothing: :meth:`predict` is always empty and the flow never estimates."""
+    """Believes nothing: :meth:`predict` is always empty and the flow never estimates.
+
+    Its :meth:`~Estimator.memory_bytes` is the base's: in the flow, which never calls
+    :meth:`observe` on it, only the two empty dicts of tracks and rollouts (128 B).
+    """
 
     name = "none"
     active = False

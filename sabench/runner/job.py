@@ -29,7 +29,7 @@ from typing import Any
 import pandas as pd
 from tqdm import tqdm
 
-from sabench.config import RunConfig, controller_config, estimator_config
+from sabench.config import RunConfig, controller_config, estimator_config, flow_settings
 from sabench.controllers import SituationalAgent
 from sabench.monitor import ProcessMonitor
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
@@ -144,7 +144,9 @@ def _run(
     controller_cfg = controller_config(cfg)
     estimator_cfg = estimator_config(cfg)
     agent = SituationalAgent(
-        controller_cfg.build(cfg.radius), estimator_cfg.build(), cfg.trust_horizon
+        controller_cfg.build(cfg.radius, flow_settings(cfg)),
+        estimator_cfg.build(),
+        cfg.trust_horizon,
     )
     labels = EpisodeLabels(
         controller=controller_cfg.name,
@@ -231,7 +233,9 @@ def models_used(cfg: RunConfig) -> dict[str, str | None]:
     out: dict[str, str | None] = {}
     controller, estimator = controller_config(cfg), estimator_config(cfg)
     out["controller"] = (
-        str(controller.model_path(cfg.radius)) if hasattr(controller, "model_path") else None
+        str(controller.model_path(cfg.radius, flow_settings(cfg)))
+        if hasattr(controller, "model_path")
+        else None
     )
     out["estimator"] = str(estimator.model_path()) if hasattr(estimator, "model_path") else None
     return out
