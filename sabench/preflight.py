@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import os
 import re
+import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +26,7 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from sabench.config import flow_settings, register_configs, to_run_config
+from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
 from sabench.runner.status import RESUME_NEUTRAL, check_folder, recorded_git
 
@@ -223,6 +225,7 @@ class Plan:
         job_dirs: Each job's folder (empty for a single run in a new folder).
         states: Each job folder's state (:func:`sabench.runner.status.job_state`).
         kept_commits: The git commits the complete (kept) jobs were run at, with their counts.
+        notes: One line each about settings that change nothing (said once per command).
     """
 
     multirun: bool
@@ -232,6 +235,7 @@ class Plan:
     job_dirs: list[Path] = field(default_factory=list)
     states: list[str] = field(default_factory=list)
     kept_commits: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def to_run(self) -> int:
@@ -301,6 +305,51 @@ def _compose_point(
     for override in values:
         OmegaConf.update(cfg, override.get_key_element(), override.value(), merge=True)
     return cfg
+
+
+def _no_effect(cfg: RunConfig, point: list[str]) -> list[str]:
+    """Notes on settings of one job that change none of its outcomes."""
+    if cfg.task != "navigate" or cfg.controller.name != "dijkstra":
+        return []
+    notes = []
+    if cfg.estimator.name != "none":
+        notes.append(
+            f"note: estimator={cfg.estimator.name} changes no outcome under controller=dijkstra "
+            "(the shortest path ignores what it sees and believes); it only costs decision CPU"
+        )
+    keys = {line.lstrip("+").split("=", 1)[0] for line in point}
+    if "radius" in keys:
+        notes.append(
+            "note: radius changes no outcome under controller=dijkstra (the shortest path ignores "
+            "what it sees); choose controller=game or dqn to see the radius trade-off"
+        )
+    return notes
+
+
+def check_folder_can_be_made(folder: Path, key: str) -> None:
+    """Refuse an output folder that cannot be created, before anything is written.
+
+    The nearest existing ancestor must be a folder in which a new folder can be made (tried
+    with a temporary one, removed at once: nothing is left behind).
+
+    Raises:
+        ConfigError: naming the key, the folder and why.
+    """
+    base = folder.absolute()
+    while not base.exists():
+        base = base.parent
+    if base == folder.absolute() and base.is_dir():
+        return
+    if not base.is_dir():
+        raise ConfigError(f"'{key}' {str(folder)!r} cannot be made: {base} is not a folder")
+    try:
+        probe = tempfile.mkdtemp(prefix=".sabench-probe-", dir=base)
+    except OSError as err:
+        raise ConfigError(
+            f"'{key}' {str(folder)!r} cannot be made in {base} ({err.strerror or err}); "
+            "choose a folder you can write to"
+        ) from None
+    os.rmdir(probe)
 
 
 def plan(argv: Sequence[str]) -> Plan | None:
@@ -400,6 +449,9 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 _check_models(run_cfg, point)
             except ConfigError as err:
                 raise ConfigError(f"{err}{where}") from None
+            for note in _no_effect(run_cfg, point):
+                if note not in result.notes:
+                    result.notes.append(note)
             if folder is None:
                 continue
             job_dir = folder / job_subdir(point, exclude, *seps) if multirun else folder

@@ -27,8 +27,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
-from sabench.preflight import Plan, flags_first, job_dir_name, plan
-from sabench.runner import run_job
+from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
+from sabench.runner import run_job, summary_line
 from sabench.runner.provenance import git_info
 from sabench.runner.status import job_state, mark_failed
 
@@ -48,8 +48,9 @@ def _job(cfg: DictConfig) -> None:
     multirun = hc.mode == RunMode.MULTIRUN
     kept = job_state(out_dir).state == "complete"
     try:
-        run_job(
-            to_run_config(cfg),
+        run_cfg = to_run_config(cfg)
+        table = run_job(
+            run_cfg,
             out_dir,
             resolved=OmegaConf.to_container(cfg, resolve=True),  # type: ignore[arg-type]
             overrides=list(hc.overrides.task),
@@ -67,6 +68,10 @@ def _job(cfg: DictConfig) -> None:
         return
     if kept:
         _say(f"job {name} is complete already: kept")
+    elif multirun:
+        _say(f"job {name}: {summary_line(run_cfg, table)}")
+    else:
+        _say(f"wrote {out_dir}: {summary_line(run_cfg, table)}")
 
 
 def _finish(result: Plan) -> int:
@@ -92,9 +97,17 @@ def main() -> None:
     argv = flags_first(sys.argv[1:])
     try:
         result = plan(argv)
+        if result is not None and result.folder is not None:
+            key = "hydra.sweep.dir" if result.multirun else "hydra.run.dir"
+            check_folder_can_be_made(result.folder, key)
     except ConfigError as err:
         _say(f"error: {err}")
         raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        _say("interrupted while checking the command line; nothing was run or written")
+        raise SystemExit(130) from None
+    for note in result.notes if result is not None else ():
+        _say(note)
     if result is not None and result.folder is not None:
         # The folder the plan checked is the one Hydra gets: named after the command line when
         # none is given (so the same command resumes it), resolved when it holds ${...}.

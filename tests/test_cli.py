@@ -106,3 +106,62 @@ def test_multirun_with_all_three_controllers(tmp_path: Path) -> None:
     assert sorted(summary["controller"].unique()) == ["dijkstra", "dqn", "game"]
     assert len(summary) == 6
     assert (summary["episodes"] == 4).all()
+
+
+def test_a_single_run_says_where_it_wrote_and_what_it_measured(tmp_path: Path) -> None:
+    out = tmp_path / "one"
+    done = _run("sabench.run", "size=6", "episodes=3", f"hydra.run.dir={out}", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    line = [x for x in done.stderr.splitlines() if x.startswith("sabench: wrote")]
+    assert line == [
+        line[0]
+    ] and f"wrote {out}: 3 episodes of game+gru at size 6, radius 3: success" in line[0]
+    assert (out / "episodes.csv").exists()
+
+
+def test_settings_without_effect_get_a_note(tmp_path: Path) -> None:
+    done = _run(
+        "sabench.run",
+        "-m",
+        "controller=dijkstra",
+        "estimator=kalman",
+        "radius=0,2",
+        "size=6",
+        "episodes=2",
+        f"hydra.sweep.dir={tmp_path / 's'}",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    notes = [x for x in done.stderr.splitlines() if x.startswith("sabench: note:")]
+    assert len(notes) == 2  # once each per command, not once per job
+    assert "estimator=kalman changes no outcome under controller=dijkstra" in notes[0]
+    assert "radius changes no outcome under controller=dijkstra" in notes[1]
+
+
+@pytest.mark.parametrize("key", ["hydra.run.dir", "hydra.sweep.dir"])
+def test_an_output_folder_that_cannot_be_made_is_one_line(tmp_path: Path, key: str) -> None:
+    args = ["-m", "radius=1,2"] if key == "hydra.sweep.dir" else []
+    done = _run("sabench.run", *args, f"{key}=/proc/sabench-x/y", "episodes=2", cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"sabench: error: '{key}' '/proc/sabench-x/y' cannot be made in /proc (No such file or "
+        "directory); choose a folder you can write to"
+    ]
+
+
+def test_ctrl_c_during_the_preflight_is_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sabench.run
+
+    def interrupted(argv: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sabench.run, "plan", interrupted)
+    monkeypatch.setattr(sys, "argv", ["sabench.run", "-m", "radius=0,3"])
+    with pytest.raises(SystemExit) as exit_info:
+        sabench.run.main()
+    assert exit_info.value.code == 130
+    assert capsys.readouterr().err.splitlines() == [
+        "sabench: interrupted while checking the command line; nothing was run or written"
+    ]

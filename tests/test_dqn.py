@@ -12,10 +12,11 @@ import pytest
 import torch
 
 from sabench import models
-from sabench.controllers import DQNConfig
+from sabench.controllers import Branch, DQNConfig, FlowSettings
 from sabench.controllers.base import XAgentBelief
 from sabench.controllers.dqn import FlowTrainingEnv, load_qnet, mark_beliefs, train_dqn
 from sabench.errors import ModelError
+from sabench.estimators import GRUConfig, KalmanConfig, LastActionConfig, NoneConfig
 from sabench.runner import run_job
 from tests.helpers import tiny_config, without_timing
 
@@ -83,6 +84,9 @@ def test_training_is_reproducible(tmp_path: Path, trained: tuple[DQNConfig, Path
     assert a.keys() == b.keys()
     for k in a:
         assert torch.equal(a[k], b[k]), k
+    # The evaluation env is seeded too: the learning curve in the sidecar repeats.
+    curve = [json.loads(p.with_suffix(".json").read_text())["training"] for p in (path, again)]
+    assert curve[0] == curve[1]
 
 
 def test_build_finds_the_model_and_refuses_what_does_not_fit(
@@ -152,3 +156,42 @@ def test_dqn_runs_in_the_flow_and_radius_zero_is_the_shortest_path(
     a, b = (without_timing(pd.read_csv(tmp_path / n / "episodes.csv")) for n in ("d0", "s0"))
     cols = [c for c in a.columns if c not in ("controller", "decision_mem_kb")]
     pd.testing.assert_frame_equal(a[cols], b[cols])
+
+
+def test_the_training_env_hands_over_estimating_steps_too() -> None:
+    """With an estimator the DQN trains where it will decide: recently seen x-agents too."""
+    flow = FlowSettings(estimator=LastActionConfig(), trust_horizon=3)
+    env = FlowTrainingEnv({"size": 10, "radius": 2, "n_xagents": 2}, flow)
+    env.reset(seed=1)
+    hidden = 0
+    for _ in range(400):
+        branch = env._branch
+        assert branch in (Branch.OBSERVED, Branch.ESTIMATING)
+        if branch == Branch.ESTIMATING:
+            hidden += 1
+            assert not env.env.observed_cells()
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    assert hidden > 20
+    # Without an estimator: observed steps only, as before.
+    plain = FlowTrainingEnv({"size": 10, "radius": 2, "n_xagents": 2})
+    plain.reset(seed=1)
+    for _ in range(100):
+        assert plain._branch == Branch.OBSERVED
+        _, _, terminated, truncated, _ = plain.step(plain.action_space.sample())
+        if terminated or truncated:
+            plain.reset()
+
+
+def test_the_model_key_holds_what_decides_the_steps_it_is_handed() -> None:
+    cfg = DQNConfig()
+    key = lambda flow: models.model_key("dqn", cfg.spec(3, flow))  # noqa: E731
+    none = key(None)
+    assert key(FlowSettings(NoneConfig(), 7)) == none  # no estimator: the key of old
+    gru = key(FlowSettings(GRUConfig(), 7))
+    assert len({none, gru, key(FlowSettings(KalmanConfig(), 7))}) == 3
+    assert key(FlowSettings(GRUConfig(), 5)) != gru  # trust_horizon
+    assert key(FlowSettings(GRUConfig(update_every=2), 7)) != gru  # update_every
+    assert key(FlowSettings(GRUConfig(hidden=32), 7)) != gru  # the estimator's own model
+    assert key(FlowSettings(GRUConfig(model_dir="/elsewhere"), 7)) == gru  # where it is looked for

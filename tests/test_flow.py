@@ -81,3 +81,42 @@ def test_branch_counts_add_up_and_radius_zero_is_blind() -> None:
             assert observed == 0
         else:
             assert observed > 0
+
+
+class _OtherShortestMove(DijkstraController):
+    """Takes a shortest-path move other than the planned one where there is one."""
+
+    name = "other_shortest"
+
+    def act(self, percept, beliefs):  # type: ignore[no-untyped-def, override]
+        assert self._path is not None
+        size = self._size
+        r, c = percept.pos
+        here = self._path.distance(r * size + c)
+        planned = self._path.next_action(r * size + c)
+        for a, (dr, dc) in enumerate(((-1, 0), (0, -1), (1, 0), (0, 1))):
+            n = (r + dr, c + dc)
+            if a != planned and 0 <= n[0] < size and 0 <= n[1] < size:
+                if self._path.distance(n[0] * size + n[1]) == here - 1:
+                    return a
+        # No other shortest move: now and then a step off the path (or a bump), else the plan.
+        return (planned + 1) % 4 if percept.t % 5 == 3 else planned
+
+
+def test_route_changes_are_moves_that_do_not_shorten_the_distance() -> None:
+    """A move along another shortest path is no route change; per success, detour/2..detour."""
+    from sabench.estimators import LastActionConfig
+
+    env = GridWorldEnv(size=12, radius=3, n_xagents=3)
+    agent = SituationalAgent(_OtherShortestMove(), LastActionConfig().build(), 5)
+    labels = _labels(12, 3, 3)
+    rows = [run_episode(env, agent, 0, e, labels, ProcessMonitor()) for e in range(60)]
+    done = [r for r in rows if r["success"]]
+    assert len(done) > 15
+    assert sum(r["steps_observed"] + r["steps_estimating"] for r in done) > 50
+    for r in done:
+        assert r["detour"] / 2 <= r["route_changes"] <= r["detour"], r
+    # Some episodes hand the controller decisions yet need no detour: no route change there.
+    assert any(
+        r["detour"] == 0 and r["steps_observed"] + r["steps_estimating"] > 0 for r in done
+    )

@@ -4,7 +4,13 @@ directly)."""
 from __future__ import annotations
 
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
-from sabench.runner.job import RESULT_FILES, RESULT_SCHEMA, prepare_job_dir, run_job
+from sabench.runner.job import (
+    RESULT_FILES,
+    RESULT_SCHEMA,
+    prepare_job_dir,
+    run_job,
+    summary_line,
+)
 from sabench.runner.seeding import component_seed, episode_seed
 
 __all__ = [
@@ -17,4 +23,5 @@ __all__ = [
     "prepare_job_dir",
     "run_episode",
     "run_job",
+    "summary_line",
 ]
