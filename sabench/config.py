@@ -64,7 +64,7 @@ class EnvConfig:
 
 @dataclass
 class HorizonSettings:
-    """Schema of the ``horizon`` block of ``conf/config.yaml`` (used by ``task=horizon``)."""
+    """Schema of the ``horizon_study`` block of ``conf/config.yaml`` (used by ``task=horizon``)."""
 
     #: Held-out trajectories (test split of the master seed).
     episodes: int = 100

@@ -145,6 +145,15 @@ def test_report_figures_and_summary(study: Study) -> None:
     [
         (["task=horizon", "estimator=none"], "estimator=none"),
         (["task=bogus"], "'task'"),
+        (
+            [
+                "task=horizon",
+                "estimator=last_action",
+                "estimator.update_every=2",
+                "horizon_study.anchor_every=4",
+            ],
+            "'horizon_study.anchor_every' (4) and 'estimator.update_every' (2) share a factor",
+        ),
     ],
 )
 def test_bad_task_refused(tmp_path: Path, args: list[str], needle: str) -> None:
@@ -201,3 +210,58 @@ def test_stale_rollouts_are_scored_at_their_own_horizon() -> None:
     # epsilon 0: the oracle is exact whatever the age of its rollout (until a goal is redrawn).
     assert acc[1][1] > 0.9 and acc[3][1] > 0.9
     assert abs(acc[1][1] - acc[3][1]) < 0.1
+
+
+def _study(name: str, update_every: int, **settings: int) -> tuple[pd.DataFrame, dict[str, float]]:
+    from sabench.config import HorizonSettings
+    from sabench.estimators import KalmanConfig, LastActionConfig
+    from sabench.runner.horizon import evaluate
+
+    schema = {"kalman": KalmanConfig, "last_action": LastActionConfig}[name]
+    est = schema(update_every=update_every).build()
+    # The default anchor_every: the test is about what a plain task=horizon run shows.
+    return evaluate(est, 10, 0.1, 0.1, "epsilon_shortest", 3, 0, HorizonSettings(**settings))
+
+
+@pytest.mark.parametrize("name", ["last_action", "kalman"])
+def test_update_every_shows_its_cost(name: str) -> None:
+    """Issue: anchors in step with the refresh gave update_every=2 the table of 1."""
+    episodes = 12 if name == "last_action" else 6  # kalman's rollouts are costly (~1.6 ms)
+    samples, cost = {}, {}
+    for every in (1, 2, 3):
+        samples[every], cost[every] = _study(name, every, episodes=episodes)
+    h1 = {k: float(v.loc[v["horizon"] == 1, "cell_hit"].mean()) for k, v in samples.items()}
+    # A rollout 1..n-1 steps old is scored at its own horizon h + lag: worse at h = 1.
+    assert h1[2] < h1[1] - 0.05, h1
+    assert h1[3] < h1[2], h1
+    # Requested at every step, computed every n-th: about 1/n of the rollouts (ceil per episode).
+    requests = cost[1]["rollout_requests"]
+    assert cost[1]["rollouts"] == requests == cost[1]["anchors"]
+    for every in (2, 3):
+        assert cost[every]["rollout_requests"] == requests == cost[every]["anchors"]
+        assert requests / every <= cost[every]["rollouts"] <= requests / every + episodes
+    # The same anchors for every n: horizon 1 has one sample per anchor whatever the lag.
+    assert (samples[1]["horizon"] == 1).sum() == (samples[2]["horizon"] == 1).sum() == requests
+    if name == "kalman":  # thread CPU; the held rollout is near free next to a computed one
+        assert cost[2]["rollout_step_us"] < 0.8 * cost[1]["rollout_step_us"], cost
+        assert cost[2]["rollout_us"] > 0.7 * cost[1]["rollout_us"], cost  # per computed one
+
+
+def test_anchors_do_not_change_what_is_computed() -> None:
+    """Rollouts are requested every step; anchor_every only thins what is scored."""
+    _, cost1 = _study("last_action", 2, episodes=12, anchor_every=1)
+    stale, cost3 = _study("last_action", 2, episodes=12, anchor_every=3)
+    fresh, _ = _study("last_action", 1, episodes=12, anchor_every=3)
+    assert cost1["rollouts"] == cost3["rollouts"]
+    assert cost1["rollout_requests"] == cost3["rollout_requests"]
+    assert 3 * cost3["anchors"] == pytest.approx(cost1["anchors"], abs=3 * 12)
+    # anchor_every 3 is coprime with update_every 2: its anchors meet stale rollouts too.
+    h1 = {k: v.loc[v["horizon"] == 1, "cell_hit"].mean() for k, v in (("1", fresh), ("2", stale))}
+    assert h1["2"] < h1["1"] - 0.05, h1
+
+
+def test_anchors_in_step_with_the_refresh_are_refused() -> None:
+    with pytest.raises(ValueError, match="share a factor"):
+        _study("last_action", 2, episodes=1, anchor_every=2)
+    with pytest.raises(ValueError, match="share a factor"):
+        _study("last_action", 3, episodes=1, anchor_every=6)

@@ -167,3 +167,59 @@ def test_result_folders_do_not_make_the_checkout_dirty() -> None:
     assert not _is_output("baselines/models/dqn-177c59594135.pt")  # weights change results
     assert not _is_output("sabench/runner/job.py")
     assert not _is_output("conf/experiment/paper_fig4.yaml")
+
+
+def test_x_agents_are_paired_across_controllers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Episode i of seed s: the same map and the same x-agent paths whoever drives the o-agent."""
+    import sabench.config
+    from sabench.controllers import DijkstraConfig, DQNConfig, GameConfig
+    from sabench.envs import GridWorldEnv
+
+    Cells = list[tuple[int, int]]
+    logs: dict[int, tuple[str, list[Cells], Cells]] = {}  # env seed -> map_id, x cells, o cells
+
+    class Logged(GridWorldEnv):
+        """The job's env, writing down every agent's cell at every step of every episode."""
+
+        def reset(self, *, seed=None, options=None):  # type: ignore[no-untyped-def]
+            obs, info = super().reset(seed=seed, options=options)
+            assert seed is not None  # the runner always seeds the episode
+            logs[seed] = (str(info["map_id"]), [self.xagent_pos], [self.agent_pos])
+            self._log = logs[seed]
+            return obs, info
+
+        def step(self, action):  # type: ignore[no-untyped-def]
+            out = super().step(action)
+            self._log[1].append(self.xagent_pos)
+            self._log[2].append(self.agent_pos)
+            return out
+
+    # The env the job builds from its config (EnvConfig.build), as the runner plays it.
+    monkeypatch.setattr(sabench.config, "GridWorldEnv", Logged)
+    controllers: dict[str, object] = {"dijkstra": DijkstraConfig(), "game": GameConfig()}
+    dqn = DQNConfig(train_if_missing=False)
+    if dqn.model_path(2).exists():  # the committed model of radius 2: no training here
+        controllers["dqn"] = dqn
+    runs = {}
+    for name, controller in controllers.items():
+        logs = {}
+        table = run_tiny(tmp_path / name, controller=controller, episodes=8, env={"n_xagents": 2})
+        assert (table["controller"] == name).all()
+        runs[name] = (table, logs)
+    assert len(runs) >= 2
+    ref_table, ref_logs = runs["dijkstra"]
+    for name, (table, logs) in runs.items():
+        assert table["map_id"].tolist() == ref_table["map_id"].tolist(), name
+        assert sorted(logs) == sorted(ref_logs), name  # the same episode seeds (and warm-up)
+        for seed, (map_id, xpaths, _) in logs.items():
+            ref_map, ref_x, _ = ref_logs[seed]
+            assert map_id == ref_map, (name, seed)
+            common = min(len(xpaths), len(ref_x))  # episodes end when the o-agent arrives
+            assert common > 1
+            assert xpaths[:common] == ref_x[:common], (name, seed)
+    # The o-agents did go their own ways, so x-agents that drew from a stream the o-agent's
+    # moves touch would have shown it.
+    game_logs = runs["game"][1]
+    assert any(game_logs[s][2] != ref_logs[s][2] for s in ref_logs)

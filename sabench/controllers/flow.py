@@ -12,6 +12,7 @@ Every decision's branch is returned and counted, so results can say who decided 
 
 from __future__ import annotations
 
+import sys
 import time
 from enum import IntEnum
 from typing import TYPE_CHECKING
@@ -194,11 +195,15 @@ class SituationalAgent:
         return dict(self.estimator.predict(index, t, ahead))
 
     def memory_bytes(self) -> int:
-        """Bytes held by the o-agent's decision state: plan, controller, estimator, memory."""
+        """Bytes the o-agent's decision state holds: plan, controller, estimator, sightings.
+
+        Each part counts what it allocated itself; the map of the briefing and the env are the
+        world's and are not counted (see the components' ``memory_bytes``).
+        """
         plan = self._path.nbytes() if self._path is not None else 0
         return (
             plan
-            + 100 * len(self._last_seen)
+            + sys.getsizeof(self._last_seen)
             + self.controller.memory_bytes()
             + self.estimator.memory_bytes()
         )

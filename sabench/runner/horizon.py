@@ -2,22 +2,41 @@
 
 Held-out x-agent trajectories of the run's world settings (the ``test`` split of the master seed:
 the same trajectories for every estimator, none of them seen in training) are played step by
-step. The estimator observes the x-agent at every step, as when it is in sight; at every anchor
-step ``t`` (from ``min_history - 1`` on, every ``anchor_every`` steps, while ``t + H`` is inside
-the trajectory) the rollout it would act on is scored against the true future. ``h`` counts steps
-after ``t``; with ``update_every = n > 1`` that rollout may be up to ``n - 1`` steps old, so step
-``t + h`` is its horizon ``h + lag`` and only ``h <= H - lag`` is scored (the accuracy-for-compute
-trade of paper Sec. III-A shows as lower accuracy). For each horizon ``h`` are scored: the
-predicted action (argmax of the action distribution) against the true move at ``t + h``, the
-mode of the cell distribution against the true cell, their Manhattan distance, and the risk
-events of :mod:`sabench.risk`. CIs are cluster-bootstrap intervals over trajectories.
+step. The estimator observes the x-agent at every step, as when it is in sight, and, as in
+navigation (:class:`~sabench.controllers.flow.SituationalAgent` asks for a prediction at every
+step where an x-agent is observed), its rollout is requested at every step from
+``min_history - 1`` on while ``t + H`` is inside the trajectory. :meth:`Estimator.rollout
+<sabench.estimators.base.Estimator.rollout>` recomputes it only every ``update_every`` steps and
+hands back the held one in between, so with ``update_every = n > 1`` the rollout in use at step
+``t`` is ``lag = 0 .. n - 1`` steps old (paper Sec. III-A: predict ``n`` steps, update every ``n``).
+
+Anchors are the steps whose rollout is scored: every ``anchor_every`` steps from the first
+request (``horizon_study.anchor_every``, default 1: every step). ``anchor_every`` must share no
+factor with ``update_every`` (1 shares none with anything): otherwise every anchor would meet a
+rollout of the same few ages (``anchor_every = update_every`` only fresh ones) and the table would
+hide what ``update_every`` costs. At an anchor, ``h`` counts steps after ``t``: step ``t + h`` is
+the rollout's horizon ``h + lag`` and only ``h <= H - lag`` is predicted, so at ``h > H - n + 1``
+only the younger rollouts are scored (the ``n`` column of ``horizons.csv`` says how many samples
+each horizon has). For each horizon ``h`` are scored: the predicted action (argmax of the action
+distribution) against the true move at ``t + h``, the mode of the cell distribution against the
+true cell, their Manhattan distance, and the risk events of :mod:`sabench.risk`. CIs are
+cluster-bootstrap intervals over trajectories.
+
+Costs (thread CPU, :func:`time.thread_time`): ``observe_us`` per observation (one per step);
+``rollout_us`` per *computed* rollout, all ``H`` cell distributions made (``horizons.csv``'s
+``rollout_cpu_us``; requests answered with the held rollout are not in it); ``rollout_step_us``
+per *step* with a rollout request, computed or held (what ``update_every`` saves shows here);
+``step_us`` = ``observe_us + rollout_step_us``; ``rollouts`` (computed) and ``rollout_requests``
+(steps) are counts over all trajectories.
 
 Files of a horizon job: ``horizons.csv`` (one row per horizon), ``horizon_episodes.csv`` (per
-trajectory and horizon, for paired comparisons), ``metadata.json``, ``status.json``.
+trajectory and horizon, for paired comparisons), ``metadata.json`` (the cost figures under
+``cost``), ``status.json``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -26,10 +45,28 @@ import pandas as pd
 
 from sabench.config import HorizonSettings
 from sabench.controllers.base import Briefing
-from sabench.estimators.base import Estimator
+from sabench.estimators.base import Estimator, Rollout
 from sabench.estimators.data import XAgentSim, split_seed
 from sabench.risk import RiskModel, cluster_bootstrap, horizon_risk
 from sabench.types import MOVES
+
+
+def check_phase(anchor_every: int, update_every: int) -> None:
+    """Refuse anchors that would meet rollouts of only some ages.
+
+    With rollouts refreshed every ``update_every`` steps, anchors every ``anchor_every`` steps see
+    every age ``0 .. update_every - 1`` equally often only if the two share no factor.
+
+    Raises:
+        ValueError: if ``gcd(anchor_every, update_every) > 1``.
+    """
+    if math.gcd(anchor_every, update_every) > 1:
+        raise ValueError(
+            f"'horizon_study.anchor_every' ({anchor_every}) and 'estimator.update_every' "
+            f"({update_every}) share a factor: every anchor would meet a rollout of the same few "
+            "ages and the table would hide what update_every costs; choose an anchor_every "
+            "coprime with update_every (1 always is)"
+        )
 
 
 def evaluate(
@@ -44,15 +81,36 @@ def evaluate(
 ) -> tuple[pd.DataFrame, dict[str, float]]:
     """Score ``estimator`` on the held-out trajectories.
 
+    The rollout is requested at every step of the study (as the decision flow asks for one at
+    every step the x-agent is seen) and scored at the anchors (module docstring).
+
+    Args:
+        estimator: The estimator; its ``update_every`` sets how often a rollout is recomputed.
+        size: Grid side (cells).
+        density: Obstacle density.
+        epsilon: x-agent randomness.
+        policy: x-agent behaviour name.
+        radius: Observation radius (only for the briefing).
+        seed: Master seed; trajectory ``i`` is ``split_seed(seed, "test", i)``.
+        settings: Trajectories, their length, ``anchor_every`` and ``min_history``.
+
     Returns:
         One row per (trajectory, anchor, horizon) with ``episode``, ``horizon``, ``action_hit``,
-        ``cell_hit``, ``manhattan``; and the estimator's cost figures.
+        ``cell_hit``, ``manhattan``; and the estimator's cost figures (thread CPU in µs:
+        ``observe_us`` per step, ``rollout_us`` per computed rollout, ``rollout_step_us`` per
+        step with a rollout request, ``step_us`` their sum; counts ``rollouts`` computed,
+        ``rollout_requests``, ``anchors``; ``memory_kb``).
+
+    Raises:
+        ValueError: if ``settings.anchor_every`` shares a factor with ``update_every``.
     """
+    check_phase(settings.anchor_every, estimator.update_every)
     H = estimator.horizon
     length = settings.length or 4 * size
+    first = settings.min_history - 1  # the first step with min_history observations
     rows: list[tuple[int, int, int, int, int]] = []
-    observe_s = rollout_s = 0.0
-    n_observe = n_rollout = 0
+    observe_s = computed_s = held_s = 0.0
+    n_observe = n_requests = n_computed = n_anchors = 0
     memory = 0
     clock = time.thread_time
     for episode in range(settings.episodes):
@@ -62,7 +120,7 @@ def evaluate(
         goal = divmod(sim.world.goals[0], size)
         estimator.reset(Briefing(world, start, goal, radius), sim if estimator.privileged else None)  # type: ignore[arg-type]
         cells = [divmod(sim.cell, size)]
-        pending: list[tuple[int, Any]] = []
+        anchors: list[tuple[int, Rollout]] = []
         for t in range(length + 1):
             if t > 0:
                 cells.append(divmod(sim.step(), size))
@@ -70,17 +128,28 @@ def evaluate(
             estimator.observe(t, {0: cells[t]})
             observe_s += clock() - t0
             n_observe += 1
-            if t + 1 >= settings.min_history and t % settings.anchor_every == 0 and t + H <= length:
-                t0 = clock()
-                rollout = estimator.rollout(0, t)
-                _ = rollout.cells  # all H cell distributions inside the timer: the full cost
-                rollout_s += clock() - t0
-                n_rollout += 1
-                pending.append((t, rollout))
+            if t < first or t + H > length:
+                continue
+            calls = estimator.calls
+            t0 = clock()
+            rollout = estimator.rollout(0, t)
+            if rollout is None:  # cannot happen: the x-agent was observed at this very step
+                raise RuntimeError(f"{estimator.name}: no rollout at step {t}")
+            _ = rollout.cells  # all H cell distributions inside the timer: the full cost
+            spent = clock() - t0
+            n_requests += 1
+            if estimator.calls > calls:
+                computed_s += spent
+                n_computed += 1
+            else:
+                held_s += spent
+            if (t - first) % settings.anchor_every == 0:
+                anchors.append((t, rollout))
         memory = max(memory, estimator.memory_bytes())
-        for t, rollout in pending:
-            # With update_every > 1 the rollout in use may come from an earlier observation:
-            # step t + h is then its horizon h + lag, and what lies past H is not predicted.
+        n_anchors += len(anchors)
+        for t, rollout in anchors:
+            # The rollout in use may come from an earlier observation: step t + h is then its
+            # horizon h + lag, and what lies past H is not predicted.
             lag = t - rollout.origin_t
             for h in range(1, H + 1 - lag):
                 true = cells[t + h]
@@ -93,10 +162,16 @@ def evaluate(
     table = pd.DataFrame(
         rows, columns=["episode", "horizon", "action_hit", "cell_hit", "manhattan"]
     )
+    observe_us = 1e6 * observe_s / max(n_observe, 1)
+    rollout_step_us = 1e6 * (computed_s + held_s) / max(n_requests, 1)
     cost = {
-        "observe_us": 1e6 * observe_s / max(n_observe, 1),
-        "rollout_us": 1e6 * rollout_s / max(n_rollout, 1),
-        "rollouts": float(n_rollout),
+        "observe_us": observe_us,
+        "rollout_us": 1e6 * computed_s / max(n_computed, 1),
+        "rollout_step_us": rollout_step_us,
+        "step_us": observe_us + rollout_step_us,
+        "rollouts": float(n_computed),
+        "rollout_requests": float(n_requests),
+        "anchors": float(n_anchors),
         "memory_kb": memory / 1024,
     }
     return table, cost
