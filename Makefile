@@ -3,11 +3,13 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-# The default sweep of `make run` (a small grid; see conf/config.yaml for the other defaults).
+# The default sweep of `make run`: the game-theoretic controller with the GRU live (the defaults of
+# conf/config.yaml) over three radii on a small grid.
 RUN_ARGS ?= -m radius=0,3,7
 # The horizon study of `make horizon` (every estimator on the same held-out trajectories).
 HORIZON_ARGS ?= task=horizon -m estimator=gru,kalman,last_action,stationary,oracle
-# The controllers' evidence sweep (shortest path, game-theoretic, DQN; paired episodes).
+# The controllers' evidence sweep (shortest path, game-theoretic, DQN; paired episodes; the GRU
+# estimate live, the default).
 CONTROLLER_ARGS ?= -m controller=dijkstra,game,dqn radius=0,3,7 episodes=500
 # How `make paper` and `make baseline` launch a preset's jobs: one per core, on this machine.
 LAUNCHER ?= hydra/launcher=joblib
@@ -36,11 +38,11 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP) ## Create .venv and install sabench with its pinned dependencies
 
-run: $(STAMP) ## Run the default sweep (radius 0, 3, 7 on a small grid), then the report
+run: $(STAMP) ## Run the default sweep (radius 0, 3, 7 on a small grid), then its report into the sweep's report/
 	$(PY) -m sabench.run $(RUN_ARGS)
 	$(PY) -m sabench.report
 
-horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), then the report
+horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), then its report into the sweep's report/
 	$(PY) -m sabench.run $(HORIZON_ARGS)
 	$(PY) -m sabench.report
 
@@ -51,9 +53,11 @@ paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then the 
 	    hydra.sweep.dir=outputs/paper/$$e || status=1; done; \
 	$(PY) -m sabench.report $(PAPER_OUT) --out reports || status=1; exit $$status
 
-train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 into baselines/models
+train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 (GRU live) into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
-	$(PY) -m sabench.train controller=dqn -m radius=0,1,2,3,4,5,6,7 --out baselines/models --force
+	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).
+	$(PY) -m sabench.train controller=dqn estimator=gru -m radius=0,1,2,3,4,5,6,7 \
+	  --out baselines/models --force
 
 test: $(STAMP) ## Run the fast test suite (what CI runs)
 	$(PY) -m pytest -m "not slow" -q
@@ -77,8 +81,7 @@ report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (n
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
 baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers)
-	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
-	  baselines/default baselines/horizon
+	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status

@@ -234,8 +234,7 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
         ("game", "oracle"),
         ("game", "kalman"),
         ("game", "gru"),
-        ("dqn", "none"),
-        ("dqn", "gru"),
+        ("dqn", "gru"),  # the committed models are those of the default flow (the GRU live)
     ):
         ccfg = CONTROLLERS[controller]()
         if hasattr(ccfg, "train_if_missing"):

@@ -79,7 +79,7 @@ class HorizonSettings:
 
 @dataclass
 class RiskConfig:
-    """Schema of the ``risk`` block (docs/model.md "Risk"; paper eq. 15)."""
+    """Schema of the ``risk`` block (docs/model.md "Risk"; paper eq. 14)."""
 
     #: Severity of the events hit (predicted cell right), near (within near_distance), miss.
     severities: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0])

@@ -1,4 +1,4 @@
-"""Risk of acting on an estimate (paper eq. 15; docs/model.md, "Risk"). Pure functions on arrays.
+"""Risk of acting on an estimate (paper eq. 14; docs/model.md, "Risk"). Pure functions on arrays.
 
 ``R(h) = sum_i P(E_i) * S(E_i)``: at horizon ``h`` the estimator's point prediction (the mode of
 its cell distribution) is compared with the x-agent's true cell and falls in one event by the

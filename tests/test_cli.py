@@ -48,7 +48,7 @@ def test_multirun_then_report(tmp_path: Path) -> None:
     assert summary["episodes"].tolist() == [5, 5, 5]
     assert (summary["status"] == "ok").all()
     text = (tmp_path / "rep" / "summary.md").read_text()
-    assert "time to destination" in text and "| dijkstra | none | 8 | 7 |" in text
+    assert "time to destination" in text and "| game | gru | 8 | 7 |" in text
 
 
 def test_report_defaults_to_the_latest_run(tmp_path: Path) -> None:
@@ -56,7 +56,10 @@ def test_report_defaults_to_the_latest_run(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     report = _run("sabench.report", cwd=tmp_path)
     assert report.returncode == 0, report.stderr
-    assert (tmp_path / "reports" / "summary.md").exists()
+    (run_dir,) = (tmp_path / "outputs" / "run").iterdir()
+    assert (run_dir / "report" / "summary.md").exists()
+    assert (run_dir / "report" / "manifest.json").exists()
+    assert not (tmp_path / "reports").exists()
 
 
 @pytest.mark.parametrize(
@@ -113,9 +116,10 @@ def test_a_single_run_says_where_it_wrote_and_what_it_measured(tmp_path: Path) -
     done = _run("sabench.run", "size=6", "episodes=3", f"hydra.run.dir={out}", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     line = [x for x in done.stderr.splitlines() if x.startswith("sabench: wrote")]
-    assert line == [
-        line[0]
-    ] and f"wrote {out}: 3 episodes of game+gru at size 6, radius 3: success" in line[0]
+    assert (
+        line == [line[0]]
+        and f"wrote {out}: 3 episodes of game+gru at size 6, radius 3: success" in line[0]
+    )
     assert (out / "episodes.csv").exists()
 
 

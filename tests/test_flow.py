@@ -96,9 +96,9 @@ class _OtherShortestMove(DijkstraController):
         planned = self._path.next_action(r * size + c)
         for a, (dr, dc) in enumerate(((-1, 0), (0, -1), (1, 0), (0, 1))):
             n = (r + dr, c + dc)
-            if a != planned and 0 <= n[0] < size and 0 <= n[1] < size:
-                if self._path.distance(n[0] * size + n[1]) == here - 1:
-                    return a
+            inside = 0 <= n[0] < size and 0 <= n[1] < size
+            if a != planned and inside and self._path.distance(n[0] * size + n[1]) == here - 1:
+                return a
         # No other shortest move: now and then a step off the path (or a bump), else the plan.
         return (planned + 1) % 4 if percept.t % 5 == 3 else planned
 
@@ -117,6 +117,4 @@ def test_route_changes_are_moves_that_do_not_shorten_the_distance() -> None:
     for r in done:
         assert r["detour"] / 2 <= r["route_changes"] <= r["detour"], r
     # Some episodes hand the controller decisions yet need no detour: no route change there.
-    assert any(
-        r["detour"] == 0 and r["steps_observed"] + r["steps_estimating"] > 0 for r in done
-    )
+    assert any(r["detour"] == 0 and r["steps_observed"] + r["steps_estimating"] > 0 for r in done)

@@ -1,4 +1,4 @@
-"""The game-theoretic controller (paper eq. 10) on hand-built situations."""
+"""The game-theoretic controller (paper eq. 9) on hand-built situations."""
 
 from __future__ import annotations
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from sabench.controllers.base import Briefing
+from sabench.envs.xagents import XAgentPolicy
 from sabench.estimators.data import XAgentSim
 from sabench.estimators.reference import OracleEstimator
-from sabench.envs.xagents import XAgentPolicy
 
 SIZE = 7
 H = 6

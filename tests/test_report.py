@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sabench.controllers import GameConfig
 from sabench.errors import ResultsError
 from sabench.report import bootstrap_ci, compile_report, find_jobs, load_episodes, summarize
 from tests.helpers import run_tiny
@@ -128,9 +129,36 @@ def test_a_sweep_over_any_key_splits_cells(tmp_path: Path) -> None:
 
 
 def test_a_new_report_leaves_no_file_of_an_old_one(tmp_path: Path) -> None:
-    run_tiny(tmp_path / "sweep" / "a")
-    (tmp_path / "rep").mkdir()
-    (tmp_path / "rep" / "fig_risk.png").write_bytes(b"old")
-    compile_report(tmp_path / "sweep", tmp_path / "rep")
-    assert not (tmp_path / "rep" / "fig_risk.png").exists()
+    # Two controllers on the same episodes: the first report writes paired_controllers.csv.
+    run_tiny(tmp_path / "two" / "a")
+    run_tiny(tmp_path / "two" / "b", controller=GameConfig())
+    compile_report(tmp_path / "two", tmp_path / "rep")
+    assert (tmp_path / "rep" / "paired_controllers.csv").exists()
+    # One controller: nothing to pair, and the old report's file goes (its manifest listed it).
+    run_tiny(tmp_path / "one" / "a")
+    compile_report(tmp_path / "one", tmp_path / "rep")
+    assert not (tmp_path / "rep" / "paired_controllers.csv").exists()
     assert (tmp_path / "rep" / "summary.md").exists()
+    listed = json.loads((tmp_path / "rep" / "manifest.json").read_text())["files"]
+    assert "paired_controllers.csv" not in listed and "summary.md" in listed
+
+
+def test_an_interrupted_job_is_called_interrupted(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    run_tiny(sweep / "radius=0", radius=0)
+    run_tiny(sweep / "radius=3", radius=3)
+    (sweep / "radius=3" / "status.json").write_text(
+        json.dumps({"status": "interrupted", "error": "KeyboardInterrupt: "})
+    )
+    (sweep / "radius=3" / ".hydra").mkdir()
+    (sweep / "radius=3" / ".hydra" / "config.yaml").write_text(
+        "size: 8\nradius: 3\ncontroller: {name: dijkstra}\nestimator: {name: none}\n"
+    )
+    jobs = compile_report(sweep, tmp_path / "rep")
+    assert {j.name: j.status for j in jobs}["radius=3"] == "interrupted"
+    summary = pd.read_csv(tmp_path / "rep" / "summary.csv")
+    assert summary.set_index("radius")["status"].to_dict() == {0: "ok", 3: "interrupted job"}
+    for name in ("README.md", "summary.md"):
+        text = (tmp_path / "rep" / name).read_text()
+        assert "| radius=3 | interrupted | KeyboardInterrupt" in text, name
+        assert "| failed |" not in text and "failed job" not in text, name

@@ -105,11 +105,12 @@ def test_a_changed_config_is_refused_before_anything_runs(tmp_path: Path) -> Non
 
 
 def test_a_failing_job_is_isolated_and_reported(tmp_path: Path) -> None:
-    from sabench.controllers.dqn import DQNConfig
+    from sabench.controllers import DQNConfig, FlowSettings
+    from sabench.estimators import GRUConfig
 
     models = tmp_path / "models"
     models.mkdir()
-    weights = DQNConfig().model_path(3)
+    weights = DQNConfig().model_path(3, FlowSettings(GRUConfig(), 7))  # the default flow's
     for suffix in (".pt", ".json"):
         shutil.copy(weights.with_suffix(suffix), models / weights.with_suffix(suffix).name)
     with open(models / weights.name, "ab") as handle:  # the radius-3 model is corrupted

@@ -1,4 +1,4 @@
-"""Risk of acting on an estimate (docs/model.md "Risk", paper eq. 15): hand-computed answers."""
+"""Risk of acting on an estimate (docs/model.md "Risk", paper eq. 14): hand-computed answers."""
 
 from __future__ import annotations
 

@@ -176,6 +176,7 @@ def test_x_agents_are_paired_across_controllers(
     import sabench.config
     from sabench.controllers import DijkstraConfig, DQNConfig, GameConfig
     from sabench.envs import GridWorldEnv
+    from sabench.estimators import GRUConfig
 
     Cells = list[tuple[int, int]]
     logs: dict[int, tuple[str, list[Cells], Cells]] = {}  # env seed -> map_id, x cells, o cells
@@ -199,13 +200,19 @@ def test_x_agents_are_paired_across_controllers(
     # The env the job builds from its config (EnvConfig.build), as the runner plays it.
     monkeypatch.setattr(sabench.config, "GridWorldEnv", Logged)
     controllers: dict[str, object] = {"dijkstra": DijkstraConfig(), "game": GameConfig()}
-    dqn = DQNConfig(train_if_missing=False)
-    if dqn.model_path(2).exists():  # the committed model of radius 2: no training here
-        controllers["dqn"] = dqn
+    # The committed DQN of radius 2, of the default flow (the GRU live, trust_horizon 7).
+    controllers["dqn"] = DQNConfig(train_if_missing=False)
     runs = {}
     for name, controller in controllers.items():
         logs = {}
-        table = run_tiny(tmp_path / name, controller=controller, episodes=8, env={"n_xagents": 2})
+        table = run_tiny(
+            tmp_path / name,
+            controller=controller,
+            estimator=GRUConfig(),
+            trust_horizon=7,
+            episodes=8,
+            env={"n_xagents": 2},
+        )
         assert (table["controller"] == name).all()
         runs[name] = (table, logs)
     assert len(runs) >= 2

@@ -183,3 +183,40 @@ def test_a_constant_but_rare_collision_rate_is_not_refused_as_varying() -> None:
         c for c in scorecard.constant_over_radius(episodes) if c.subject == "dqn: collisions"
     )
     assert row.verdict != "not supported", row.measured
+
+
+def test_values_are_labelled_as_they_are() -> None:
+    assert scorecard.values_label([0, 3, 7]) == "0, 3, 7"
+    assert scorecard.values_label(range(8)) == "0..7"
+    assert scorecard.values_label(range(15, 101, 5)) == "15, 20, ..., 100"
+    assert scorecard.values_label([1, 2]) == "1, 2"
+
+
+def test_exactly_three_radii_are_measured() -> None:
+    from pathlib import Path
+
+    from sabench.report import SourceResult, _scorecard
+
+    episodes = _episodes(
+        lambda c, L, r, e, rng: 0.7 * L + (e % 5),
+        lambda c, L, r: 0.3,
+        controllers=("game",),
+        sizes=(15,),
+        radii=(0, 3, 7),
+        n=50,
+    )
+    episodes = episodes.assign(
+        collisions_agent=episodes["collisions"],
+        decision_cpu_s=1e-6 * episodes["steps"] * (1 + episodes["radius"]),
+        decision_mem_kb=1.0 + episodes["radius"],
+    )
+    empty = pd.DataFrame()
+    result = SourceResult(Path("sweep"), [], episodes, empty, empty, empty, 0.3, "")
+    checks = _scorecard([result], seed=0)
+    for claim in (scorecard.CLAIM_CONSTANT, scorecard.CLAIM_GROWTH):
+        rows = [c for c in checks if c.claim == claim]
+        assert all(c.verdict != "not measured" for c in rows), rows
+    growth = {c.subject: c.verdict for c in checks if c.claim == scorecard.CLAIM_GROWTH}
+    assert growth["game: CPU, the o-agent's decision CPU per step"] == "supported"
+    constant = next(c for c in checks if c.subject == "game: time to destination")
+    assert "relative mean by radius 0, 3, 7:" in constant.measured

@@ -27,8 +27,9 @@ env:
   reward_progress: 1.0
   # the cost of every step,
   reward_step: 0.1
-  # the cost of every collision (chi),
-  reward_collision: 10.0
+  # the cost of every collision (twice the game controller's chi = 10: with 10 the DQN, trained
+  # with the GRU live, collided as often as the shortest path; see sabench/controllers/dqn.py),
+  reward_collision: 20.0
   # and the bonus for reaching the goal (GridWorldEnv's reward).
   reward_goal: 10.0
 # SB3 DQN hyper-parameters (SB3's names; "timesteps" are the DQN's decisions).

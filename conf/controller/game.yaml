@@ -1,4 +1,4 @@
-# Game-theoretic: maximise u_o = -delta_d - chi * phi_col over the four moves (paper eq. 10).
+# Game-theoretic: maximise u_o = -delta_d - chi * phi_col over the four moves (paper eq. 9).
 # Schema: sabench.controllers.game.GameConfig.
 defaults:
   - base_game

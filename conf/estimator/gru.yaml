@@ -13,11 +13,11 @@ horizon: 10
 update_every: 1
 # Hidden units of the GRU.
 hidden: 64
-# k: states per training sequence (paper eq. 11).
+# k: states per training sequence (paper eq. 10).
 history: 16
-# Main loss: mse (paper eq. 14, RMSE of the move distribution) or ce (cross-entropy).
+# Main loss: mse (paper eq. 13, RMSE of the move distribution) or ce (cross-entropy).
 loss: mse
-# Weight of the physics-informed loss (paper eq. 13; 0 in the paper's basic dynamics).
+# Weight of the physics-informed loss (paper eq. 12; 0 in the paper's basic dynamics).
 zeta: 0.0
 # Weight of the main loss.
 delta: 1.0

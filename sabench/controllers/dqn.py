@@ -1,4 +1,4 @@
-"""``controller=dqn``: a stable-baselines3 DQN inside the decision flow (paper Sec. III-E, IV-A).
+"""``controller=dqn``: a stable-baselines3 DQN inside the decision flow (paper Sec. III-D, IV-A).
 
 ``MlpPolicy`` with two hidden layers of 128 (paper Sec. IV-A), one model per observation radius
 and environment family (the observation size depends on the radius). The DQN decides only in the
@@ -287,8 +287,10 @@ class DQNEnvFamily:
     reward_progress: float = 1.0
     #: Cost of every step.
     reward_step: float = 0.1
-    #: Cost of every collision (the paper's chi).
-    reward_collision: float = 10.0
+    #: Cost of every collision. 20, twice the game controller's chi: trained inside the flow with
+    #: the GRU live, 10 left the DQN colliding as often as the shortest path at size 15, r 3
+    #: (0.072 against 0.066 per episode, seed 0); 20 gave 0.046 and 0.048 on seeds 0 and 1.
+    reward_collision: float = 20.0
     #: Bonus for reaching the goal.
     reward_goal: float = 10.0
 

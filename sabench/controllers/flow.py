@@ -1,4 +1,4 @@
-"""The o-agent's decision flow (docs/model.md, "Decision flow"; paper Fig. 3 and Sec. III-E).
+"""The o-agent's decision flow (docs/model.md, "Decision flow"; paper Fig. 3 and Sec. III-A).
 
 Per step, in this order:
 

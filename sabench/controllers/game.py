@@ -1,4 +1,4 @@
-"""``controller=game``: the game-theoretic controller of the paper (Sec. III-E, eq. 10).
+"""``controller=game``: the game-theoretic controller of the paper (Sec. III-D, eq. 9).
 
 For each of its four moves ``a`` the o-agent scores ``u_o(a) = -delta_d(a) - chi * phi_col(a)``:
 
@@ -59,7 +59,7 @@ class GameController(Controller):
         self._world = briefing.map
 
     def utilities(self, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
-        """``u_o(a)`` for the actions 0..3 (eq. 10)."""
+        """``u_o(a)`` for the actions 0..3 (eq. 9)."""
         path, world = self._path, self._world
         if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
@@ -121,7 +121,7 @@ class GameConfig:
 
     #: Registry key.
     name: str = "game"
-    #: chi: weight of the collision probability against one step of distance (paper eq. 10).
+    #: chi: weight of the collision probability against one step of distance (paper eq. 9).
     chi: float = 10.0
 
     def validate(self) -> None:

@@ -1,5 +1,4 @@
-"""Line of sight (docs/model.md, "Observation"): Bresenham lines between cells, cached per offset.
-"""
+"""Line of sight (docs/model.md, "Observation"): Bresenham lines between cells, cached."""
 
 from __future__ import annotations
 

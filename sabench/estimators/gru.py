@@ -1,4 +1,4 @@
-"""``estimator=gru``: a torch GRU over the x-agent's observed states (paper Sec. III-D, IV-C).
+"""``estimator=gru``: a torch GRU over the x-agent's observed states (paper Sec. III-E, IV-C).
 
 Each observed step gives one state vector (:func:`~sabench.estimators.data.state_features`): the
 move that led into the cell (one-hot, or "unknown" at the first sighting of a track) and the
@@ -165,11 +165,11 @@ class GRUConfig(EstimatorSettings):
     name: str = "gru"
     #: Hidden units of the GRU.
     hidden: int = 64
-    #: k: states per training sequence (paper eq. 11).
+    #: k: states per training sequence (paper eq. 10).
     history: int = 16
-    #: Main loss: "mse" (paper eq. 14, RMSE of the move distribution) or "ce" (cross-entropy).
+    #: Main loss: "mse" (paper eq. 13, RMSE of the move distribution) or "ce" (cross-entropy).
     loss: str = "mse"
-    #: Weight of the physics-informed loss (paper eq. 13; 0 in the paper's basic dynamics).
+    #: Weight of the physics-informed loss (paper eq. 12; 0 in the paper's basic dynamics).
     zeta: float = 0.0
     #: Weight of the main loss.
     delta: float = 1.0

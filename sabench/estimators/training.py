@@ -1,6 +1,6 @@
 """Training of the GRU estimator on simulated x-agent trajectories.
 
-The loss is the paper's ``zeta * PI + delta * MSE`` (eq. 12-14): ``MSE`` is the root mean
+The loss is the paper's ``zeta * PI + delta * MSE`` (eq. 11-13): ``MSE`` is the root mean
 squared error between the one-hot next move and the predicted move distribution (``ce`` swaps in
 the cross-entropy), ``PI`` the distance from the expected displacement to the nearest legal move.
 Moves into walls or obstacles are masked out of the prediction (x-agents never make them).
@@ -70,7 +70,7 @@ def loss_terms(
     else:
         onehot = torch.nn.functional.one_hot(target, 4).float()
         main = torch.sqrt(torch.mean((onehot - p) ** 2))
-    # PI (eq. 13): distance of the expected displacement to the nearest legal next state.
+    # PI (eq. 12): distance of the expected displacement to the nearest legal next state.
     expected = torch.softmax(logits, dim=-1) @ _MOVES
     gap = torch.linalg.norm(expected.unsqueeze(-2) - _MOVES, dim=-1)
     pi = gap.masked_fill(~legal, 1e9).min(dim=-1).values.mean()

@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from sabench.errors import ResultsError
-from sabench.report import horizons, paper, scorecard
+from sabench.report import horizons, manifest, paper, scorecard, sweep
 from sabench.report.aggregate import (
     CELL_KEYS,
     METRICS,
@@ -22,26 +22,13 @@ from sabench.report.aggregate import (
     summarize,
 )
 from sabench.report.collect import Job, find_jobs, load_episodes
-from sabench.report.render import markdown_table, paired_markdown, write_summary
-from sabench.runner.io import atomic_write_text
-
-#: Every file a report may write (removed from the output folder before a new report).
-REPORT_FILES: tuple[str, ...] = (
-    "summary.csv",
-    "summary.md",
-    "paired_controllers.csv",
-    "horizons.csv",
-    "trust_horizons.csv",
-    "paired_estimators.csv",
-    "fig_accuracy.png",
-    "fig_risk.png",
-    "fig4_cells.csv",
-    "fig4_radius_trend.csv",
-    "fig5.csv",
-    "fig5.png",
-    "README.md",
-    "scorecard.csv",
+from sabench.report.render import (
+    markdown_table,
+    paired_markdown,
+    results_markdown,
+    write_summary,
 )
+from sabench.runner.io import atomic_write_text
 
 
 def _cell_of(job: Job) -> dict[str, object]:
@@ -168,10 +155,6 @@ def _compile_source(
     """Write one source's files into ``out_dir``; return what the README and scorecard need."""
     jobs = find_jobs(source)
     episodes = load_episodes(jobs)
-    for name in REPORT_FILES:  # a report never keeps a file of an earlier one
-        (out_dir / name).unlink(missing_ok=True)
-    for stale in [*out_dir.glob("fig4_*.png"), *out_dir.glob("fig4_*_pivots.csv")]:
-        stale.unlink()
     summary = (
         summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
     )
@@ -194,6 +177,11 @@ def _compile_source(
             "they would be averaged together. Report each setting as its own sweep; every cell "
             f"is in `{prefix}summary.md`.\n\n"
         )
+    if not summary.empty and not paper.is_fig4(episodes) and not paper.is_fig5(episodes):
+        # A sweep of no figure's shape (or a single run): its table, and each swept key.
+        readme.append(results_markdown(summary, prefix))
+        text, _ = sweep.sweep_section(episodes, summary, out_dir, prefix, seed, n_boot)
+        readme.append(text)
     baseline = paired_baseline(episodes) if not episodes.empty else None
     if baseline is not None:
         pairs = paired_differences(episodes, baseline=baseline, seed=seed, n_boot=n_boot)
@@ -249,41 +237,57 @@ def _section_names(sources: list[Path]) -> list[str]:
 
 
 def compile_report(
-    source: Path | Sequence[Path], out_dir: Path, seed: int = 0, n_boot: int = 2000
+    source: Path | Sequence[Path],
+    out_dir: Path,
+    seed: int = 0,
+    n_boot: int = 2000,
+    force: bool = False,
 ) -> list[Job]:
     """Read every job under each source and write the report into ``out_dir``.
 
     Per source: ``summary.csv`` and ``summary.md`` (every cell), the paired comparisons, the
-    Fig. 4 / Fig. 5 analogues where the source has their shape, and the estimator tables and
-    figures of ``task=horizon`` jobs. A report of several sources puts each in a sub-folder named
-    after it. On top: ``README.md``, the readable document with the paper-claims scorecard
-    (``scorecard.csv``), the figures and the tables.
+    Fig. 4 / Fig. 5 analogues where the source has their shape, else the headline metrics against
+    each swept key (:mod:`sabench.report.sweep`), and the estimator tables and figures of
+    ``task=horizon`` jobs. A report of several sources puts each in a sub-folder named after it.
+    On top: ``README.md``, the readable document with the paper-claims scorecard
+    (``scorecard.csv``), the figures and the tables, and ``manifest.json``, the list of the files
+    the report wrote (:mod:`sabench.report.manifest`).
+
+    Args:
+        source: The run or sweep folder(s).
+        out_dir: The report's folder: new, empty, or one that holds an earlier report (whose
+            files the new one replaces; those it does not write again are removed).
+        seed: Seed of the bootstraps.
+        n_boot: Bootstrap resamples per interval.
+        force: Write into a folder that holds files no report wrote (they are kept, or
+            overwritten where the report writes a file of the same name).
 
     Returns:
         The jobs found, complete or not, of every source.
 
     Raises:
-        ResultsError: if a source has no job, or schemas are mixed, or an episode appears twice.
+        ResultsError: if a source has no job, or schemas are mixed, or an episode appears twice;
+            :class:`manifest.ReportFolderError` if ``out_dir`` holds files that no report wrote
+            (and not ``force``). Nothing in ``out_dir`` changes then.
     """
     sources = [source] if isinstance(source, Path) else list(source)
     if not sources:
         raise ResultsError("no source folder to report")
-    if len(sources) > 1:  # a report of one source used to write its files on top
-        for name in REPORT_FILES:
-            (out_dir / name).unlink(missing_ok=True)
-        for stale in [*out_dir.glob("fig4_*.png"), *out_dir.glob("fig4_*_pivots.csv")]:
-            stale.unlink()
-    results = []
-    for src, name in zip(sources, _section_names(sources), strict=True):
-        prefix = f"{name}/" if name else ""
-        results.append(_compile_source(src, out_dir / name, prefix, seed, n_boot))
-    checks = _scorecard(results, seed)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    buf = io.StringIO()
-    scorecard.table(checks).to_csv(buf, index=False)
-    atomic_write_text(out_dir / "scorecard.csv", buf.getvalue())
-    atomic_write_text(out_dir / "README.md", readme_markdown(results, checks))
-    return [job for r in results for job in r.jobs]
+    names = _section_names(sources)
+
+    def build(folder: Path) -> list[Job]:
+        results = []
+        for src, name in zip(sources, names, strict=True):
+            prefix = f"{name}/" if name else ""
+            results.append(_compile_source(src, folder / name, prefix, seed, n_boot))
+        checks = _scorecard(results, seed)
+        buf = io.StringIO()
+        scorecard.table(checks).to_csv(buf, index=False)
+        atomic_write_text(folder / "scorecard.csv", buf.getvalue())
+        atomic_write_text(folder / "README.md", readme_markdown(results, checks))
+        return [job for r in results for job in r.jobs]
+
+    return manifest.write_report(out_dir, sources, build, subfolders=names, force=force)
 
 
 def _pick(results: list[SourceResult], ok: Callable[[pd.DataFrame], bool], prefer=None):  # type: ignore[no-untyped-def]
@@ -339,9 +343,13 @@ def _scorecard(results: list[SourceResult], seed: int) -> list[scorecard.Check]:
         if flat
         else [scorecard.not_measured(scorecard.CLAIM_CONSTANT, "no results over 3+ radii")]
     )
-    grow = _pick(results, lambda e: radii(e) and paper.is_fig4(e))
+    # A sweep over radius alone (one size) answers the growth claim too: the check normalises
+    # each size's figures by their own mean over radius.
+    grow = _pick(results, radii, prefer=paper.is_fig4)
     if grow is not None:
         cells = grow.fig4_cells
+        if cells.empty:
+            cells = paper.fig4_cells(grow.episodes, grow.figures)
         checks += scorecard.grows_with_radius(cells, name(grow))
     else:
         checks.append(scorecard.not_measured(scorecard.CLAIM_GROWTH, "no results over 3+ radii"))
@@ -393,7 +401,7 @@ def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) 
     out.write("\n")
     for r in results:
         out.write(f"# Results of `{r.source}`\n\n")
-        out.write(r.markdown or "No navigation or horizon results of a figure's shape here.\n\n")
+        out.write(r.markdown or "No complete job with results here: nothing to show.\n\n")
     return out.getvalue()
 
 

@@ -1,10 +1,21 @@
-"""``python -m sabench.report [PATH ...] [--out DIR]``: the report of every job under each PATH.
+"""``python -m sabench.report [PATH ...] [--out DIR] [--force]``: the report of every job under each
+PATH.
 
-PATH defaults to the newest run or sweep under ``outputs/``; DIR defaults to ``reports/``. With
-several PATHs each gets a sub-folder of DIR and ``DIR/README.md`` covers them all, with the
-paper-claims scorecard computed over them (``make report`` does this for the paper presets).
-Exit status: 0 all jobs complete; 3 some jobs failed or are missing (the report says which and
-still covers the others); 2 the results cannot be reported (none, mixed schemas, duplicates).
+PATH defaults to the newest run or sweep under ``outputs/``. DIR defaults to ``PATH/report/``, the
+report of a single PATH beside the jobs it reports; a report of several PATHs needs ``--out DIR``:
+each PATH gets a sub-folder of DIR and ``DIR/README.md`` covers them all, with the paper-claims
+scorecard computed over them (``make report`` does this for the paper presets into
+``reports/``).
+
+Every report folder holds ``manifest.json``, the files the report wrote. A report never
+overwrites what it did not write: it refuses (exit status 2, before writing anything) a DIR that
+holds files its manifest does not list, naming them, unless ``--force``; a new or empty DIR, or
+one holding an earlier report, is fine (the earlier report's files that the new one does not write
+again are removed). A sub-folder holding its own manifest is another report and is left alone.
+
+Exit status: 0 all jobs complete; 3 some jobs failed, were interrupted or are missing (the report
+says which and still covers the others); 2 the results cannot be reported (none, mixed schemas,
+duplicates) or DIR holds files that are not the report's.
 """
 
 from __future__ import annotations
@@ -15,10 +26,24 @@ from pathlib import Path
 
 from sabench.errors import ResultsError
 from sabench.report import compile_report
+from sabench.report.manifest import SHOWN, foreign_files, read_manifest
+
+#: The folder of a report written without ``--out``, inside the reported run or sweep folder.
+DEFAULT_SUBFOLDER = "report"
+
+
+def _updated(folder: Path) -> float:
+    """When a run or sweep folder last changed: its newest job marker or sweep file.
+
+    A report written into the folder (``report/``) must not make an old sweep the newest.
+    """
+    markers = [folder / "multirun.yaml", folder / "status.json", *folder.glob("*/status.json")]
+    times = [m.stat().st_mtime for m in markers if m.exists()]
+    return max(times) if times else folder.stat().st_mtime
 
 
 def latest_run(outputs: Path) -> Path:
-    """The most recently modified run or sweep folder under ``outputs``.
+    """The run or sweep folder under ``outputs`` whose jobs changed last.
 
     Raises:
         ResultsError: if there is none.
@@ -30,26 +55,71 @@ def latest_run(outputs: Path) -> Path:
         raise ResultsError(
             f"no run under {outputs}/ (run `python -m sabench.run` first, or give a PATH)"
         )
-    return max(candidates, key=lambda p: p.stat().st_mtime)
+    return max(candidates, key=_updated)
+
+
+def output_folder(sources: list[Path], out: Path | None) -> Path:
+    """``--out`` if given, else ``PATH/report/`` of the single PATH.
+
+    Raises:
+        ResultsError: for several PATHs without ``--out``.
+    """
+    if out is not None:
+        return out
+    if len(sources) > 1:
+        raise ResultsError(
+            f"{len(sources)} PATHs and no --out: a report of several sources needs its own "
+            "folder; add --out DIR (a report of one PATH goes into PATH/report/)"
+        )
+    return sources[0] / DEFAULT_SUBFOLDER
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m sabench.report", description=__doc__)
-    parser.add_argument("path", nargs="*", type=Path, help="run or sweep folders")
-    parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
+    parser = argparse.ArgumentParser(
+        prog="python -m sabench.report",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "path", nargs="*", type=Path, help="run or sweep folders (default: the newest in outputs/)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="the report's folder (default: PATH/report/; required for several PATHs)",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a folder holding files no report wrote (they are kept, or overwritten "
+        "by a report file of the same name)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     parser.add_argument("--boot", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
     try:
         sources = args.path or [latest_run(Path("outputs"))]
-        jobs = compile_report(sources, args.out, seed=args.seed, n_boot=args.boot)
+        out = output_folder(sources, args.out)
+        jobs = compile_report(sources, out, seed=args.seed, n_boot=args.boot, force=args.force)
     except ResultsError as err:
         print(f"sabench.report: error: {err}", file=sys.stderr)
         return 2
     bad = [j for j in jobs if j.status != "complete"]
     names = ", ".join(str(s) for s in sources)
-    print(f"wrote {args.out / 'README.md'} and its tables from {names} ({len(jobs)} jobs)")
+    print(f"wrote {out / 'README.md'} and its tables from {names} ({len(jobs)} jobs)")
+    if args.force:
+        kept = foreign_files(out, read_manifest(out) or set())
+        if kept:
+            shown = ", ".join(kept[:SHOWN]) + (
+                f" and {len(kept) - SHOWN} more" if len(kept) > SHOWN else ""
+            )
+            print(
+                f"sabench.report: --force kept {len(kept)} file(s) in {out} that no report wrote "
+                f"({shown}); the next report there needs --force again",
+                file=sys.stderr,
+            )
     for job in bad:
         print(f"sabench.report: job {job.name} is {job.status}: {job.error}", file=sys.stderr)
     return 3 if bad else 0

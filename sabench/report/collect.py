@@ -41,8 +41,11 @@ class Job:
 
     Attributes:
         path: The folder (None for a job of the sweep that has no folder).
-        status: ``complete``, ``failed`` (raised, or stopped by Ctrl-C), ``running`` (started,
-            never finished), ``corrupt`` (checksums do not match) or ``missing``.
+        status: The state of :mod:`sabench.runner.status`: ``complete``, ``failed`` (raised),
+            ``interrupted`` (stopped by Ctrl-C), ``running`` (started, never finished: killed, or
+            still running), ``not started`` (no status.json: only Hydra's ``.hydra/``),
+            ``corrupt`` (checksums do not match), or ``missing`` (a job of the sweep with no
+            folder).
         overrides: The job's command-line overrides.
         error: Why it is not complete.
         config: The job's composed config, when one was written.
@@ -72,7 +75,8 @@ def _job(path: Path) -> Job:
     config_file = path / ".hydra" / "config.yaml"
     config = _read_yaml(config_file) if config_file.exists() else {}
     state = job_state(path)
-    status = {"empty": "running", "interrupted": "failed"}.get(state.state, state.state)
+    # The job's own state (an interrupted job is not a failed one); "empty" reads as what it is.
+    status = {"empty": "not started"}.get(state.state, state.state)
     return Job(path, status, overrides, state.reason, config)
 
 

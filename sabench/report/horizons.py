@@ -124,11 +124,14 @@ def paired(episodes: pd.DataFrame, seed: int, n_boot: int = 2000) -> pd.DataFram
         for c in episodes.columns
         if c in SPLIT_KEYS or ("." in c and not c.startswith("estimator."))
     ]
-    world = [c for c in world if c != "update_every"]
+    # update_every is shared by the estimators of a sweep over it: the GRU refreshed every n
+    # steps is paired with the others refreshed every n steps, on the same trajectories.
+    if "update_every" in episodes.columns and "update_every" not in world:
+        world.append("update_every")
     own = [
         c
         for c in episodes.columns
-        if (c.startswith("estimator.") or c == "update_every") and episodes[c].nunique() > 1
+        if c.startswith("estimator.") and c not in world and episodes[c].nunique() > 1
     ]
     rng = np.random.default_rng(seed)
     rows = []
@@ -236,7 +239,7 @@ def horizon_markdown(
         "predicts horizons h = 1..H; the mode of its cell distribution is compared with the true "
         "cell, the argmax of its move distribution with the true move. Intervals are 95% "
         "bootstrap CIs over trajectories.\n\n"
-        f"**Risk** R(h) = sum_i P(E_i) * S(E_i) (paper eq. 15) over the events *hit* (predicted "
+        f"**Risk** R(h) = sum_i P(E_i) * S(E_i) (paper eq. 14) over the events *hit* (predicted "
         f"cell right, severity {severities[0]}), *near* (Manhattan distance <= {near}, severity "
         f"{severities[1]}) and *miss* (farther, severity {severities[2]}). The **trust horizon** "
         f"h* is the last h with R(h') <= R_max for every h' <= h; R_max = {r_max} in the runs, "

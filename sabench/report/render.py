@@ -36,6 +36,42 @@ def _cell(row: pd.Series, column: str) -> str:
     return f"{_num(mean)} [{_num(row[f'{column}_lo'])}, {_num(row[f'{column}_hi'])}]"
 
 
+def _results_table(summary: pd.DataFrame) -> str:
+    """One row per cell: its keys, episodes, status and every metric's mean [95% CI]."""
+    keys = [k for k in cell_keys(summary) if k in summary.columns]
+    shown = [m for m in METRICS if f"{m.column}_mean" in summary.columns]
+    header = [*keys, "episodes", "status", *[m.label for m in shown]]
+    rows = [
+        [
+            *[row[k] for k in keys],
+            row["episodes"],
+            row.get("status", "ok"),
+            *[_cell(row, m.column) for m in shown],
+        ]
+        for _, row in summary.iterrows()
+    ]
+    return markdown_table(header, rows)
+
+
+def results_markdown(summary: pd.DataFrame, prefix: str = "") -> str:
+    """The README's results section: the table of ``summary.md``, pointing to the notes.
+
+    Args:
+        summary: :func:`sabench.report.aggregate.summarize`'s table (with a ``status``).
+        prefix: The folder of the source's files, relative to the README (``""`` or ``name/``).
+    """
+    out = io.StringIO()
+    out.write("## Results\n\n")
+    out.write(
+        "Each cell: mean [95% bootstrap CI] over episodes. What each column measures is in "
+        f"`{prefix}summary.md`; standard deviations and the CI bounds in `{prefix}summary.csv`."
+        "\n\n"
+    )
+    out.write(_results_table(summary))
+    out.write("\n")
+    return out.getvalue()
+
+
 def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra: str = "") -> str:
     """The page: provenance, the table of means with 95% CIs, the jobs left out, the notes."""
     complete = [j for j in jobs if j.status == "complete"]
@@ -46,8 +82,11 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra
     out.write(f", {len(bad)} not complete.\n\n" if bad else ".\n\n")
     if bad:
         out.write("## Jobs not in the tables\n\n")
-        out.write("These jobs failed, never finished or are missing; their cells below are ")
-        out.write("marked and none of their numbers is averaged in.\n\n")
+        out.write(
+            "These jobs failed, were interrupted, never started or never finished, are missing "
+            "or no longer match their checksums; their cells below are marked and none of their "
+            "numbers is averaged in.\n\n"
+        )
         out.write(
             markdown_table(
                 ["job", "status", "why"], [[j.name, j.status, j.error or "–"] for j in bad]
@@ -59,21 +98,10 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra
             out.write("No complete job: nothing to summarise.\n")
         out.write(extra)
         return out.getvalue()
-    keys = [k for k in cell_keys(summary) if k in summary.columns]
     shown = [m for m in METRICS if f"{m.column}_mean" in summary.columns]
     out.write("## Results\n\n")
     out.write("Each cell: mean [95% bootstrap CI] over episodes.\n\n")
-    header = [*keys, "episodes", "status", *[m.label for m in shown]]
-    rows = [
-        [
-            *[row[k] for k in keys],
-            row["episodes"],
-            row.get("status", "ok"),
-            *[_cell(row, m.column) for m in shown],
-        ]
-        for _, row in summary.iterrows()
-    ]
-    out.write(markdown_table(header, rows))
+    out.write(_results_table(summary))
     out.write("\n## What the columns are\n\n")
     for metric in shown:
         note = f": {metric.note}" if metric.note else ""

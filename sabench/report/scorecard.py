@@ -38,6 +38,8 @@ Fig. 4 sweep episode i of a size is the same world at every radius.
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -121,6 +123,21 @@ def _combine(verdicts: list[str]) -> str:
     return "inconclusive"
 
 
+def values_label(values: Iterable[float]) -> str:
+    """The values a check ran over, as a reader needs them: a range only when contiguous.
+
+    ``0..7`` for 0, 1, ..., 7; ``15, 20, ..., 100`` for an even step; ``0, 3, 7`` otherwise.
+    """
+    vals = sorted({float(v) for v in values})
+    text = [f"{v:g}" for v in vals]
+    steps = {round(b - a, 9) for a, b in itertools.pairwise(vals)}
+    if len(vals) >= 3 and steps == {1.0}:
+        return f"{text[0]}..{text[-1]}"
+    if len(vals) >= 5 and len(steps) == 1:
+        return f"{text[0]}, {text[1]}, ..., {text[-1]}"
+    return ", ".join(text)
+
+
 def not_measured(claim: str, why: str) -> Check:
     """The row of a claim no given result can check."""
     return Check(claim, "all", why, "", "not measured")
@@ -177,8 +194,7 @@ def linear_time(episodes: pd.DataFrame, source: str = "") -> list[Check]:
         verdicts.append(verdict)
         measured = (
             f"{b:.3f} steps per cell of L (intercept {a:.1f}), R^2 = {r2:.4f}, curvature share "
-            f"{bend:.2f}, over {means.size} sizes "
-            f"{int(means.index.min())}..{int(means.index.max())}"
+            f"{bend:.2f}, over {means.size} sizes {values_label(means.index)}"
         )
         rows.append(Check(CLAIM_LINEAR, str(controller), measured, criterion, verdict, source))
     if not rows:
@@ -236,7 +252,7 @@ def collisions_fall(
             verdict = "inconclusive"  # no collision at any size: nothing to fall
         measured = (
             f"fitted change {d:+.4f} [{lo:+.4f}, {hi:+.4f}] collisions per episode over L = "
-            f"{int(by_size.index[0])}..{int(by_size.index[-1])}, {rel:+.0%} [{rlo:+.0%}, "
+            f"{values_label(by_size.index)}, {rel:+.0%} [{rlo:+.0%}, "
             f"{rhi:+.0%}] of their mean {mean:.4f}; measured {by_size.iloc[0]:.3f} at the "
             f"smallest size, {by_size.iloc[-1]:.3f} at the largest ({len(group)} episodes)"
         )
@@ -366,7 +382,7 @@ def constant_over_radius(episodes: pd.DataFrame, source: str = "", seed: int = 0
                 shape = ", ".join(f"{p:.2f}" for p in prof)
                 measured = (
                     f"spread {spread:.1%} [{lo:.1%}, {hi:.1%}]; relative mean by radius "
-                    f"{int(part['radius'].min())}..{int(part['radius'].max())}: {shape}"
+                    f"{values_label(part['radius'].unique())}: {shape}"
                 )
                 subject = f"{controller}: {label}{where}"
                 rows.append(Check(CLAIM_CONSTANT, subject, measured, criterion, verdict, source))

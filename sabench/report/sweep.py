@@ -1,0 +1,265 @@
+"""A report for any sweep: the headline metrics against each swept key, and paired differences.
+
+A sweep over any key (``-m radius=0,3,7``, ``-m env.n_xagents=1,2,4``, ``-m trust_horizon=1,3,7``,
+``-m controller.chi=0,10``) gets, per swept key, a figure of the headline metrics against the
+key's values with 95% bootstrap CIs as error bars (one line per setting of the other swept keys),
+and each value minus the key's first value on the same episodes (same seed and episode index,
+within each setting of the other keys), with bootstrap CIs that resample the pairs.
+
+Nothing is re-simulated: it reads the episodes table of one source
+(:func:`sabench.report.collect.load_episodes`) and its summary
+(:func:`sabench.report.aggregate.summarize`).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
+from sabench.report.render import _num, markdown_table
+from sabench.runner.io import atomic_write_bytes, atomic_write_text
+
+#: The headline metrics of a sweep: (column of the summary and the episodes, label).
+HEADLINE: tuple[tuple[str, str], ...] = (
+    ("time_to_destination", "time to destination (steps; successes)"),
+    ("collisions", "collisions per episode (all kinds)"),
+    ("decision_cpu_us_per_step", "decision CPU (µs/step)"),
+    ("decision_mem_kb", "decision memory (KiB)"),
+)
+#: The key the existing controller comparison pairs over (:func:`aggregate.paired_differences`).
+CONTROLLER = "controller"
+
+
+def swept_keys(episodes: pd.DataFrame) -> list[str]:
+    """The cell keys (:func:`aggregate.cell_keys`) that take more than one value."""
+    return [k for k in cell_keys(episodes) if k in episodes and episodes[k].nunique() > 1]
+
+
+def _as_float(value: object) -> float | None:
+    """The value as a number (config values come as JSON text), or None for a name."""
+    if isinstance(value, bool):
+        return None
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+
+
+def ordered_values(column: pd.Series) -> list[object]:
+    """The column's distinct values in the order of a sweep: by number when all are numbers
+    (``0, 3, 7``; config values come as JSON text, ``"0.5"``), else by name, with the shortest
+    path first for controllers."""
+    values = list(pd.unique(column.dropna()))
+    if all(_as_float(v) is not None for v in values):
+        return sorted(values, key=lambda v: _as_float(v) or 0.0)
+    values = sorted(values, key=str)
+    if column.name == CONTROLLER and "dijkstra" in values:
+        values.remove("dijkstra")
+        values.insert(0, "dijkstra")
+    return values
+
+
+def file_name(key: str) -> str:
+    """The figure of a swept key: ``sweep_<key>.png`` (``sweep_n_xagents.png``)."""
+    return "sweep_" + re.sub(r"[^A-Za-z0-9_.-]", "_", key) + ".png"
+
+
+def _cells(frame: pd.DataFrame, keys: list[str]) -> list[tuple[dict[str, object], pd.DataFrame]]:
+    """``frame`` split by ``keys`` (one part without keys), each with its key values."""
+    if not keys:
+        return [({}, frame)]
+    out = []
+    for cell, group in frame.groupby(keys, sort=True):
+        values = cell if isinstance(cell, tuple) else (cell,)
+        out.append((dict(zip(keys, values, strict=True)), group))
+    return out
+
+
+def paired_over(
+    episodes: pd.DataFrame, key: str, seed: int = 0, n_boot: int = 2000
+) -> pd.DataFrame:
+    """Each value of ``key`` minus its first value (:func:`ordered_values`), on the same episodes.
+
+    Episodes are matched on ``(seed, episode)`` within each setting of the other swept keys.
+    ``same_world`` is the share of the pairs whose ``map_id`` is equal: a key that changes the
+    world (``size``, ``env.n_xagents``: more x-agents start somewhere) pairs episodes that share
+    the seed and episode index only; the CI, which resamples the pairs, holds either way.
+
+    Returns:
+        One row per (value, setting of the other keys): ``key``, ``value``, ``versus``, the other
+        keys, ``pairs``, ``same_world`` and per headline metric ``<metric>_diff``, ``_diff_lo``,
+        ``_diff_hi`` and ``_pairs`` (time to destination: the pairs where both reached the goal).
+    """
+    frame = episodes.assign(
+        time_to_destination=episodes["steps"].where(episodes["success"].astype(bool))
+    )
+    values = ordered_values(frame[key])
+    others = [k for k in swept_keys(frame) if k != key]
+    metrics = [m for m, _ in HEADLINE if m in frame]
+    columns = [*others, "seed", "episode", "map_id", *metrics]
+    base = frame.loc[frame[key] == values[0], columns]
+    rows = []
+    for value in values[1:]:
+        side = frame.loc[frame[key] == value, columns]
+        both = side.merge(base, on=[*others, "seed", "episode"], suffixes=("", "_base"))
+        for cell, group in _cells(both, others):
+            row: dict[str, object] = {"key": key, "value": value, "versus": values[0], **cell}
+            row["pairs"] = len(group)
+            row["same_world"] = float((group["map_id"] == group["map_id_base"]).mean())
+            for metric in metrics:
+                d = (group[metric] - group[f"{metric}_base"]).dropna().to_numpy(float)
+                lo, hi = bootstrap_ci(d, _rng(seed, "sweep", key, value, cell, metric), n_boot)
+                row[f"{metric}_diff"] = float(d.mean()) if d.size else math.nan
+                row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = lo, hi
+                row[f"{metric}_pairs"] = int(d.size)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
+    """The headline metrics against ``key``: mean and 95% CI (error bars) per value, one line per
+    setting of the other swept keys; a cell without a complete job has no point."""
+    metrics = [(m, label) for m, label in HEADLINE if f"{m}_mean" in summary]
+    values = ordered_values(summary[key])
+    numeric = all(_as_float(v) is not None for v in values)
+    position: dict[object, float] = {
+        v: (_as_float(v) or 0.0) if numeric else float(i) for i, v in enumerate(values)
+    }
+    others = [k for k in swept_keys(summary) if k != key]
+    cells = _cells(summary, others)
+    span = (max(position.values()) - min(position.values())) or 1.0
+    dodge = span * 0.015 if numeric else 0.08  # side by side, so the error bars stay readable
+    fig, axes = plt.subplots(
+        1, len(metrics), figsize=(3.9 * len(metrics), 3.8), constrained_layout=True, squeeze=False
+    )
+    for j, (cell, group) in enumerate(cells):
+        label = ", ".join(f"{k}={v}" for k, v in cell.items()) or None
+        group = group.assign(_x=group[key].map(position)).sort_values("_x")
+        x = group["_x"].to_numpy(float) + (j - (len(cells) - 1) / 2) * dodge
+        color = f"C{j % 10}"
+        for ax, (metric, _) in zip(axes[0], metrics, strict=True):
+            mean = group[f"{metric}_mean"].to_numpy(float)
+            lo = np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
+            hi = np.clip(group[f"{metric}_hi"].to_numpy(float) - mean, 0, None)
+            ax.errorbar(
+                x,
+                mean,
+                yerr=[lo, hi],
+                marker="o",
+                ms=4,
+                capsize=3,
+                color=color,
+                label=label,
+                ls="-" if numeric else "none",  # no line between categories
+            )
+    for ax, (_, label) in zip(axes[0], metrics, strict=True):
+        ax.set_xticks(list(position.values()), [str(v) for v in values])
+        if not numeric:
+            ax.set_xlim(-0.5, len(values) - 0.5)
+        ax.set_xlabel(key)
+        ax.set_title(label, fontsize=10)
+        ax.grid(alpha=0.3)
+    if len(cells) > 1:
+        axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"Against {key}: mean with 95% bootstrap CI (error bars)", fontsize=11)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, metadata={"Software": None})
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _diff(row: pd.Series, metric: str) -> str:
+    mean = row.get(f"{metric}_diff")
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return "–"
+    lo, hi = row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"]
+    return f"{_num(mean)} [{_num(lo)}, {_num(hi)}]"
+
+
+def paired_markdown(pairs: pd.DataFrame, key: str) -> str:
+    """The paired table of one swept key."""
+    part = pairs[pairs["key"] == key].dropna(axis=1, how="all") if not pairs.empty else pairs
+    if part.empty:
+        return ""
+    versus = part["versus"].iloc[0]
+    fixed = {"key", "value", "versus", "pairs", "same_world"}
+    others = [c for c in part.columns if c not in fixed and not re.search(r"_diff|_pairs$", c)]
+    metrics = [(m, label) for m, label in HEADLINE if f"{m}_diff" in part]
+    out = io.StringIO()
+    out.write(f"Paired: each {key} minus {key} = {versus} on the same episodes (seed and episode")
+    out.write(f" index{', within each setting of ' + ', '.join(others) if others else ''}); ")
+    out.write(
+        "mean [95% bootstrap CI over the pairs]; time to destination over the pairs where both "
+        "reached the goal. *Same world*: the share of pairs whose map (`map_id`: obstacles, "
+        "starts, goals) is equal; below 100% the key changes the world and the pairs share the "
+        "seed only.\n\n"
+    )
+    header = [key, "versus", *others, "pairs", "same world", *[f"Δ {lab}" for _, lab in metrics]]
+    rows = [
+        [
+            r["value"],
+            r["versus"],
+            *[r[k] for k in others],
+            int(r["pairs"]),
+            f"{r['same_world']:.0%}",
+            *[_diff(r, m) for m, _ in metrics],
+        ]
+        for _, r in part.iterrows()
+    ]
+    out.write(markdown_table(header, rows))
+    out.write("\n")
+    return out.getvalue()
+
+
+def sweep_section(
+    episodes: pd.DataFrame,
+    summary: pd.DataFrame,
+    out_dir: Path,
+    prefix: str,
+    seed: int = 0,
+    n_boot: int = 2000,
+) -> tuple[str, pd.DataFrame]:
+    """Write ``sweep_<key>.png`` per swept key and ``paired_sweep.csv``; return the README part.
+
+    The controller key gets its figure here; its paired comparison is the controller section
+    (each controller minus the shortest path, ``paired_controllers.csv``).
+
+    Returns:
+        The Markdown (links prefixed by ``prefix``) and the paired table of every key.
+    """
+    keys = [k for k in swept_keys(episodes) if k in summary]
+    if not keys:
+        return "", pd.DataFrame()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    frames = [paired_over(episodes, k, seed, n_boot) for k in keys if k != CONTROLLER]
+    pairs = pd.concat([f for f in frames if not f.empty], ignore_index=True) if frames else None
+    pairs = pairs if pairs is not None else pd.DataFrame()
+    if not pairs.empty:
+        buf = io.StringIO()
+        pairs.to_csv(buf, index=False, float_format="%.6g")
+        atomic_write_text(out_dir / "paired_sweep.csv", buf.getvalue())
+    out = io.StringIO()
+    for key in keys:
+        name = file_name(key)
+        values = ", ".join(str(v) for v in ordered_values(summary[key]))
+        out.write(f"## Against {key} ({values})\n\n")
+        if any(f"{m}_mean" in summary for m, _ in HEADLINE):
+            figure(summary, key, out_dir / name)
+            out.write(f"![headline metrics against {key}]({prefix}{name})\n\n")
+        if key == CONTROLLER:
+            out.write("The paired comparison of the controllers is in its own section below.\n\n")
+        else:
+            out.write(paired_markdown(pairs, key))
+    if not pairs.empty:
+        out.write(f"Every paired difference in long form: `{prefix}paired_sweep.csv`.\n\n")
+    return out.getvalue(), pairs
