@@ -34,7 +34,6 @@ from sabench.controllers import CONTROLLERS, Briefing, Percept, SituationalAgent
 from sabench.envs.grid import GridWorldEnv
 from sabench.envs.maps import GridMap
 from sabench.envs.xagents import XAgentPolicy
-from sabench.errors import ModelError
 from sabench.estimators import ESTIMATORS
 from tests.helpers import tiny_config
 
@@ -138,7 +137,9 @@ def held_bytes(root: object, borrowed: tuple[object, ...] = ()) -> Count:
             # A lazy rollout's step: what its closure captured is held by the rollout.
             stack += [c.cell_contents for c in obj.__closure__ or ()]
         elif type(obj).__module__.split(".")[0] in ("sabench", "filterpy"):
-            count.objects += size(obj) + (size(obj.__dict__) if hasattr(obj, "__dict__") else 0)
+            # An attribute dict as a plain dict of its entries (see attr_dict_bytes: CPython's
+            # key sharing makes the real one's size depend on the process's history).
+            count.objects += size(obj) + (size(dict(vars(obj))) if hasattr(obj, "__dict__") else 0)
             stack += attributes(obj)
         elif callable(obj):
             continue  # library functions held as attributes (filterpy keeps np.linalg.inv)
@@ -275,12 +276,12 @@ def test_plan_field_matches_tracemalloc() -> None:
 
 
 def test_dqn_counts_its_weights() -> None:
-    """The DQN controller holds its q-network's weights (skipped without a stored model)."""
+    """The DQN controller holds its q-network's weights."""
+    from sabench.controllers import FlowSettings
+
     cfg = CONTROLLERS["dqn"](train_if_missing=False)
-    try:
-        controller = cfg.build(RADIUS)
-    except ModelError as err:
-        pytest.skip(f"no stored DQN model for radius {RADIUS}: {err}")
+    # The committed model is the default flow's (the GRU live, trust_horizon 7).
+    controller = cfg.build(RADIUS, FlowSettings(ESTIMATORS["gru"](), 7))
     agent = SituationalAgent(controller, ESTIMATORS["none"]().build(), 7)
     env = GridWorldEnv(size=SIZES[0], radius=RADIUS, n_xagents=N_XAGENTS)
     play(agent, env, 0)

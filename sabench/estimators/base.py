@@ -308,7 +308,7 @@ class Estimator(ABC):
         size = sys.getsizeof
         total = size(self.tracks) + size(self._rollouts)
         for track in self.tracks.values():
-            total += size(track) + size(track.__dict__) + size(track.cell) + size(track.extra)
+            total += size(track) + attr_dict_bytes(track) + size(track.cell) + size(track.extra)
         for held in self._rollouts.values():
             rollout = held[1]
             total += size(held) + size(rollout) + rollout.action_probs.nbytes
@@ -323,6 +323,16 @@ class Estimator(ABC):
             Bytes (0 here: the base class holds nothing else).
         """
         return 0
+
+
+def attr_dict_bytes(obj: object) -> int:
+    """Bytes of ``obj``'s attribute dict, counted as a plain dict of its entries.
+
+    CPython shares the keys of instances' attribute dicts within a class, so the size
+    ``sys.getsizeof`` reports for one depends on which instances the process made before: a
+    decision memory that must repeat across processes counts a copy instead.
+    """
+    return sys.getsizeof(dict(vars(obj)))
 
 
 #: Bytes of one entry of a :data:`CellDist` beyond the dict's own table: its ``(row, col)`` key

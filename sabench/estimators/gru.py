@@ -267,6 +267,13 @@ class GRUConfig(EstimatorSettings):
                     "; run `python -m sabench.train estimator=gru` or set "
                     "estimator.train_if_missing=true"
                 )
+            print(
+                f"sabench: no GRU model {key} for these estimator settings: training it now "
+                f"({self.data.n_train} trajectories, up to {self.max_epochs} epochs) into "
+                f"{models.TRAINED_MODELS}",
+                file=sys.stderr,
+                flush=True,
+            )
             net, _ = train_gru(self, models.TRAINED_MODELS / f"{key}.pt")
         else:
             net = load_gru(self, path)

@@ -24,7 +24,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from sabench.controllers.base import Briefing
-from sabench.estimators.base import CellDist, Estimator, Rollout, Track
+from sabench.estimators.base import CellDist, Estimator, Rollout, Track, attr_dict_bytes
 from sabench.estimators.settings import EstimatorSettings, check_positive
 from sabench.types import MOVES
 
@@ -175,7 +175,7 @@ class KalmanEstimator(Estimator):
         for held in self.filters.values():
             kf = held[0]
             attrs = vars(kf)
-            total += size(held) + size(kf) + size(attrs)
+            total += size(held) + size(kf) + attr_dict_bytes(kf)
             for v in attrs.values():
                 if isinstance(v, np.ndarray):
                     total += v.nbytes
