@@ -125,7 +125,7 @@ hydra:
   overrides:
     hydra:
     - hydra/launcher=joblib
-    - hydra.sweep.dir=baselines/paper_fig4
+    - hydra.sweep.dir='baselines/paper_fig4'
     task:
     - experiment=paper_fig4
     - compress=true
@@ -149,12 +149,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/blclone
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/blclone/conf
+    - path: /work/main/conf
       schema: file
       provider: main
     - path: ''
@@ -164,7 +164,7 @@ hydra:
     choices:
       experiment: paper_fig4
       estimator: gru
-      controller: dijkstra
+      controller: game
       env: grid
       hydra/env: default
       hydra/callbacks: null
@@ -199,7 +199,7 @@ env:
 horizon_study:
   episodes: 100
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -214,7 +214,8 @@ risk:
   - 0.3
   - 0.5
 controller:
-  name: dijkstra
+  name: game
+  chi: 10.0
 estimator:
   name: gru
   horizon: 10

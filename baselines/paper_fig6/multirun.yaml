@@ -123,7 +123,7 @@ hydra:
   overrides:
     hydra:
     - hydra/launcher=joblib
-    - hydra.sweep.dir=baselines/paper_fig6
+    - hydra.sweep.dir='baselines/paper_fig6'
     task:
     - experiment=paper_fig6
     - compress=true
@@ -147,12 +147,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/blclone
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/blclone/conf
+    - path: /work/main/conf
       schema: file
       provider: main
     - path: ''
@@ -161,8 +161,8 @@ hydra:
     output_dir: ???
     choices:
       experiment: paper_fig6
-      estimator: none
-      controller: dijkstra
+      estimator: gru
+      controller: game
       env: grid
       hydra/env: default
       hydra/callbacks: null
@@ -197,7 +197,7 @@ env:
 horizon_study:
   episodes: 100
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -212,8 +212,29 @@ risk:
   - 0.3
   - 0.5
 controller:
-  name: dijkstra
+  name: game
+  chi: 10.0
 estimator:
-  name: none
+  name: gru
   horizon: 10
   update_every: 1
+  hidden: 64
+  history: 16
+  loss: mse
+  zeta: 0.0
+  delta: 1.0
+  lr: 0.003
+  batch_size: 128
+  max_epochs: 40
+  patience: 5
+  train_seed: 0
+  data:
+    size: 15
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
+    n_train: 400
+    n_val: 100
+    length: 96
+  model_dir: null
+  train_if_missing: true

@@ -113,7 +113,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir=baselines/smoke/smoke
+    - hydra.sweep.dir='baselines/smoke/smoke'
     task:
     - experiment=smoke
     - compress=true
@@ -137,12 +137,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/blclone
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/blclone/conf
+    - path: /work/main/conf
       schema: file
       provider: main
     - path: ''
@@ -152,7 +152,7 @@ hydra:
     choices:
       experiment: smoke
       estimator: gru
-      controller: dijkstra
+      controller: game
       env: grid
       hydra/env: default
       hydra/callbacks: null
@@ -187,7 +187,7 @@ env:
 horizon_study:
   episodes: 100
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -202,7 +202,8 @@ risk:
   - 0.3
   - 0.5
 controller:
-  name: dijkstra
+  name: game
+  chi: 10.0
 estimator:
   name: gru
   horizon: 10

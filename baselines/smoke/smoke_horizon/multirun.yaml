@@ -111,7 +111,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir=baselines/smoke/smoke_horizon
+    - hydra.sweep.dir='baselines/smoke/smoke_horizon'
     task:
     - experiment=smoke_horizon
     - compress=true
@@ -135,12 +135,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/blclone
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/blclone/conf
+    - path: /work/main/conf
       schema: file
       provider: main
     - path: ''
@@ -149,8 +149,8 @@ hydra:
     output_dir: ???
     choices:
       experiment: smoke_horizon
-      estimator: none
-      controller: dijkstra
+      estimator: gru
+      controller: game
       env: grid
       hydra/env: default
       hydra/callbacks: null
@@ -185,7 +185,7 @@ env:
 horizon_study:
   episodes: 20
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -200,8 +200,29 @@ risk:
   - 0.3
   - 0.5
 controller:
-  name: dijkstra
+  name: game
+  chi: 10.0
 estimator:
-  name: none
+  name: gru
   horizon: 10
   update_every: 1
+  hidden: 64
+  history: 16
+  loss: mse
+  zeta: 0.0
+  delta: 1.0
+  lr: 0.003
+  batch_size: 128
+  max_epochs: 40
+  patience: 5
+  train_seed: 0
+  data:
+    size: 15
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
+    n_train: 400
+    n_val: 100
+    length: 96
+  model_dir: null
+  train_if_missing: true

@@ -21,7 +21,7 @@ env:
 horizon_study:
   episodes: 100
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -39,6 +39,26 @@ controller:
   name: game
   chi: 10.0
 estimator:
-  name: none
+  name: gru
   horizon: 10
   update_every: 1
+  hidden: 64
+  history: 16
+  loss: mse
+  zeta: 0.0
+  delta: 1.0
+  lr: 0.003
+  batch_size: 128
+  max_epochs: 40
+  patience: 5
+  train_seed: 0
+  data:
+    size: 15
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
+    n_train: 400
+    n_val: 100
+    length: 96
+  model_dir: null
+  train_if_missing: true

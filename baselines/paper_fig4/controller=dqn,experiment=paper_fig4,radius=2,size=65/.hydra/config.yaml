@@ -21,7 +21,7 @@ env:
 horizon_study:
   episodes: 100
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -49,7 +49,7 @@ controller:
     xagent_policy: epsilon_shortest
     reward_progress: 1.0
     reward_step: 0.1
-    reward_collision: 10.0
+    reward_collision: 20.0
     reward_goal: 10.0
   train:
     total_timesteps: 100000

@@ -21,7 +21,7 @@ env:
 horizon_study:
   episodes: 100
   length: null
-  anchor_every: 2
+  anchor_every: 1
   min_history: 4
 risk:
   severities:
@@ -36,7 +36,8 @@ risk:
   - 0.3
   - 0.5
 controller:
-  name: dijkstra
+  name: game
+  chi: 10.0
 estimator:
   name: gru
   horizon: 10
