@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from sabench.config import RunConfig, register_configs, to_run_config
+from sabench import models
+from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.controllers import CONTROLLERS, SituationalAgent
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS
@@ -26,12 +27,30 @@ def _compose(*overrides: str) -> RunConfig:
 
 @pytest.mark.parametrize("controller", sorted(CONTROLLERS))
 @pytest.mark.parametrize("estimator", sorted(ESTIMATORS))
-def test_every_option_composes_and_builds(controller: str, estimator: str) -> None:
-    cfg = _compose(f"controller={controller}", f"estimator={estimator}", "size=8", "radius=2")
+def test_every_option_composes_and_builds(
+    controller: str, estimator: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(models, "TRAINED_MODELS", tmp_path)  # what is trained here stays here
+    extra = []
+    if controller == "dqn" and estimator != "gru":
+        # The committed DQN models are the GRU flow's: for another flow a tiny one is trained,
+        # inside that flow, so that building is tested too.
+        extra = [
+            "controller.train.total_timesteps=200",
+            "controller.train.learning_starts=50",
+            "controller.train.eval_freq=100",
+            "controller.train.eval_episodes=1",
+            "controller.env.size=8",
+        ]
+    cfg = _compose(
+        f"controller={controller}", f"estimator={estimator}", "size=8", "radius=2", *extra
+    )
     assert isinstance(cfg.controller, CONTROLLERS[controller])
     assert isinstance(cfg.estimator, ESTIMATORS[estimator])
     env = cfg.env.build(cfg.size, cfg.radius)
-    agent = SituationalAgent(cfg.controller.build(cfg.radius), cfg.estimator.build(), 7)
+    agent = SituationalAgent(
+        cfg.controller.build(cfg.radius, flow_settings(cfg)), cfg.estimator.build(), 7
+    )
     obs, _ = env.reset(seed=0)
     assert obs.shape == ((2 * 2 + 1) ** 2 + 2,)
     assert agent.controller.name == controller
