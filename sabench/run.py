@@ -17,6 +17,7 @@ command then exits with status 1. Each job writes its folder through :func:`sabe
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
 from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
 from sabench.runner import run_job, summary_line
+from sabench.runner.job import INTERRUPT
 from sabench.runner.provenance import git_info
 from sabench.runner.status import job_state, mark_failed
 
@@ -92,8 +94,15 @@ def _finish(result: Plan) -> int:
     return 0
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    """Ctrl-C: remember it (the runner checks between episodes), then interrupt as usual."""
+    INTERRUPT.set()
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     """Validate the whole command line, then hand it to Hydra."""
+    signal.signal(signal.SIGINT, _interrupt)
     argv = flags_first(sys.argv[1:])
     try:
         result = plan(argv)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -163,8 +164,12 @@ def test_ctrl_c_during_the_preflight_is_one_line(
 
     monkeypatch.setattr(sabench.run, "plan", interrupted)
     monkeypatch.setattr(sys, "argv", ["sabench.run", "-m", "radius=0,3"])
-    with pytest.raises(SystemExit) as exit_info:
-        sabench.run.main()
+    handler = signal.getsignal(signal.SIGINT)  # main() installs its own: give pytest its back
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            sabench.run.main()
+    finally:
+        signal.signal(signal.SIGINT, handler)
     assert exit_info.value.code == 130
     assert capsys.readouterr().err.splitlines() == [
         "sabench: interrupted while checking the command line; nothing was run or written"

@@ -230,3 +230,16 @@ def test_x_agents_are_paired_across_controllers(
     # moves touch would have shown it.
     game_logs = runs["game"][1]
     assert any(game_logs[s][2] != ref_logs[s][2] for s in ref_logs)
+
+
+def test_a_ctrl_c_that_was_swallowed_still_stops_the_job(tmp_path: Path) -> None:
+    """The Ctrl-C flag is checked between episodes: the job ends interrupted, not complete."""
+    from sabench.runner.job import INTERRUPT
+
+    INTERRUPT.set()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_job(tiny_config(episodes=3), tmp_path / "job")
+    finally:
+        INTERRUPT.clear()
+    assert job_state(tmp_path / "job").state == "interrupted"

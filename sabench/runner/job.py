@@ -22,6 +22,7 @@ import datetime as dt
 import io
 import lzma
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,12 @@ HORIZON_FILES: tuple[str, ...] = ("horizons.csv", "horizon_episodes.csv", "metad
 
 #: Episode index of the untimed warm-up episode (never recorded).
 WARMUP_EPISODE = 2**31 - 1
+
+
+#: Set by the command line's Ctrl-C handler (:mod:`sabench.run`) and checked between episodes:
+#: a KeyboardInterrupt raised while Python runs a finalizer is only printed, never propagated, so
+#: without this a Ctrl-C could be lost and the sweep run on to its end.
+INTERRUPT = threading.Event()
 
 
 def _now() -> str:
@@ -177,6 +184,8 @@ def _run(
     # episode does not carry the process's cold caches and lazy imports in its CPU figures.
     run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, ProcessMonitor())
     for episode in bar:
+        if INTERRUPT.is_set():
+            raise KeyboardInterrupt
         rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
