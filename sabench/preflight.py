@@ -329,8 +329,8 @@ def _no_effect(cfg: RunConfig, point: list[str]) -> list[str]:
 def check_folder_can_be_made(folder: Path, key: str) -> None:
     """Refuse an output folder that cannot be created, before anything is written.
 
-    The nearest existing ancestor must be a folder in which a new folder can be made (tried
-    with a temporary one, removed at once: nothing is left behind).
+    The folder, or its nearest existing ancestor, must be a folder in which a new folder can be
+    made (tried with a temporary one, removed at once: nothing is left behind).
 
     Raises:
         ConfigError: naming the key, the folder and why.
@@ -338,16 +338,14 @@ def check_folder_can_be_made(folder: Path, key: str) -> None:
     base = folder.absolute()
     while not base.exists():
         base = base.parent
-    if base == folder.absolute() and base.is_dir():
-        return
     if not base.is_dir():
         raise ConfigError(f"'{key}' {str(folder)!r} cannot be made: {base} is not a folder")
     try:
         probe = tempfile.mkdtemp(prefix=".sabench-probe-", dir=base)
     except OSError as err:
         raise ConfigError(
-            f"'{key}' {str(folder)!r} cannot be made in {base} ({err.strerror or err}); "
-            "choose a folder you can write to"
+            f"'{key}' {str(folder)!r}: nothing can be written in {base} "
+            f"({err.strerror or err}); choose a folder you can write to"
         ) from None
     os.rmdir(probe)
 

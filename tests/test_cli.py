@@ -143,15 +143,17 @@ def test_settings_without_effect_get_a_note(tmp_path: Path) -> None:
     assert "radius changes no outcome under controller=dijkstra" in notes[1]
 
 
+@pytest.mark.parametrize("folder", ["/proc/sabench-x/y", "/proc"])
 @pytest.mark.parametrize("key", ["hydra.run.dir", "hydra.sweep.dir"])
-def test_an_output_folder_that_cannot_be_made_is_one_line(tmp_path: Path, key: str) -> None:
+def test_an_output_folder_that_cannot_be_written_is_one_line(
+    tmp_path: Path, key: str, folder: str
+) -> None:
     args = ["-m", "radius=1,2"] if key == "hydra.sweep.dir" else []
-    done = _run("sabench.run", *args, f"{key}=/proc/sabench-x/y", "episodes=2", cwd=tmp_path)
+    done = _run("sabench.run", *args, f"{key}={folder}", "episodes=2", cwd=tmp_path)
     assert done.returncode == 2
-    assert done.stderr.strip().splitlines() == [
-        f"sabench: error: '{key}' '/proc/sabench-x/y' cannot be made in /proc (No such file or "
-        "directory); choose a folder you can write to"
-    ]
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith(f"sabench: error: '{key}' '{folder}': nothing can be written in /proc (")
+    assert line.endswith("); choose a folder you can write to")
 
 
 def test_ctrl_c_during_the_preflight_is_one_line(

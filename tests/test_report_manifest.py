@@ -172,3 +172,52 @@ def test_the_newest_run_is_not_the_one_last_reported(tmp_path: Path) -> None:
             os.utime(marker, (when, when))
     (old / "report").mkdir()  # a report written into the old sweep touches its folder
     assert latest_run(tmp_path) == new
+
+
+def test_a_manifest_the_report_did_not_write_protects_nothing_it_lists(
+    sweeps: Path, tmp_path: Path
+) -> None:
+    """A user's manifest.json is a file like any other, and no entry reaches out of the folder."""
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "a.csv").write_text("1\n")
+    (data / MANIFEST).write_text(json.dumps({"name": "my dataset", "files": ["a.csv"]}))
+    before = _files(data)
+    assert main([str(sweeps / "a"), "--out", str(data), "--boot", "50"]) == 2
+    assert _files(data) == before
+    # A report manifest whose entries leave the folder is refused, and the file outside stays.
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    entry = {"written_by": "python -m sabench.report", "files": ["../victim.txt"]}
+    (evil / MANIFEST).write_text(json.dumps(entry))
+    assert main([str(sweeps / "a"), "--out", str(evil), "--boot", "50"]) == 2
+    assert victim.read_text() == "keep me\n"
+    # Forced, the report writes, and deletes nothing its own manifests did not list.
+    assert main([str(sweeps / "a"), "--out", str(data), "--boot", "50", "--force"]) == 0
+    assert (data / "a.csv").read_text() == "1\n"
+
+
+def test_a_publish_cut_short_leaves_a_folder_the_next_report_rewrites(
+    sweeps: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "rep"
+    compile_report([sweeps / "b"], out, n_boot=50)
+    real = os.replace
+    moved = []
+
+    def failing(src: object, dst: object) -> None:
+        if ".sabench-report-" not in str(dst):  # a move into place, not a write while compiling
+            moved.append(dst)
+            if len(moved) == 3:
+                raise OSError(28, "No space left on device")
+        real(src, dst)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(os, "replace", failing)
+    with pytest.raises(OSError):
+        compile_report([sweeps / "a"], out, n_boot=50)
+    monkeypatch.setattr(os, "replace", real)
+    # Every file there is listed by a manifest: the same report goes through without --force.
+    assert main([str(sweeps / "a"), "--out", str(out), "--boot", "50"]) == 0
+    assert sorted(set(_files(out)) - {MANIFEST}) == _listed(out)

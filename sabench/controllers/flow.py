@@ -18,8 +18,7 @@ from enum import IntEnum
 from typing import TYPE_CHECKING
 
 from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
-from sabench.envs.maps import GridMap, NextHopField
-from sabench.types import MOVES
+from sabench.envs.maps import NextHopField
 
 if TYPE_CHECKING:
     from sabench.envs.grid import GridWorldEnv
@@ -48,8 +47,6 @@ class SituationalAgent:
 
     Attributes:
         branch_counts: Steps decided by each branch this episode, in :class:`Branch` order.
-        route_changes: Moves this episode that did not shorten the static shortest-path distance
-            to the goal (see :meth:`record`).
         estimator_calls: Rollouts the estimator computed this episode (its costly part).
         last_beliefs: The beliefs handed to the controller at the last step (empty if none).
         controller_cpu_s: Thread CPU spent in the controller this episode.
@@ -61,11 +58,9 @@ class SituationalAgent:
         self.estimator = estimator
         self.trust_horizon = trust_horizon
         self._path: NextHopField | None = None
-        self._map: GridMap | None = None
         self._size = 0
         self._last_seen: dict[int, int] = {}
         self.branch_counts = [0, 0, 0]
-        self.route_changes = 0
         self.estimator_calls = 0
         self.last_beliefs: list[XAgentBelief] = []
         self.controller_cpu_s = 0.0
@@ -81,11 +76,9 @@ class SituationalAgent:
         size = briefing.size
         goal = briefing.goal[0] * size + briefing.goal[1]
         self._path = briefing.map.field_to(goal)
-        self._map = briefing.map
         self._size = size
         self._last_seen = {}
         self.branch_counts = [0, 0, 0]
-        self.route_changes = 0
         self.estimator_calls = 0
         self.last_beliefs = []
         self.controller_cpu_s = 0.0
@@ -146,26 +139,9 @@ class SituationalAgent:
         return branch, beliefs, planned
 
     def record(self, percept: Percept, action: int, branch: Branch) -> None:
-        """The second half of a step: count the branch and whether the move is a route change.
-
-        A route change is a move that does not shorten the static shortest-path distance to the
-        goal: a step off every shortest path, or a move into a wall or an obstacle (the o-agent
-        stays). On a successful episode ``detour / 2 <= route_changes <= detour``.
-        """
+        """The second half of a step: count the branch that decided it."""
         self.branch_counts[branch] += 1
         self.estimator_calls = self.estimator.calls
-        # The shortest-path branch's move always shortens the distance: no lookup needed there.
-        if branch != Branch.SHORTEST and not self._shortens(percept.pos, action):
-            self.route_changes += 1
-
-    def _shortens(self, pos: tuple[int, int], action: int) -> bool:
-        dr, dc = MOVES[action]
-        to = (pos[0] + dr, pos[1] + dc)
-        if self._map is None or not self._map.is_free(to):
-            return False
-        size = self._size
-        path = self.path
-        return path.distance(to[0] * size + to[1]) < path.distance(pos[0] * size + pos[1])
 
     def act(self, percept: Percept) -> tuple[int, Branch]:
         """Decide one step: the action id and the branch that chose it."""

@@ -57,6 +57,7 @@ class GameController(Controller):
         """Keep the map and the shortest-path field of this episode."""
         self._path = path
         self._world = briefing.map
+        self.last_utilities = []
 
     def utilities(self, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
         """``u_o(a)`` for the actions 0..3 (eq. 9)."""

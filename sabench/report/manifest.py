@@ -9,9 +9,13 @@ folder:
 - leaves alone a sub-folder holding a manifest of its own: that is another report nested inside
   (``reports/controllers/`` inside ``reports/``), which the outer report neither counts as
   foreign nor deletes from, and which a report into the sub-folder treats as its own;
-- compiles into a staging folder inside the target, so a report that fails half-way changes
-  nothing, then moves its files into place, removes the files of the old manifest it did not
-  write again, and writes the new manifest.
+- compiles into a staging folder inside the target, so a report that fails while it compiles
+  changes nothing, then moves its files into place (under a manifest of the old and new files,
+  with Ctrl-C held back), removes the files of the old manifest it did not write again, and
+  writes the new manifest.
+
+Only a ``manifest.json`` this package wrote counts as a manifest, and only its entries inside the
+folder; nothing is written or removed through a symbolic link.
 
 A forced report overwrites files of the same name and deletes nothing that no manifest lists.
 """
@@ -22,6 +26,7 @@ import contextlib
 import json
 import os
 import shutil
+import signal
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -37,6 +42,9 @@ MANIFEST = "manifest.json"
 STAGING_PREFIX, STAGING_SUFFIX = ".sabench-report-", ".tmp"
 #: How many foreign files an error names before it gives a count.
 SHOWN = 3
+#: What a manifest of this package says it was written by; any other ``manifest.json`` is a
+#: user's file like any other.
+WRITTEN_BY = "python -m sabench.report"
 
 T = TypeVar("T")
 
@@ -49,20 +57,42 @@ def _is_staging(path: Path) -> bool:
     return path.name.startswith(STAGING_PREFIX) and path.name.endswith(STAGING_SUFFIX)
 
 
-def read_manifest(folder: Path) -> set[str] | None:
-    """The files the manifest of ``folder`` lists (None: the folder has no manifest).
-
-    Raises:
-        ReportFolderError: if the manifest cannot be read.
-    """
-    file = folder / MANIFEST
-    if not file.exists():
-        return None
+def is_report_manifest(file: Path) -> bool:
+    """Whether ``file`` is a manifest this package wrote (a user's ``manifest.json`` is not)."""
+    if not file.is_file() or file.is_symlink():
+        return False
     try:
         data = json.loads(file.read_text())
-        files = data["files"]
-        if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
-            raise TypeError("'files' is not a list of paths")
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("written_by") == WRITTEN_BY
+
+
+def _safe_entry(rel: object) -> bool:
+    """A manifest entry names a file inside its folder: relative, no ``..``, not the manifest."""
+    if not isinstance(rel, str) or not rel or "\\" in rel:
+        return False
+    path = Path(rel)
+    return not path.is_absolute() and ".." not in path.parts and rel != MANIFEST
+
+
+def read_manifest(folder: Path) -> set[str] | None:
+    """The files the manifest of ``folder`` lists (None: the folder has no report manifest).
+
+    A ``manifest.json`` that this package did not write is no manifest: it is one of the
+    folder's own files.
+
+    Raises:
+        ReportFolderError: if the report manifest cannot be read or names a file outside its
+            folder.
+    """
+    file = folder / MANIFEST
+    if not is_report_manifest(file):
+        return None
+    try:
+        files = json.loads(file.read_text())["files"]
+        if not isinstance(files, list) or not all(_safe_entry(f) for f in files):
+            raise TypeError("'files' is not a list of paths inside the folder")
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ReportFolderError(
             f"{file} is unreadable ({type(err).__name__}: {err}); remove it, or pass --force to "
@@ -76,7 +106,7 @@ def _walk(folder: Path) -> Iterator[Path]:
     staging folders; the folder's own manifest included."""
     for entry in sorted(folder.iterdir()):
         if entry.is_dir() and not entry.is_symlink():
-            if _is_staging(entry) or (entry / MANIFEST).exists():
+            if _is_staging(entry) or is_report_manifest(entry / MANIFEST):
                 continue
             yield from _walk(entry)
         else:
@@ -91,7 +121,7 @@ def nested_reports(folder: Path) -> list[Path]:
         for entry in sorted(directory.iterdir()):
             if not entry.is_dir() or entry.is_symlink() or _is_staging(entry):
                 continue
-            if (entry / MANIFEST).exists():
+            if is_report_manifest(entry / MANIFEST):
                 found.append(entry)
             else:
                 visit(entry)
@@ -105,9 +135,10 @@ def foreign_files(folder: Path, owned: set[str]) -> list[str]:
     if not folder.is_dir():
         return []
     out = []
+    ours = is_report_manifest(folder / MANIFEST)
     for path in _walk(folder):
         rel = path.relative_to(folder).as_posix()
-        if rel != MANIFEST and rel not in owned:
+        if (rel != MANIFEST or not ours) and rel not in owned:
             out.append(rel)
     return out
 
@@ -116,7 +147,7 @@ def _inside_nested(folder: Path, rel: str) -> bool:
     """Whether ``folder / rel`` lies in a sub-folder that holds a report of its own."""
     parent = (folder / rel).parent
     while parent != folder and folder in parent.parents:
-        if (parent / MANIFEST).exists():
+        if is_report_manifest(parent / MANIFEST):
             return True
         parent = parent.parent
     return False
@@ -151,7 +182,7 @@ def check_folder(folder: Path, subfolders: Sequence[str] = (), force: bool = Fal
             raise
         owned = None
     for name in subfolders:
-        if name and (folder / name / MANIFEST).exists():
+        if name and is_report_manifest(folder / name / MANIFEST):
             raise ReportFolderError(
                 f"{folder / name} holds another report (its own {MANIFEST}), and this report "
                 f"writes its source '{name}' there; choose another --out or remove that folder"
@@ -187,26 +218,66 @@ def _remove_empty_parents(folder: Path, path: Path) -> None:
         parent = parent.parent
 
 
+def _through_link(folder: Path, rel: str) -> bool:
+    """Whether ``folder / rel`` or a folder on the way to it is a symbolic link."""
+    path = folder
+    for part in Path(rel).parts:
+        path = path / part
+        if path.is_symlink():
+            return True
+    return False
+
+
+def _write_manifest(folder: Path, files: Sequence[str], sources: Sequence[Path]) -> None:
+    manifest = {"written_by": WRITTEN_BY, "sources": [str(s) for s in sources], "files": files}
+    atomic_write_text(folder / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+
+
+@contextlib.contextmanager
+def _no_interrupt() -> Iterator[None]:
+    """Hold Ctrl-C back while files move (it arrives when they are in place)."""
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    except (AttributeError, ValueError, OSError):  # not the main thread, or no such call
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def publish(staging: Path, folder: Path, old: set[str], sources: Sequence[Path]) -> list[str]:
     """Move the staged report into ``folder``, remove what only the old report wrote, write the
-    manifest; return the files written (relative to ``folder``)."""
+    manifest; return the files written (relative to ``folder``).
+
+    A manifest of the old and the new files is written first, so that a publish cut short (a
+    full disk, a kill) leaves a folder whose every file a manifest lists: the next report
+    rewrites it instead of refusing it. Nothing is written or removed through a symbolic link.
+
+    Raises:
+        ReportFolderError: if a file to write lies behind a symbolic link.
+    """
     new = _staged_files(staging)
-    for rel in new:
-        dest = folder / rel
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(staging / rel, dest)
-    for rel in sorted(old - set(new)):
-        path = folder / rel
-        if rel == MANIFEST or _inside_nested(folder, rel) or not path.is_file():
-            continue
-        path.unlink()
-        _remove_empty_parents(folder, path)
-    manifest = {
-        "written_by": "python -m sabench.report",
-        "sources": [str(s) for s in sources],
-        "files": new,
-    }
-    atomic_write_text(folder / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+    linked = [rel for rel in new if _through_link(folder, rel)]
+    if linked:
+        raise ReportFolderError(
+            f"report folder {folder}: {linked[0]} lies behind a symbolic link; the report does "
+            "not write through links: choose a new --out folder"
+        )
+    with _no_interrupt():
+        _write_manifest(folder, sorted(old | set(new)), sources)
+        for rel in new:
+            dest = folder / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(staging / rel, dest)
+        for rel in sorted(old - set(new)):
+            path = folder / rel
+            if _inside_nested(folder, rel) or _through_link(folder, rel) or not path.is_file():
+                continue
+            path.unlink()
+            _remove_empty_parents(folder, path)
+        _write_manifest(folder, new, sources)
     return new
 
 

@@ -80,6 +80,13 @@ def run_episode(
     decision_s = clock() - t0
     counts = dict.fromkeys(COLLISION_KINDS, 0)
     map_id = str(info["map_id"])
+    # Route changes are measured here, outside the decision timer: a move that does not shorten
+    # the static shortest-path distance to the goal (a step off every shortest path, or a bump
+    # into a wall or an obstacle, which leaves the o-agent in place). On a success
+    # detour / 2 <= route_changes <= detour.
+    distance = env.goal_field.distances()
+    size = env.size
+    route_changes = 0
     est_checks = est_hits = 0
     t = 0
     terminated = truncated = False
@@ -107,7 +114,11 @@ def run_episode(
                     slot[0] += 1
                     slot[1] += hit
                     slot[2] += err
+        before = percept.pos
         obs, _reward, terminated, truncated, info = env.step(action)
+        after = env.agent_pos
+        if distance[after[0] * size + after[1]] >= distance[before[0] * size + before[1]]:
+            route_changes += 1
         for kind in info["collisions"]:
             counts[kind] += 1
         if steps_log is not None:
@@ -139,7 +150,7 @@ def run_episode(
         "detour": t - shortest if success else float("nan"),
         "collisions": sum(counts.values()),
         **{f"collisions_{kind}": counts[kind] for kind in COLLISION_KINDS},
-        "route_changes": agent.route_changes,
+        "route_changes": route_changes,
         **{f"steps_{name}": agent.branch_counts[i] for i, name in enumerate(BRANCH_NAMES)},
         "estimator_calls": agent.estimator_calls,
         "estimate_checks": est_checks,
