@@ -68,7 +68,7 @@ def _near_goal(policy: str, seed: int) -> tuple[XAgentSim, int]:
         if 1 <= pol.path.distance(sim.cell) <= 3:
             return sim, pol.goal
         sim.step()
-    pytest.skip("no approach to the goal in this trajectory")
+    raise AssertionError("no approach to the goal in this trajectory: the check would be empty")
 
 
 @pytest.mark.parametrize("policy", ["epsilon_shortest", "patrol"])

@@ -199,9 +199,8 @@ class OracleEstimator(Estimator):
         g0 = row_of[goal0]
         mass[g0, start] = 1.0
         # Only goal0's row holds mass until a first arrival; mass only spreads to neighbours.
+        # (An x-agent never stands on its goal: it draws the next one on the step it arrives.)
         spread_all = False
-        if origin == goal0:  # the draw of the next goal has not happened yet: it happens now
-            spread_all = self._arrive(policy, mass, goals, goal_col, row_of, only=g0)
         support = np.array([start])
         rowbase = (np.arange(R) * K1)[:, None]
         probs = np.zeros((H, 4))
@@ -251,7 +250,6 @@ class OracleEstimator(Estimator):
         goals: npt.NDArray[np.int64],
         goal_col: npt.NDArray[np.int64],
         row_of: dict[int, int],
-        only: int | None = None,
     ) -> bool:
         """Move the mass standing on its goal to the goals the policy may draw next.
 
@@ -259,11 +257,8 @@ class OracleEstimator(Estimator):
             Whether any mass arrived.
         """
         K = mass.shape[1] - 1
-        if only is None:
-            inside = np.flatnonzero(goal_col < K)
-            arrived = inside[mass[inside, goal_col[inside]] > 0.0]
-        else:
-            arrived = np.array([only]) if mass[only, goal_col[only]] > 0.0 else np.array([], int)
+        inside = np.flatnonzero(goal_col < K)
+        arrived = inside[mass[inside, goal_col[inside]] > 0.0]
         for i in arrived:
             col = int(goal_col[i])
             m = mass[i, col]
