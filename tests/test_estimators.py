@@ -363,14 +363,14 @@ def test_gru_gap_starts_a_new_track(trained: Trained) -> None:
     est = GRUEstimator(trained.net, horizon=6)
     est.reset(Briefing(world, (0, 0), (1, 1), 2))
     feed(est, cells[:6])
-    carried = est.hidden[0].clone()
+    carried = est.hidden[0].copy()
     est.observe(8, {0: cells[8]})  # not seen at steps 6 and 7
     assert est.tracks[0].length == 1 and est.tracks[0].last_action == -1
     alone = GRUEstimator(trained.net, horizon=6)
     alone.reset(Briefing(world, (0, 0), (1, 1), 2))
     alone.observe(8, {0: cells[8]})
-    assert torch.equal(est.hidden[0], alone.hidden[0])
-    assert not torch.equal(est.hidden[0], carried)
+    assert np.array_equal(est.hidden[0], alone.hidden[0])
+    assert not np.array_equal(est.hidden[0], carried)
     a, b = est.rollout(0, 8), alone.rollout(0, 8)
     assert a is not None and b is not None
     np.testing.assert_array_equal(a.action_probs, b.action_probs)
@@ -379,7 +379,7 @@ def test_gru_gap_starts_a_new_track(trained: Trained) -> None:
     cont.reset(Briefing(world, (0, 0), (1, 1), 2))
     feed(cont, cells[:9])
     assert cont.tracks[0].length == 9
-    assert not torch.equal(cont.hidden[0], alone.hidden[0])
+    assert not np.array_equal(cont.hidden[0], alone.hidden[0])
 
 
 def test_gru_save_load_identical(trained: Trained, tmp_path: Path) -> None:
@@ -530,7 +530,7 @@ def test_observe_refuses_bad_numbers(
     if isinstance(est, KalmanEstimator):
         kf, _ = est.filters[0]
         x, p = np.array(kf.x, copy=True), np.array(kf.P, copy=True)
-    hidden = est.hidden[0].clone() if isinstance(est, GRUEstimator) else None
+    hidden = est.hidden[0].copy() if isinstance(est, GRUEstimator) else None
     for bad in BAD:
         with pytest.raises(ValueError, match="x-agent 0"):
             est.observe(1, {0: bad})  # type: ignore[dict-item]
@@ -542,7 +542,7 @@ def test_observe_refuses_bad_numbers(
             np.testing.assert_array_equal(kf.x, x)
             np.testing.assert_array_equal(kf.P, p)
         if hidden is not None:
-            assert torch.equal(est.hidden[0], hidden)  # type: ignore[attr-defined]
+            assert np.array_equal(est.hidden[0], hidden)  # type: ignore[attr-defined]
     rollout = est.rollout(0, 0)
     assert rollout is not None
     for h in range(1, rollout.horizon + 1):

@@ -214,18 +214,20 @@ def test_counts_match_after_an_episode(controller: str, estimator: str) -> None:
 @pytest.mark.parametrize(("controller", "estimator"), CASES)
 def test_counts_grow_with_the_grid(controller: str, estimator: str) -> None:
     """Right after reset, the per-map arrays are all that changes with ``L``; they are counted."""
-    reported, arrays = {}, {}
+    reported, held = {}, {}
     for size in SIZES:
         agent, env = build_agent(controller, estimator, size)
         env.reset(seed=0)
         agent.reset(briefing_of(env), env)
         reported[size], counted = check_component(agent.estimator, agent)
         check_component(agent.controller, agent)
-        arrays[size] = counted.arrays
+        held[size] = counted.total
     small, large = SIZES
-    assert reported[large] - reported[small] == arrays[large] - arrays[small]
+    assert reported[large] - reported[small] == held[large] - held[small]
     # What each estimator builds per map, in bytes per cell.
-    per_cell = {"gru": 8 * 4 + 4, "kalman": 1}.get(estimator, 0)
+    # GRU: its table row (one intp), legal-move mask (4 float32) and the propagation's
+    # pattern (one intp) and neighbours (4 intp).
+    per_cell = {"gru": 8 + 4 * 4 + 8 + 4 * 8, "kalman": 1}.get(estimator, 0)
     assert reported[large] - reported[small] == per_cell * (large**2 - small**2)
 
 

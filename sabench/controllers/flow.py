@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Mapping
 from enum import IntEnum
 from typing import TYPE_CHECKING
 
@@ -165,10 +166,10 @@ class SituationalAgent:
         now = self._predict(index, t, 0)
         return XAgentBelief(index, None, age, now, self._predict(index, t, 1))
 
-    def _predict(self, index: int, t: int, ahead: int) -> dict[tuple[int, int], float]:
+    def _predict(self, index: int, t: int, ahead: int) -> Mapping[tuple[int, int], float]:
         if not self.estimator.active:
             return {}
-        return dict(self.estimator.predict(index, t, ahead))
+        return self.estimator.predict(index, t, ahead)
 
     def memory_bytes(self) -> int:
         """Bytes the o-agent's decision state holds: plan, controller, estimator, sightings.

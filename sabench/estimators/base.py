@@ -28,52 +28,84 @@ import numpy.typing as npt
 
 from sabench.controllers.base import Briefing
 from sabench.envs.maps import GridMap
+from sabench.estimators.propagation import GridDist, dist_mode
 from sabench.types import MOVES, Cell
 
 if TYPE_CHECKING:
     from sabench.envs.grid import GridWorldEnv
 
-#: A distribution over cells: cell -> probability (sums to 1 over its keys).
-CellDist = dict[Cell, float]
+#: A distribution over cells: cell -> probability (sums to 1 over its keys); a dict, or a
+#: :class:`~sabench.estimators.propagation.GridDist` over a window of the grid.
+CellDist = Mapping[Cell, float]
 
 
 class Rollout:
     """Predictions for horizons ``1..H`` after the observation at step ``origin_t``.
 
-    The action distributions are made at once; the cell distributions, the costly part, are
-    made on first use, horizon by horizon (``extend(h, previous)`` gives horizon ``h``), so a
-    controller that needs the next cell only pays for one.
+    Both halves are made on first use, horizon by horizon, so a controller that needs the next
+    cell only pays for one: the action distribution of horizon ``h`` comes from ``actions``
+    (given whole, or as a function ``next_actions()`` that returns the next row each time it is
+    called, for an estimator that feeds its own predictions back), and the cell distribution of
+    horizon ``h`` from ``extend(h, previous)`` (or given whole).
 
     Attributes:
         origin: The last observed cell of the x-agent.
         origin_t: The step of that observation.
-        action_probs: Predicted distribution of the x-agent's action at each horizon, ``(H, 4)``.
+        horizon: ``H``.
     """
 
-    __slots__ = ("_cells", "_extend", "action_probs", "origin", "origin_t")
+    __slots__ = ("_actions", "_cells", "_extend", "_next_actions", "horizon", "origin", "origin_t")
 
     def __init__(
         self,
         origin: Cell,
         origin_t: int,
-        action_probs: npt.NDArray[np.float64],
+        action_probs: npt.NDArray[np.float64] | None,
         cells: Sequence[CellDist] = (),
-        extend: Callable[[int, CellDist], CellDist] | None = None,
+        extend: Callable[[int, CellDist, npt.NDArray[np.float64]], CellDist] | None = None,
+        *,
+        horizon: int | None = None,
+        next_actions: Callable[[], npt.NDArray[np.float64]] | None = None,
     ) -> None:
         self.origin = origin
         self.origin_t = origin_t
-        self.action_probs = action_probs
+        if action_probs is not None:
+            self._actions = list(action_probs)
+            self.horizon = int(action_probs.shape[0])
+            self._next_actions = None
+        else:
+            if horizon is None or next_actions is None:
+                raise ValueError("a rollout needs its action distributions or a way to make them")
+            self._actions = []
+            self.horizon = horizon
+            self._next_actions = next_actions
         self._cells = list(cells)
         self._extend = extend
-        if extend is None and len(self._cells) != action_probs.shape[0]:
+        if extend is None and len(self._cells) != self.horizon:
             raise ValueError(
                 "a rollout needs a cell distribution per horizon or a way to make them"
             )
 
+    def action_dist(self, h: int) -> npt.NDArray[np.float64]:
+        """Predicted distribution of the x-agent's action at horizon ``h`` (``1..H``), ``(4,)``."""
+        if not 1 <= h <= self.horizon:
+            raise IndexError(f"horizon {h} is outside 1..{self.horizon}")
+        actions = self._actions
+        while len(actions) < h:
+            assert self._next_actions is not None  # checked in __init__
+            actions.append(self._next_actions())
+        return actions[h - 1]
+
     @property
-    def horizon(self) -> int:
-        """``H``."""
-        return int(self.action_probs.shape[0])
+    def action_probs(self) -> npt.NDArray[np.float64]:
+        """The action distributions of every horizon ``1..H``, ``(H, 4)`` (all made now)."""
+        self.action_dist(self.horizon)
+        return np.array(self._actions)
+
+    @property
+    def actions_made(self) -> int:
+        """Horizons whose action distribution is made so far."""
+        return len(self._actions)
 
     @property
     def cells(self) -> tuple[CellDist, ...]:
@@ -89,14 +121,14 @@ class Rollout:
         cells = self._cells
         while len(cells) < h:
             assert self._extend is not None  # checked in __init__
-            cells.append(self._extend(len(cells) + 1, cells[-1] if cells else {self.origin: 1.0}))
+            k = len(cells) + 1
+            previous = cells[-1] if cells else {self.origin: 1.0}
+            cells.append(self._extend(k, previous, self.action_dist(k)))
         return cells[h - 1]
 
     def mode(self, h: int) -> Cell:
         """The most likely cell at horizon ``h`` (ties: the smallest ``(row, col)``)."""
-        dist = self.cell_dist(h)
-        best = max(dist.values())
-        return min(c for c, p in dist.items() if p >= best - 1e-12)
+        return dist_mode(self.cell_dist(h))
 
 
 @dataclass
@@ -131,14 +163,18 @@ def legal_actions(world: GridMap, cell: Cell) -> list[int]:
     return [a for a, _ in world.legal_moves(cell)]
 
 
-def propagate(world: GridMap, dist: CellDist, action_probs: npt.NDArray[np.float64]) -> CellDist:
-    """One step of a cell distribution under an action distribution.
+def propagate(
+    world: GridMap, dist: Mapping[Cell, float], action_probs: npt.NDArray[np.float64]
+) -> dict[Cell, float]:
+    """One step of a cell distribution under an action distribution, as a dict.
 
     At each cell, the probability of an illegal action is spread over the legal ones in
     proportion to theirs (x-agents never move into walls or obstacles; docs/model.md "x-agents").
+    The estimators propagate with :class:`~sabench.estimators.propagation.WindowPropagator`,
+    which does the same over an array; this is its reference, cell by cell.
     """
     probs = [float(x) for x in action_probs]
-    out: CellDist = {}
+    out: dict[Cell, float] = {}
     for cell, p in dist.items():
         moves = world.legal_moves(cell)
         if not moves:
@@ -291,10 +327,12 @@ class Estimator(ABC):
         """Bytes of the state this estimator allocated itself, measured when called.
 
         Counted: the tracks (each :class:`Track`, its attribute dict, cell tuple and ``extra``
-        dict, by ``sys.getsizeof``), the rollouts held (action distributions ``(H, 4)`` float64
-        by ``nbytes``, the cell distributions made so far: each dict by ``sys.getsizeof`` plus
-        :data:`CELL_ENTRY_BYTES` per entry) and whatever :meth:`_model_bytes` adds (weights,
-        per-map arrays, per-track filter states).
+        dict, by ``sys.getsizeof``), the rollouts held (the action distributions made so far,
+        ``(4,)`` float64 each by ``nbytes``, with their list; the cell distributions made so far:
+        a :class:`~sabench.estimators.propagation.GridDist` by its window's ``nbytes``, a dict by
+        ``sys.getsizeof`` plus :data:`CELL_ENTRY_BYTES` per entry; the state a lazy rollout
+        keeps to make its next horizons, by its ``held_bytes(estimator)``) and whatever
+        :meth:`_model_bytes` adds (weights, per-map arrays, per-track filter states).
 
         Not counted, because the estimator only borrows them: the briefing's map
         (:attr:`world`, with the legal moves it memoises as it is queried) and the env a
@@ -311,9 +349,13 @@ class Estimator(ABC):
             total += size(track) + attr_dict_bytes(track) + size(track.cell) + size(track.extra)
         for held in self._rollouts.values():
             rollout = held[1]
-            total += size(held) + size(rollout) + rollout.action_probs.nbytes
-            cells = rollout._cells  # those made so far: counting must not make more
-            total += size(cells) + sum(size(d) + CELL_ENTRY_BYTES * len(d) for d in cells)
+            actions = rollout._actions  # those made so far: counting must not make more
+            total += size(held) + size(rollout) + size(actions) + 4 * 8 * len(actions)
+            cells = rollout._cells
+            total += size(cells) + sum(cell_dist_bytes(d) for d in cells)
+            steps = rollout._next_actions
+            if steps is not None and hasattr(steps, "held_bytes"):
+                total += steps.held_bytes(self)
         return int(total + self._model_bytes())
 
     def _model_bytes(self) -> int:
@@ -333,6 +375,13 @@ def attr_dict_bytes(obj: object) -> int:
     decision memory that must repeat across processes counts a copy instead.
     """
     return sys.getsizeof(dict(vars(obj)))
+
+
+def cell_dist_bytes(dist: Mapping[Cell, float]) -> int:
+    """Bytes of one cell distribution: a window's array, or a dict with its entries."""
+    if isinstance(dist, GridDist):
+        return sys.getsizeof(dist) + dist.nbytes
+    return sys.getsizeof(dist) + CELL_ENTRY_BYTES * len(dist)
 
 
 #: Bytes of one entry of a :data:`CellDist` beyond the dict's own table: its ``(row, col)`` key

@@ -6,27 +6,36 @@ occupancy of the 8 cells around it. The GRU is trained to predict the next move 
 of a track, on sequences of ``history`` (the paper's ``k``) states starting from a zero hidden
 state, the way a track starts when an x-agent is (re)acquired.
 
-Online, the hidden state of each track is advanced by one ``GRUCell`` step per observation: the
-sequence is never re-run. A rollout feeds predictions back (paper Sec. IV-C): the most likely move
-becomes the next state, ``H`` times, giving the action distribution per horizon; the cell
-distribution is propagated from the last seen cell with those action distributions, illegal moves
-renormalised away at each cell.
+Online, the hidden state of each track is advanced by one GRU cell step per observation: the
+sequence is never re-run. The online steps run in numpy (:class:`GRUCellNumpy`, the trained
+weights, the arithmetic of torch's ``GRUCell``): a torch call costs more than the arithmetic of a
+64-unit cell. A rollout feeds predictions back (paper Sec. IV-C): the most likely move becomes the
+next state, up to ``H`` times, giving the action distribution per horizon; the cell distribution
+is propagated from the last seen cell with those action distributions, illegal moves renormalised
+away at each cell, in a window of ``H`` cells around it
+(:class:`~sabench.estimators.propagation.WindowPropagator`). Both are made horizon by horizon,
+when first asked for.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 import torch
+from scipy.special import expit
 from torch import nn
 
 from sabench.controllers.base import Briefing
+from sabench.envs.maps import GridMap
 from sabench.errors import ConfigError, ModelError
-from sabench.estimators.base import Estimator, Rollout, Track, propagate
-from sabench.estimators.data import N_FEATURES, legal_mask, occupancy8, state_features
+from sabench.estimators.base import Estimator, Rollout, Track, attr_dict_bytes
+from sabench.estimators.data import N_FEATURES
+from sabench.estimators.propagation import PATTERN_LEGAL, GridDist, WindowPropagator
 from sabench.estimators.settings import EstimatorSettings, check_int, check_positive
 from sabench.types import MOVES
 
@@ -59,82 +68,171 @@ class GRUNet(nn.Module):
         return cell
 
 
+class GRUCellNumpy:
+    """The trained ``GRUCell`` and head in numpy float32, for the online steps (no torch call).
+
+    The same arithmetic as torch's ``GRUCell`` (gates ``r, z, n``; ``h' = (1 - z) * n + z * h``)
+    and ``Linear`` head. A state vector is one of 5 x 256 (last move or "unknown", occupancy of
+    the 8 neighbours), so the input half of every gate, ``W_ih x + b_ih``, is looked up in a
+    table of the 1,280 possible vectors made once per network (1,280 x 192 float32, 0.98 MB);
+    the recurrent half and the head's logits are one matrix-vector product of ``[W_hh; W_head]``
+    with ``h``. A hidden state is an ``(hidden,)`` float32 array, never changed in place.
+    """
+
+    def __init__(self, net: GRUNet) -> None:
+        with torch.no_grad():
+            w_ih = net.gru.weight_ih_l0.detach().numpy().astype(np.float32)
+            b_ih = net.gru.bias_ih_l0.detach().numpy().astype(np.float32)
+            w_hh = net.gru.weight_hh_l0.detach().numpy().astype(np.float32)
+            b_hh = net.gru.bias_hh_l0.detach().numpy().astype(np.float32)
+            w_head = net.head.weight.detach().numpy().astype(np.float32)
+            b_head = net.head.bias.detach().numpy().astype(np.float32)
+        self.hidden = int(w_hh.shape[1])
+        # Row 5 * pattern + move of the table: occupancy bit k of `pattern` is neighbour k.
+        states = np.zeros((256 * 5, N_FEATURES), dtype=np.float32)
+        rows = np.arange(256 * 5)
+        states[rows, rows % 5] = 1.0
+        states[:, 5:] = ((rows // 5)[:, None] >> np.arange(8)) & 1
+        self.inputs = states @ w_ih.T + b_ih
+        #: ``[W_hh; W_head]`` ``(3 hidden + 4, hidden)`` and its bias.
+        self.recurrent = np.ascontiguousarray(np.concatenate([w_hh, w_head]))
+        self.recurrent_bias = np.concatenate([b_hh, b_head])
+        self.zero = np.zeros(self.hidden, dtype=np.float32)
+        #: What the zero hidden state gives: ``[b_hh; head(0)]``.
+        self.zero_out = self.recurrent_bias.copy()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the table and the matrices."""
+        arrays = (self.inputs, self.recurrent, self.recurrent_bias, self.zero, self.zero_out)
+        return int(sum(a.nbytes for a in arrays))
+
+    def out(self, h: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """``[W_hh h + b_hh; head(h)]``, ``(3 hidden + 4,)``."""
+        return self.recurrent @ h + self.recurrent_bias
+
+    def step(
+        self, h: npt.NDArray[np.float32], out: npt.NDArray[np.float32], row: int
+    ) -> npt.NDArray[np.float32]:
+        """The next hidden state from ``h`` (with ``out = self.out(h)``) and table row ``row``."""
+        n = self.hidden
+        gi = self.inputs[row]
+        rz = expit(gi[: 2 * n] + out[: 2 * n])
+        new = np.tanh(gi[2 * n :] + rz[:n] * out[2 * n : 3 * n])
+        return new + rz[n:] * (h - new)
+
+
+#: Ring order of :func:`~sabench.estimators.data.occupancy8` per move: the neighbour each move
+#: enters (up: 1, left: 3, down: 6, right: 4).
+_RING_OF_MOVE = (1, 3, 6, 4)
+#: The legal-move pattern (bit a: move a is legal) of each 8-neighbour occupancy pattern.
+LEGAL_OF_OCCUPANCY = np.array(
+    [
+        sum((((k >> ring) & 1) == 0) << a for a, ring in enumerate(_RING_OF_MOVE))
+        for k in range(256)
+    ],
+    dtype=np.intp,
+)
+#: The logit mask of each legal-move pattern: 0 for a legal move, -inf for an illegal one.
+MASK_OF_LEGAL = np.where(PATTERN_LEGAL, np.float32(0.0), np.float32(-np.inf))
+
+
+def occupancy_patterns(world: GridMap) -> npt.NDArray[np.intp]:
+    """Every flat cell's 8-neighbour occupancy as a number ``0..255``, ``(L * L,)``.
+
+    Bit ``k`` is neighbour ``k`` of :func:`~sabench.estimators.data.occupancy8` (the 3 x 3 ring,
+    row-major, no centre; walls count as occupied), read from the map's padded ``blocked`` bytes.
+    """
+    size = world.size
+    pad = np.frombuffer(world.blocked, dtype=np.uint8).reshape(size + 2, size + 2)
+    pad = pad.astype(np.intp)
+    out = pad[:-2, :-2] + (pad[:-2, 1:-1] << 1) + (pad[:-2, 2:] << 2) + (pad[1:-1, :-2] << 3)
+    out += (pad[1:-1, 2:] << 4) + (pad[2:, :-2] << 5) + (pad[2:, 1:-1] << 6) + (pad[2:, 2:] << 7)
+    return out.ravel()
+
+
 class GRUEstimator(Estimator):
-    """Online GRU: one hidden state per track, advanced once per observation."""
+    """Online GRU: one hidden state per track, advanced once per observation (numpy)."""
 
     name = "gru"
 
     def __init__(self, net: GRUNet, horizon: int = 10, update_every: int = 1) -> None:
         super().__init__(horizon, update_every)
         self.net = net.eval()
-        self.cell = net.cell().eval()
-        self.hidden: dict[int, torch.Tensor] = {}
-        self._occ = np.zeros((0, 0, 8), dtype=np.float32)
-        self._legal = np.zeros((0, 0, 4), dtype=bool)
+        self.cell = GRUCellNumpy(self.net)
+        #: Per track: the hidden state ``(hidden,)`` float32.
+        self.hidden: dict[int, npt.NDArray[np.float32]] = {}
+        #: Per track: ``self.cell.out`` of the hidden state, for its next step and its logits.
+        self._out: dict[int, npt.NDArray[np.float32]] = {}
+        self._rows = np.zeros(0, dtype=np.intp)
+        self._size = 0
+        self._mask = np.zeros((0, 4), dtype=np.float32)
+        self._propagator: WindowPropagator | None = None
 
     def _reset(self, briefing: Briefing, env: GridWorldEnv | None) -> None:
         self.hidden = {}
-        self._occ = occupancy8(briefing.map)
-        self._legal = legal_mask(briefing.map)
-
-    def _features(self, cell: tuple[int, int], last_action: int) -> torch.Tensor:
-        x = state_features(
-            self._occ, np.array([cell], dtype=np.int64), np.array([last_action], dtype=np.int64)
-        )
-        return torch.from_numpy(x)
-
-    def _probs(self, h: torch.Tensor, cell: tuple[int, int]) -> np.ndarray:
-        logits = self.net.head(h)[0].numpy().astype(np.float64)
-        legal = self._legal[cell]
-        logits[~legal] = -np.inf
-        logits -= logits.max()
-        p = np.exp(logits)
-        return p / p.sum()
+        self._out = {}
+        world = briefing.map
+        size = self._size = world.size
+        pattern = occupancy_patterns(world)
+        legal = LEGAL_OF_OCCUPANCY[pattern]
+        # Table row of a state vector per flat cell: 5 * occupancy pattern + last move.
+        self._rows = 5 * pattern
+        self._mask = np.take(MASK_OF_LEGAL, legal, axis=0)
+        self._propagator = WindowPropagator(legal, size)
 
     def _update(self, index: int, track: Track, new_track: bool) -> None:
-        h = None if new_track else self.hidden.get(index)
-        last = -1 if new_track else track.last_action
-        with torch.inference_mode():
-            self.hidden[index] = self.cell(self._features(track.cell, last), h)
+        cell = self.cell
+        r, c = track.cell
+        if new_track:
+            h, out, last = cell.zero, cell.zero_out, 4
+        else:
+            h, out = self.hidden[index], self._out[index]
+            last = track.last_action if track.last_action >= 0 else 4
+        h = self.hidden[index] = cell.step(h, out, self._rows.item(r * self._size + c) + last)
+        self._out[index] = cell.out(h)
 
     def _rollout(self, index: int, track: Track) -> Rollout:
-        h = self.hidden[index]
-        cell = track.cell
-        probs = np.zeros((self.horizon, 4))
-        with torch.inference_mode():
-            for k in range(self.horizon):
-                p = self._probs(h, cell)
-                probs[k] = p
-                if k + 1 == self.horizon:
-                    break
-                a = int(np.argmax(p))
-                dr, dc = MOVES[a]
-                cell = (cell[0] + dr, cell[1] + dc)
-                h = self.cell(self._features(cell, a), h)
-        world = self.world
+        assert self._propagator is not None  # made at reset
+        steps = _Feedback(self, index, track.cell)
         return Rollout(
-            track.cell, track.t, probs, extend=lambda h, prev: propagate(world, prev, probs[h - 1])
+            track.cell,
+            track.t,
+            None,
+            horizon=self.horizon,
+            next_actions=steps,
+            extend=steps.cells,
         )
 
     def _model_bytes(self) -> int:
         """Bytes of the weights, the hidden states and the per-map arrays.
 
-        Counted: the parameters of the network (GRU and head) and of the ``GRUCell`` copy of
-        the GRU's weights used online; every track's hidden state ``(1, hidden)`` float32, with
-        the dict holding them by ``sys.getsizeof``; and the arrays built from the briefing's map
-        at reset: the neighbour occupancy ``(L, L, 8)`` float32 and the legal-move mask
-        ``(L, L, 4)`` bool. Not counted: the map itself (the briefing's, borrowed), the Python
-        objects of the torch modules, and the rollouts' action distributions, counted by
-        :meth:`Estimator.memory_bytes` (each rollout's lazy cell step reads that same array).
+        Counted: the parameters of the network (GRU and head, kept for training and checks) and
+        of its numpy copy used online (:class:`GRUCellNumpy`: the input table and
+        ``[W_hh; W_head]``, with its object by ``sys.getsizeof``); every track's hidden state
+        ``(hidden,)`` float32 and the ``(3 hidden + 4,)`` float32 product kept with it, with the
+        dicts holding them by ``sys.getsizeof``; and the arrays built from the briefing's map at
+        reset: the table row of every cell ``(L * L,)`` intp, the legal-move mask
+        ``(L * L, 4)`` float32 and the propagation's arrays (its pattern and neighbours, with its
+        object). Not counted: the map itself (the briefing's, borrowed), the Python objects of
+        the torch modules, and the rollouts' distributions and feedback states, counted by
+        :meth:`Estimator.memory_bytes`.
 
         Returns:
             Bytes.
         """
+        size = sys.getsizeof
         tensors = [*self.net.parameters(), *self.net.buffers()]
-        tensors += [*self.cell.parameters(), *self.cell.buffers(), *self.hidden.values()]
-        weights_and_states = sum(t.numel() * t.element_size() for t in tensors)
-        per_map = self._occ.nbytes + self._legal.nbytes
-        return int(weights_and_states + sys.getsizeof(self.hidden) + per_map)
+        weights = sum(t.numel() * t.element_size() for t in tensors) + self.cell.nbytes
+        weights += size(self.cell) + attr_dict_bytes(self.cell)
+        states = size(self.hidden) + size(self._out)
+        states += sum(h.nbytes for h in self.hidden.values())
+        states += sum(o.nbytes for o in self._out.values())
+        per_map = self._rows.nbytes + self._mask.nbytes
+        if self._propagator is not None:
+            propagator = self._propagator
+            per_map += propagator.nbytes + size(propagator) + attr_dict_bytes(propagator)
+        return int(weights + states + per_map)
 
 
 @dataclass
@@ -278,6 +376,69 @@ class GRUConfig(EstimatorSettings):
         else:
             net = load_gru(self, path)
         return GRUEstimator(net, self.horizon, self.update_every)
+
+
+class _Feedback:
+    """A GRU rollout's next horizons (paper Sec. IV-C): the most likely move is fed back.
+
+    Called, it gives the next horizon's action distribution; :meth:`cells` gives a horizon's
+    cell distribution, propagated in the window around the last sighting.
+    """
+
+    __slots__ = (
+        "a",
+        "c",
+        "gru",
+        "h",
+        "index",
+        "mask",
+        "out",
+        "propagator",
+        "r",
+        "rows",
+        "size",
+        "start",
+    )
+
+    def __init__(self, est: GRUEstimator, index: int, cell: tuple[int, int]) -> None:
+        self.gru, self.mask, self.rows, self.size = est.cell, est._mask, est._rows, est._size
+        assert est._propagator is not None  # made at reset
+        self.propagator = est._propagator
+        self.index = index
+        self.h, self.out = est.hidden[index], est._out[index]
+        self.r, self.c = cell
+        self.a = -1  # the move to feed back before the next horizon (none before the first)
+        self.start = self.propagator.start(cell, est.horizon)
+
+    def __call__(self) -> npt.NDArray[np.float64]:
+        r, c, a = self.r, self.c, self.a
+        if a >= 0:  # the move predicted last becomes the next state
+            dr, dc = MOVES[a]
+            r, c = r + dr, c + dc
+            self.h = self.gru.step(self.h, self.out, self.rows.item(r * self.size + c) + a)
+            self.out = self.gru.out(self.h)
+            self.r, self.c = r, c
+        # The softmax of four logits, illegal moves masked to -inf: cheaper in Python.
+        logits = (self.out[3 * self.gru.hidden :] + self.mask[r * self.size + c]).tolist()
+        top = max(logits)
+        self.a = logits.index(top)
+        e = [math.exp(x - top) for x in logits]
+        total = sum(e)
+        return np.array([x / total for x in e])
+
+    def cells(self, h: int, previous: Any, action_probs: npt.NDArray[np.float64]) -> GridDist:
+        """Horizon ``h``'s cell distribution from horizon ``h - 1``'s."""
+        return self.propagator.step(previous if h > 1 else self.start, action_probs)
+
+    def held_bytes(self, est: GRUEstimator) -> int:
+        """Bytes of this object, of the start's window and of a hidden state of its own."""
+        size = sys.getsizeof
+        total = size(self) + size(self.start) + self.start.nbytes
+        if self.h is not est.hidden.get(self.index):
+            total += self.h.nbytes
+        if self.out is not est._out.get(self.index):
+            total += self.out.nbytes
+        return total
 
 
 def load_gru(cfg: GRUConfig, path: Any) -> GRUNet:

@@ -6,14 +6,15 @@ variance ``measurement_var``, and white-noise acceleration of variance ``process
 velocity and variances ``init_pos_var`` / ``init_vel_var``; steps without a sighting are
 predictions only, so a re-acquired x-agent is one filter that coasted through the gap.
 
-A rollout predicts the moments ``(mean_h, P_h)`` for ``h = 1..H`` in closed form and turns each
-into a cell distribution: the Gaussian density at the free cells within three standard
-deviations of the mean, normalised. The action distribution at ``h`` weighs each unit move by the
-Gaussian of the predicted velocity (covariance ``P_h[2:, 2:] + I / 4``).
+A rollout predicts the moments ``(mean_h, P_h)`` for ``h = 1..H`` one step at a time, each when
+first asked for, and turns each into a cell distribution: the Gaussian density at the free cells
+within three standard deviations of the mean, normalised. The action distribution at ``h`` weighs
+each unit move by the Gaussian of the predicted velocity (covariance ``P_h[2:, 2:] + I / 4``).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -25,6 +26,7 @@ from filterpy.kalman import KalmanFilter
 
 from sabench.controllers.base import Briefing
 from sabench.estimators.base import CellDist, Estimator, Rollout, Track, attr_dict_bytes
+from sabench.estimators.propagation import GridDist
 from sabench.estimators.settings import EstimatorSettings, check_positive
 from sabench.types import MOVES
 
@@ -35,7 +37,6 @@ if TYPE_CHECKING:
 F = np.array([[1.0, 0, 1, 0], [0, 1.0, 0, 1], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
 #: The position is observed.
 H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
-_MOVES = np.array(MOVES, dtype=float)
 
 
 def predict_moments(
@@ -48,42 +49,59 @@ def predict_moments(
     return x, p
 
 
+def _inverse2(m: npt.NDArray[np.float64]) -> tuple[float, float, float]:
+    """``(a, b, d)`` of the inverse ``[[a, b], [b, d]]`` of a symmetric 2 x 2 matrix."""
+    m00, m01, m11 = float(m[0, 0]), float(m[0, 1]), float(m[1, 1])
+    det = m00 * m11 - m01 * m01
+    return m11 / det, -m01 / det, m00 / det
+
+
 def gaussian_cells(
     free: npt.NDArray[np.bool_], mean: npt.NDArray[np.float64], cov: npt.NDArray[np.float64]
 ) -> CellDist:
-    """A 2-D Gaussian over the free cells of ``free`` (``(L, L)``) within 3 sigma of ``mean``."""
+    """A 2-D Gaussian over the free cells of ``free`` (``(L, L)``) within 3 sigma of ``mean``.
+
+    Cells below ``1e-9`` of the total density are left out. Returns a
+    :class:`~sabench.estimators.propagation.GridDist` over the 3-sigma box.
+    """
     size = free.shape[0]
     cov = cov + np.eye(2) * 1e-6
-    sd = np.sqrt(np.maximum(np.diag(cov), 0.25))
-    lo = np.maximum(np.floor(mean - 3 * sd).astype(int), 0)
-    hi = np.minimum(np.ceil(mean + 3 * sd).astype(int), size - 1)
-    if np.any(lo > hi):
-        lo = hi = np.clip(np.rint(mean), 0, size - 1).astype(int)
-    rows, cols = np.mgrid[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1]
-    d = np.stack([rows.ravel() - mean[0], cols.ravel() - mean[1]], axis=1)
-    dens = np.exp(-0.5 * np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d))
-    dens *= free[rows.ravel(), cols.ravel()]
-    total = dens.sum()
+    m0, m1 = float(mean[0]), float(mean[1])
+    s0 = math.sqrt(max(float(cov[0, 0]), 0.25))
+    s1 = math.sqrt(max(float(cov[1, 1]), 0.25))
+    lo0, hi0 = max(math.floor(m0 - 3 * s0), 0), min(math.ceil(m0 + 3 * s0), size - 1)
+    lo1, hi1 = max(math.floor(m1 - 3 * s1), 0), min(math.ceil(m1 + 3 * s1), size - 1)
+    if lo0 > hi0 or lo1 > hi1:
+        lo0 = hi0 = min(max(round(m0), 0), size - 1)
+        lo1 = hi1 = min(max(round(m1), 0), size - 1)
+    i00, i01, i11 = _inverse2(cov)
+    d0 = np.arange(lo0, hi0 + 1, dtype=np.float64)[:, None] - m0
+    d1 = np.arange(lo1, hi1 + 1, dtype=np.float64)[None, :] - m1
+    dens = np.exp(-0.5 * (i00 * d0 * d0 + (2.0 * i01) * d0 * d1 + i11 * d1 * d1))
+    dens *= free[lo0 : hi0 + 1, lo1 : hi1 + 1]
+    total = float(dens.sum())
     if not total > 0:
         # The mean sits among obstacles: fall back to the nearest free cell.
         fr, fc = np.nonzero(free)
         k = int(np.argmin((fr - mean[0]) ** 2 + (fc - mean[1]) ** 2))
         return {(int(fr[k]), int(fc[k])): 1.0}
-    keep = dens > 1e-9 * total
-    return {
-        (int(r), int(c)): float(v / total)
-        for r, c, v in zip(rows.ravel()[keep], cols.ravel()[keep], dens[keep], strict=True)
-    }
+    dens[dens <= 1e-9 * total] = 0.0
+    dens /= total
+    return GridDist(lo0, lo1, dens)
 
 
 def action_probs(
     velocity: npt.NDArray[np.float64], cov: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]:
     """Probability of each unit move under a Gaussian velocity, ``(4,)``."""
-    c = cov + np.eye(2) * 0.25
-    d = _MOVES - velocity
-    w = np.exp(-0.5 * np.einsum("ni,ij,nj->n", d, np.linalg.inv(c), d))
-    return w / w.sum()
+    i00, i01, i11 = _inverse2(cov + np.eye(2) * 0.25)
+    v0, v1 = float(velocity[0]), float(velocity[1])
+    w = []
+    for m0, m1 in MOVES:
+        d0, d1 = m0 - v0, m1 - v1
+        w.append(math.exp(-0.5 * (i00 * d0 * d0 + 2.0 * i01 * d0 * d1 + i11 * d1 * d1)))
+    total = sum(w)
+    return np.array([x / total for x in w])
 
 
 class KalmanEstimator(Estimator):
@@ -137,22 +155,14 @@ class KalmanEstimator(Estimator):
 
     def _rollout(self, index: int, track: Track) -> Rollout:
         kf, _ = self.filters[index]
-        x, p = np.asarray(kf.x, float), np.asarray(kf.P, float)
-        probs = np.zeros((self.horizon, 4))
-        # The position moments per horizon, kept by the rollout for its lazy cell distributions:
-        # two arrays of their own (not views of each step's x and P), so they count as such.
-        means = np.empty((self.horizon, 2))
-        covs = np.empty((self.horizon, 2, 2))
-        for h in range(self.horizon):
-            x, p = predict_moments(x, p, self.q, 1)
-            probs[h] = action_probs(x[2:], p[2:, 2:])
-            means[h], covs[h] = x[:2], p[:2, :2]
-        free = self._free
+        steps = _Prediction(np.array(kf.x, float), np.array(kf.P, float), self.q, self._free)
         return Rollout(
             track.cell,
             track.t,
-            probs,
-            extend=lambda h, _prev: gaussian_cells(free, means[h - 1], covs[h - 1]),
+            None,
+            horizon=self.horizon,
+            next_actions=steps,
+            extend=steps.cells,
         )
 
     def _model_bytes(self) -> int:
@@ -161,9 +171,9 @@ class KalmanEstimator(Estimator):
         Counted: the noise and prior matrices ``q``, ``r``, ``p0``; the free-cell grid ``(L, L)``
         bool made from the briefing's map at reset; every filter's arrays (filterpy keeps about
         17 small ones: state, covariances, gain, priors, posteriors) by ``nbytes``, and its
-        object, attribute dict and floats by ``sys.getsizeof``; and per held rollout the means
-        ``(H, 2)`` and covariances ``(H, 2, 2)`` float64 its lazy cell distributions read (the
-        closure holding them is not counted). The map itself is the briefing's, borrowed, and is
+        object, attribute dict and floats by ``sys.getsizeof``. The held rollouts' predicted
+        moments are counted by :meth:`Estimator.memory_bytes` (``_Prediction.held_bytes``). The
+        map itself is the briefing's, borrowed, and is
         not counted (see :meth:`Estimator.memory_bytes`).
 
         Returns:
@@ -181,9 +191,48 @@ class KalmanEstimator(Estimator):
                     total += v.nbytes
                 elif isinstance(v, float):
                     total += size(v)
-        # Shapes fixed by _rollout: (H, 2) + (H, 2, 2) float64 per held rollout.
-        total += len(self._rollouts) * self.horizon * (2 + 4) * 8
         return int(total)
+
+
+class _Prediction:
+    """A Kalman rollout's next horizons: the moments predicted one step further per call.
+
+    Called, it gives the next horizon's action distribution; :meth:`cells` gives a horizon's
+    cell distribution from its position moments.
+    """
+
+    __slots__ = ("covs", "free", "means", "p", "q", "x")
+
+    def __init__(
+        self,
+        x: npt.NDArray[np.float64],
+        p: npt.NDArray[np.float64],
+        q: npt.NDArray[np.float64],
+        free: npt.NDArray[np.bool_],
+    ) -> None:
+        self.x, self.p, self.q, self.free = x, p, q, free
+        #: Position moments per horizon made (views of that horizon's state).
+        self.means: list[npt.NDArray[np.float64]] = []
+        self.covs: list[npt.NDArray[np.float64]] = []
+
+    def __call__(self) -> npt.NDArray[np.float64]:
+        x = self.x = F @ self.x
+        p = self.p = F @ self.p @ F.T + self.q
+        self.means.append(x[:2])
+        self.covs.append(p[:2, :2])
+        return action_probs(x[2:], p[2:, 2:])
+
+    def cells(self, h: int, previous: CellDist, action_probs: npt.NDArray[np.float64]) -> CellDist:
+        """Horizon ``h``'s cell distribution (its moments are made with its action row)."""
+        return gaussian_cells(self.free, self.means[h - 1], self.covs[h - 1])
+
+    def held_bytes(self, est: object) -> int:
+        """Bytes of this object, its lists and the states ``(4,)`` and ``(4, 4)`` float64 it
+        keeps: the one it started from until a horizon is made, then one per horizon made (the
+        moments are views of them)."""
+        size = sys.getsizeof
+        states = max(len(self.means), 1) * (4 + 16) * 8
+        return size(self) + size(self.means) + size(self.covs) + states
 
 
 @dataclass
