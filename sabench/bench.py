@@ -30,13 +30,20 @@ from pathlib import Path
 
 import numpy as np
 
-from sabench.controllers import DijkstraController, FlowSettings, SituationalAgent
+from sabench.controllers import (
+    Briefing,
+    DijkstraController,
+    FlowSettings,
+    Percept,
+    SituationalAgent,
+)
 from sabench.envs import GridWorldEnv
 from sabench.envs.maps import GridMap, draw_obstacles
 from sabench.estimators import NoEstimator
-from sabench.monitor import ProcessMonitor
+from sabench.monitor import EpisodeMonitor
 from sabench.report.render import markdown_table
 from sabench.runner.episode import EpisodeLabels, run_episode
+from sabench.runner.seeding import episode_seed
 
 
 @dataclass(frozen=True)
@@ -142,7 +149,7 @@ def _timed_episodes(
     env: GridWorldEnv, agent: SituationalAgent, labels: EpisodeLabels, seconds: float
 ) -> tuple[list[dict[str, object]], float]:
     """Full runner episodes of seed 0 for about ``seconds``: their rows and the wall time."""
-    monitor = ProcessMonitor()
+    monitor = EpisodeMonitor()
     rows: list[dict[str, object]] = []
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -163,22 +170,104 @@ def bench_fields(size: int, seconds: float) -> dict[str, float]:
 
 
 def bench_runner(size: int, radius: int, seconds: float) -> dict[str, float]:
-    """The runner's episodes with the shortest-path flow: decision and env cost per step."""
+    """The runner's episodes with the shortest-path flow, and what the runner adds per step.
+
+    The same episodes are replayed on the env alone (reset with the episode's seed, then the
+    recorded actions), so ``added_us_step`` is the runner's own cost on top of the env's step and
+    reset and the o-agent's decisions: measurement, bookkeeping, the flow's dispatch.
+    """
     env = GridWorldEnv(size=size, radius=radius)
     agent = SituationalAgent(DijkstraController(), NoEstimator(), trust_horizon=7)
     labels = EpisodeLabels("dijkstra", "none", size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7)
-    rows, wall = _timed_episodes(env, agent, labels, seconds)
-    episode = len(rows)
-    steps = sum(r["steps"] for r in rows)
-    decision = sum(r["decision_cpu_s"] for r in rows)
-    env_cpu = sum(r["env_cpu_s"] for r in rows)
+    clock = time.process_time
+    monitor = EpisodeMonitor()
+    rows: list[dict[str, object]] = []
+    c0, t0 = clock(), time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        rows.append(run_episode(env, agent, 0, len(rows), labels, monitor))
+    runner_cpu, wall = clock() - c0, time.perf_counter() - t0
+    # The actions of those episodes (a second, untimed pass with the steps' log).
+    log: list[dict[str, object]] = []
+    for i in range(len(rows)):
+        run_episode(env, agent, 0, i, labels, monitor, steps_log=log)
+    actions: list[list[int]] = [[] for _ in rows]
+    for entry in log:
+        actions[int(entry["episode"])].append(int(entry["action"]))  # type: ignore[call-overload]
+    seeds = [episode_seed(0, i) for i in range(len(rows))]
+    reset, step = env.reset, env.step
+    c0 = clock()
+    for seed, episode_actions in zip(seeds, actions, strict=True):
+        reset(seed=seed)
+        for a in episode_actions:
+            step(a)
+    env_cpu = clock() - c0
+    c0 = clock()
+    for seed in seeds:
+        reset(seed=seed)
+    reset_cpu = clock() - c0
+    steps = sum(int(r["steps"]) for r in rows)  # type: ignore[call-overload]
+    decision = sum(float(r["decision_cpu_s"]) for r in rows)  # type: ignore[arg-type]
     return {
-        "episodes": episode,
-        "episodes_s": episode / wall,
+        "episodes": len(rows),
+        "episodes_s": len(rows) / wall,
         "steps_s": steps / wall,
+        "steps_episode": steps / len(rows),
         "decision_us_step": 1e6 * decision / steps,
-        "env_us_step": 1e6 * env_cpu / steps,
+        "env_us_step": 1e6 * (env_cpu - reset_cpu) / steps,
+        "env_reset_us": 1e6 * reset_cpu / len(rows),
+        "env_total_us_step": 1e6 * env_cpu / steps,
+        "added_us_step": 1e6 * (runner_cpu - env_cpu - decision) / steps,
     }
+
+
+def bench_runner_parts(size: int, radius: int, seconds: float) -> list[tuple[str, float, str]]:
+    """What the runner keeps per episode and per step, each part timed on its own (µs).
+
+    Returns:
+        ``(part, µs, per)`` rows, ``per`` being "episode" or "step".
+    """
+    env = GridWorldEnv(size=size, radius=radius)
+    agent = SituationalAgent(DijkstraController(), NoEstimator(), trust_horizon=7)
+    labels = EpisodeLabels("dijkstra", "none", size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7)
+    monitor = EpisodeMonitor()
+    run_episode(env, agent, 0, 0, labels, monitor)
+    pos = env.agent_pos
+    field = env.goal_field
+    flat = pos[0] * size + pos[1]
+    world, seen = env.grid_map, env.observed_cells
+    obs = env.reset(seed=0)[0]
+    part = seconds / 8
+
+    def per_call(fn: Callable[[], object]) -> float:
+        n, t = _timed(fn, part)
+        return 1e6 * t / n
+
+    def row_dict() -> dict[str, object]:
+        # The shape of an episodes.csv row: labels and about 40 measured columns.
+        return {**labels.__dict__, **{f"c{i}": 0.0 for i in range(40)}}
+
+    def timer_pair() -> float:
+        t0 = time.thread_time()
+        return time.thread_time() - t0
+
+    return [
+        (
+            "monitor: clocks, psutil RSS",
+            per_call(lambda: (monitor.start(), monitor.stop())),
+            "episode",
+        ),
+        ("episode seed (SeedSequence)", per_call(lambda: episode_seed(0, 1)), "episode"),
+        ("briefing", per_call(lambda: Briefing(world, env.agent_pos, env.goal, radius)), "episode"),
+        ("decision memory count (memory_bytes)", per_call(agent.memory_bytes), "episode"),
+        ("the row of episodes.csv (a dict of its size)", per_call(row_dict), "episode"),
+        (
+            "percept (observed x-agents, cell)",
+            per_call(lambda: Percept(0, obs, pos, seen())),
+            "step",
+        ),
+        ("decision timer (two thread_time reads)", per_call(timer_pair), "step"),
+        ("route change (distance lookup)", per_call(lambda: field.distance(flat)), "step"),
+    ]
 
 
 def bench_dqn_inference(radius: int, seconds: float) -> dict[str, float] | None:
@@ -222,12 +311,74 @@ def bench_dqn_inference(radius: int, seconds: float) -> dict[str, float] | None:
     }
 
 
+def bench_estimators(size: int, seconds: float) -> list[list[object]]:
+    """Per call of each estimator on x-agent trajectories: observe, and a rollout (µs).
+
+    ``observe`` folds one sighting into a continuing track; "first horizon" is a rollout and its
+    horizon-1 cell distribution (what an observed step of the flow asks for); "full rollout" is a
+    rollout and all ``H`` of its action and cell distributions.
+    """
+    from sabench.estimators import ESTIMATORS
+    from sabench.estimators.data import XAgentSim
+
+    clock = time.perf_counter
+    out: list[list[object]] = []
+    for name in ("gru", "kalman", "oracle", "last_action"):
+        cfg = ESTIMATORS[name]()
+        if hasattr(cfg, "train_if_missing"):
+            cfg.train_if_missing = False
+        try:
+            est = cfg.build()
+        except Exception as err:  # a missing pretrained model: say so in the table
+            out.append([name, f"n/a ({type(err).__name__})", "", "", ""])
+            continue
+        horizon = est.horizon
+        observe_s = first_s = full_s = 0.0
+        n = 0
+        seed = 0
+        end = clock() + seconds
+        while clock() < end:
+            sim = XAgentSim(size, 0.1, 0.1, "epsilon_shortest", seed)
+            seed += 1
+            world = sim.map
+            start, goal = divmod(sim.world.starts[0], size), divmod(sim.world.goals[0], size)
+            est.reset(Briefing(world, start, goal, 3), sim if est.privileged else None)  # type: ignore[arg-type]
+            cell = divmod(sim.cell, size)
+            for t in range(40):
+                if t:
+                    cell = divmod(sim.step(), size)
+                t0 = clock()
+                est.observe(t, {0: cell})
+                t1 = clock()
+                rollout = est._rollout(0, est.tracks[0])
+                rollout.cell_dist(1)
+                t2 = clock()
+                rollout = est._rollout(0, est.tracks[0])
+                rollout.cell_dist(horizon)
+                t3 = clock()
+                observe_s += t1 - t0
+                first_s += t2 - t1
+                full_s += t3 - t2
+                n += 1
+        out.append(
+            [
+                name,
+                horizon,
+                f"{1e6 * observe_s / n:.1f}",
+                f"{1e6 * first_s / n:.1f}",
+                f"{1e6 * full_s / n:.1f}",
+            ]
+        )
+    return out
+
+
 def bench_controllers(size: int, radius: int, seconds: float) -> list[list[object]]:
     """Decision CPU per step of each controller (with its estimator) in full episodes."""
     from sabench.controllers import CONTROLLERS
     from sabench.estimators import ESTIMATORS
 
     rows: list[list[object]] = []
+    game_alone = float("nan")
     for controller, estimator in (
         ("dijkstra", "none"),
         ("game", "none"),
@@ -246,7 +397,7 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
             flow = FlowSettings(estimator=ecfg, trust_horizon=7)
             agent = SituationalAgent(ccfg.build(radius, flow), ecfg.build(), trust_horizon=7)
         except Exception as err:  # a missing pretrained model: say so in the table
-            rows.append([controller, estimator, f"n/a ({type(err).__name__})", "", "", ""])
+            rows.append([controller, estimator, f"n/a ({type(err).__name__})", "", "", "", ""])
             continue
         env = GridWorldEnv(size=size, radius=radius)
         labels = EpisodeLabels(
@@ -257,11 +408,15 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
         steps = sum(r["steps"] for r in out)
         decided = sum(r["steps_observed"] + r["steps_estimating"] for r in out)
         decision = sum(r["decision_cpu_s"] for r in out)
+        per_step = 1e6 * decision / steps
+        if (controller, estimator) == ("game", "none"):
+            game_alone = per_step
         rows.append(
             [
                 controller,
                 estimator,
-                f"{1e6 * decision / steps:.2f}",
+                f"{per_step:.2f}",
+                f"{per_step / game_alone:.2f}",
                 f"{decided / steps:.3f}",
                 episode,
                 f"{steps / wall:,.0f}",
@@ -450,8 +605,10 @@ def _micro(seconds: float) -> None:
 
     print("## Runner: shortest-path flow, full episodes with measurement\n")
     rows = []
+    parts = {}
     for size, radius in ((15, 3), (64, 5)):
         m = bench_runner(size, radius, seconds)
+        parts[(size, radius)] = (m["steps_episode"], bench_runner_parts(size, radius, seconds))
         rows.append(
             [
                 size,
@@ -459,8 +616,12 @@ def _micro(seconds: float) -> None:
                 m["episodes"],
                 f"{m['episodes_s']:,.0f}",
                 f"{m['steps_s']:,.0f}",
-                f"{m['decision_us_step']:.2f}",
+                f"{m['steps_episode']:.1f}",
                 f"{m['env_us_step']:.2f}",
+                f"{m['env_reset_us']:.0f}",
+                f"{m['decision_us_step']:.2f}",
+                f"{m['added_us_step']:.2f}",
+                f"{m['added_us_step'] / m['env_us_step']:.2f}",
             ]
         )
     print(
@@ -471,10 +632,37 @@ def _micro(seconds: float) -> None:
                 "episodes",
                 "episodes/s",
                 "steps/s",
+                "steps/episode",
+                "env step CPU µs",
+                "env reset CPU µs",
                 "decision CPU µs/step",
-                "env+runner CPU µs/step",
+                "runner adds CPU µs/step",
+                "runner adds / env step",
             ],
             rows,
+        )
+    )
+    print(
+        "The same episodes are replayed on the env alone (its reset with the episode's seed, "
+        "then the recorded actions); 'runner adds' is the rest of the process CPU, decisions "
+        "excluded. Target: at most the env's own cost per step (ratio <= 1).\n"
+    )
+    print(
+        "What the runner keeps, each part timed on its own (µs; per step: per-episode parts "
+        "divided by the steps of an episode):\n"
+    )
+    (steps15, parts15), (steps64, parts64) = parts[(15, 3)], parts[(64, 5)]
+    table = []
+    for (name, us15, per), (_, us64, _) in zip(parts15, parts64, strict=True):
+        per_step15 = us15 / steps15 if per == "episode" else us15
+        per_step64 = us64 / steps64 if per == "episode" else us64
+        table.append(
+            [name, per, f"{us15:.2f}", f"{per_step15:.2f}", f"{us64:.2f}", f"{per_step64:.2f}"]
+        )
+    print(
+        markdown_table(
+            ["part", "per", "15 / 3: µs", "15 / 3: µs/step", "64 / 5: µs", "64 / 5: µs/step"],
+            table,
         )
     )
 
@@ -502,6 +690,18 @@ def _micro(seconds: float) -> None:
     )
     print("Target: at most 15 µs per DQN decision, actions identical to SB3.\n")
 
+    print("## Estimators: one call each (size 15, µs)\n")
+    print(
+        markdown_table(
+            ["estimator", "H", "observe", "rollout, first horizon", "full rollout (all H)"],
+            bench_estimators(15, seconds),
+        )
+    )
+    print(
+        "Targets: a full rollout of H = 10 at most 60 µs for the GRU and the Kalman filter; "
+        "observe at most 10 µs (GRU) and 25 µs (Kalman; filterpy's own update is about 17 µs).\n"
+    )
+
     print("## Controllers: decision CPU of the o-agent (size 15, radius 3, 1 x-agent)\n")
     print(
         markdown_table(
@@ -509,12 +709,17 @@ def _micro(seconds: float) -> None:
                 "controller",
                 "estimator",
                 "decision CPU µs/step",
+                "ratio to game alone",
                 "share of steps decided by the controller",
                 "episodes",
                 "steps/s",
             ],
             bench_controllers(15, 3, seconds),
         )
+    )
+    print(
+        "Target: game + gru and game + kalman at most 4x game alone (same run). Decision CPU "
+        "counts the o-agent's reset and every step's decision, whatever branch decided it.\n"
     )
 
 

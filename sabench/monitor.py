@@ -5,9 +5,13 @@ What each figure is, since they are easy to confuse:
 - ``decision_cpu_s``: CPU seconds of this thread spent inside the o-agent's decisions (reset and
   every ``act``), from ``time.thread_time``; simulating the world is not in it.
 - ``episode_cpu_s``: process CPU seconds (user + system) of the whole episode, world included.
-- ``cpu_percent``: psutil's ``Process.cpu_percent`` over the episode, as the paper reports it
-  (100 = one core busy). psutil samples in clock ticks, so on episodes shorter than about 100 ms
-  it is noise; aggregate it over whole jobs (metadata.json holds the job's figure).
+- ``cpu_percent`` (per episode, episodes.csv): process CPU time over wall time of the episode,
+  times 100 (100 = one core busy), the definition of psutil's ``Process.cpu_percent``, from the
+  process and wall clocks at nanosecond resolution (:class:`EpisodeMonitor`). psutil's own reading
+  moves in 10 ms clock ticks, noise on episodes of a few milliseconds, and costs two ``/proc``
+  reads (about 28 µs) an episode, more than the env's steps of a short episode.
+- ``cpu_percent_psutil`` (per job, metadata.json): psutil's ``Process.cpu_percent`` over the
+  whole job, as the paper reports it (:class:`ProcessMonitor`).
 - ``rss_mb``: psutil's resident set size of the process at the end of the episode.
 - ``memory_percent``: psutil's ``Process.memory_percent``: that RSS as a percentage of the
   machine's RAM, the paper's "normalised" memory (recorded per job, in metadata.json).
@@ -72,3 +76,41 @@ class ProcessMonitor:
             rss_peak_mb=peak_rss_mb(),
             memory_percent=self._proc.memory_percent(),
         )
+
+
+class EpisodeMonitor:
+    """Measures episodes cheaply: clocks for CPU and wall time, psutil for the resident set.
+
+    What the runner pays per episode is a few clock reads and one psutil ``memory_info`` (about
+    7 µs); ``cpu_percent`` is computed from the clocks (see the module docstring) and
+    ``memory_percent`` from that RSS and the machine's RAM read once at construction.
+    """
+
+    def __init__(self) -> None:
+        self._proc = psutil.Process()
+        self._ram = float(psutil.virtual_memory().total)
+        self._cpu0 = 0.0
+        self._wall0 = 0.0
+
+    def start(self) -> None:
+        """Begin a span."""
+        self._cpu0 = time.process_time()
+        self._wall0 = time.perf_counter()
+
+    def stop(self) -> Sample:
+        """End the span started last and return its figures."""
+        wall = time.perf_counter() - self._wall0
+        cpu = time.process_time() - self._cpu0
+        rss = self._proc.memory_info().rss
+        return Sample(
+            cpu_s=cpu,
+            wall_s=wall,
+            cpu_percent=100.0 * cpu / wall if wall > 0 else float("nan"),
+            rss_mb=rss / 2**20,
+            rss_peak_mb=peak_rss_mb(),
+            memory_percent=100.0 * rss / self._ram,
+        )
+
+
+#: Either monitor: what :func:`sabench.runner.episode.run_episode` takes.
+Monitor = ProcessMonitor | EpisodeMonitor

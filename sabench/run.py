@@ -100,6 +100,23 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _skip_hydra_batch_check() -> None:
+    """Let Hydra's basic sweeper launch without composing every job's config first.
+
+    Before launching a batch, the sweeper composes each job's config once in this process, one
+    after another, only to check that it composes (``Sweeper.validate_batch_is_legal``); the
+    launcher then composes it again where the job runs. The preflight has composed and checked
+    every point already, so the first pass is skipped: at the 288 jobs of Fig. 4 it kept one core
+    busy for over half a minute (about 0.1-0.25 s a job) before the first job started.
+    """
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    def validated_by_preflight(self: BasicSweeper, batch: object) -> None:
+        return None
+
+    BasicSweeper.validate_batch_is_legal = validated_by_preflight  # type: ignore[method-assign]
+
+
 def main() -> None:
     """Validate the whole command line, then hand it to Hydra."""
     signal.signal(signal.SIGINT, _interrupt)
@@ -138,6 +155,8 @@ def main() -> None:
                 f"note: kept jobs were run at another commit than {now[:12]} ({which}); the "
                 "report lists every commit, and a new hydra.sweep.dir runs them all afresh"
             )
+    if result is not None and result.multirun:
+        _skip_hydra_batch_check()
     sys.argv[1:] = argv
     try:
         _job()

@@ -10,7 +10,7 @@ import pytest
 from sabench.controllers import BRANCH_NAMES, DijkstraController, SituationalAgent
 from sabench.envs import GridWorldEnv
 from sabench.estimators import NoEstimator
-from sabench.monitor import ProcessMonitor
+from sabench.monitor import EpisodeMonitor
 from sabench.runner import EpisodeLabels, run_episode
 
 
@@ -44,7 +44,7 @@ def test_dijkstra_without_xagents_takes_exactly_the_shortest_path(
     env = GridWorldEnv(size=size, radius=2, obstacle_density=density, n_xagents=0)
     agent = SituationalAgent(DijkstraController(), NoEstimator(), 7)
     for episode in range(25):
-        row = run_episode(env, agent, 3, episode, _labels(size, 2, 0), ProcessMonitor())
+        row = run_episode(env, agent, 3, episode, _labels(size, 2, 0), EpisodeMonitor())
         oracle = _bfs_length(env.obstacles, divmod(env.world.starts[0], env.size), env.goal)
         assert row["success"]
         assert row["steps"] == row["shortest_path"] == oracle
@@ -59,7 +59,7 @@ def test_dijkstra_with_xagents_length_equals_the_oracle(radius: int) -> None:
     env = GridWorldEnv(size=15, radius=radius, n_xagents=2)
     agent = SituationalAgent(DijkstraController(), NoEstimator(), 7)
     for episode in range(30):
-        row = run_episode(env, agent, 11, episode, _labels(15, radius, 2), ProcessMonitor())
+        row = run_episode(env, agent, 11, episode, _labels(15, radius, 2), EpisodeMonitor())
         assert row["steps"] == _bfs_length(
             env.obstacles, divmod(env.world.starts[0], env.size), env.goal
         )
@@ -72,7 +72,7 @@ def test_branch_counts_add_up_and_radius_zero_is_blind() -> None:
         agent = SituationalAgent(DijkstraController(), NoEstimator(), 7)
         observed = 0
         for episode in range(40):
-            row = run_episode(env, agent, 0, episode, _labels(10, radius, 3), ProcessMonitor())
+            row = run_episode(env, agent, 0, episode, _labels(10, radius, 3), EpisodeMonitor())
             counts = [row[f"steps_{b}"] for b in BRANCH_NAMES]
             assert sum(counts) == row["steps"]
             assert row["steps_estimating"] == 0  # estimator none: the branch is never live
@@ -110,7 +110,7 @@ def test_route_changes_are_moves_that_do_not_shorten_the_distance() -> None:
     env = GridWorldEnv(size=12, radius=3, n_xagents=3)
     agent = SituationalAgent(_OtherShortestMove(), LastActionConfig().build(), 5)
     labels = _labels(12, 3, 3)
-    rows = [run_episode(env, agent, 0, e, labels, ProcessMonitor()) for e in range(60)]
+    rows = [run_episode(env, agent, 0, e, labels, EpisodeMonitor()) for e in range(60)]
     done = [r for r in rows if r["success"]]
     assert len(done) > 15
     assert sum(r["steps_observed"] + r["steps_estimating"] for r in done) > 50

@@ -5,7 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.types import Cell, ObsArray
@@ -35,9 +35,8 @@ class Briefing:
         return self.map.size
 
 
-@dataclass(frozen=True)
-class Percept:
-    """What the o-agent perceives at one step.
+class Percept(NamedTuple):
+    """What the o-agent perceives at one step (immutable; a named tuple, cheap to make per step).
 
     Attributes:
         t: Steps taken so far in the episode.
@@ -76,6 +75,9 @@ class XAgentBelief:
             return self.cell
         if not self.cells:
             return None
+        mode = getattr(self.cells, "mode", None)  # a GridDist finds it in its array
+        if mode is not None:
+            return mode()  # type: ignore[no-any-return]
         best = max(self.cells.values())
         return min(c for c, p in self.cells.items() if p >= best - 1e-12)
 

@@ -111,13 +111,17 @@ class SituationalAgent:
         visible = percept.visible
         t = percept.t
         estimator = self.estimator
+        active = estimator.active
         clock = time.thread_time
-        if estimator.active:
+        if active:
             t0 = clock()
             estimator.observe(t, visible)
             self.estimator_cpu_s += clock() - t0
-        for index in visible:
-            self._last_seen[index] = t
+        if visible:
+            for index in visible:
+                self._last_seen[index] = t
+        elif not active or not self._last_seen:
+            return Branch.SHORTEST, [], planned  # nothing in sight, nothing to estimate
         beliefs: list[XAgentBelief] = []
         recent = [
             (i, t - seen)
@@ -128,10 +132,10 @@ class SituationalAgent:
         if visible:
             branch = Branch.OBSERVED
             beliefs = [self._observed(i, cell, t) for i, cell in visible.items()]
-            if estimator.active:
+            if active:
                 # Hidden but recently seen x-agents stay in the picture while others are seen.
                 beliefs += [self._estimated(i, age, t) for i, age in recent]
-        elif estimator.active and recent:
+        elif recent:
             branch = Branch.ESTIMATING
             beliefs = [self._estimated(i, age, t) for i, age in recent]
         else:
@@ -155,7 +159,8 @@ class SituationalAgent:
             action = self.controller.act(percept, beliefs)
             self.controller_cpu_s += clock() - t0
         self.last_beliefs = beliefs
-        self.record(percept, action, branch)
+        self.branch_counts[branch] += 1  # what record() does, without the call
+        self.estimator_calls = self.estimator.calls
         return action, branch
 
     def _observed(self, index: int, cell: tuple[int, int], t: int) -> XAgentBelief:

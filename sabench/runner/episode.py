@@ -8,7 +8,7 @@ from typing import Any
 
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs import COLLISION_KINDS, GridWorldEnv
-from sabench.monitor import ProcessMonitor
+from sabench.monitor import Monitor
 from sabench.runner.seeding import episode_seed
 
 #: Columns of episodes.csv that measure time or memory: they vary between identical runs and
@@ -48,7 +48,7 @@ def run_episode(
     seed: int,
     episode: int,
     labels: EpisodeLabels,
-    monitor: ProcessMonitor,
+    monitor: Monitor,
     steps_log: list[dict[str, Any]] | None = None,
     inloop: dict[int, list[int]] | None = None,
 ) -> dict[str, Any]:
@@ -83,18 +83,22 @@ def run_episode(
     # Route changes are measured here, outside the decision timer: a move that does not shorten
     # the static shortest-path distance to the goal (a step off every shortest path, or a bump
     # into a wall or an obstacle, which leaves the o-agent in place). On a success
-    # detour / 2 <= route_changes <= detour.
-    distance = env.goal_field.distances()
+    # detour / 2 <= route_changes <= detour. The env's step has memoised the distance of the
+    # cell it moved to, so each step's reading is a dict lookup.
+    distance = env.goal_field.distance
     size = env.size
+    pos = env.agent_pos
+    before = distance(pos[0] * size + pos[1])
     route_changes = 0
     est_checks = est_hits = 0
     t = 0
     terminated = truncated = False
+    act, step, observed_cells = agent.act, env.step, env.observed_cells
     while not (terminated or truncated):
         # Only the observed x-agents reach the o-agent; the others stay hidden from it.
-        percept = Percept(t, obs, env.agent_pos, env.observed_cells())
+        percept = Percept(t, obs, pos, observed_cells())
         t0 = clock()
-        action, branch = agent.act(percept)
+        action, branch = act(percept)
         decision_s += clock() - t0
         since, hit = -1, -1
         if branch == Branch.ESTIMATING:
@@ -114,13 +118,16 @@ def run_episode(
                     slot[0] += 1
                     slot[1] += hit
                     slot[2] += err
-        before = percept.pos
-        obs, _reward, terminated, truncated, info = env.step(action)
-        after = env.agent_pos
-        if distance[after[0] * size + after[1]] >= distance[before[0] * size + before[1]]:
+        obs, _reward, terminated, truncated, info = step(action)
+        pos = env.agent_pos
+        after = distance(pos[0] * size + pos[1])
+        if after >= before:
             route_changes += 1
-        for kind in info["collisions"]:
-            counts[kind] += 1
+        before = after
+        collided = info["collisions"]
+        if collided:
+            for kind in collided:
+                counts[kind] += 1
         if steps_log is not None:
             steps_log.append(
                 {
@@ -128,9 +135,9 @@ def run_episode(
                     "t": t,
                     "branch": BRANCH_NAMES[branch],
                     "action": action,
-                    "row": env.agent_pos[0],
-                    "col": env.agent_pos[1],
-                    "collisions": "+".join(info["collisions"]),
+                    "row": pos[0],
+                    "col": pos[1],
+                    "collisions": "+".join(collided),
                     "observed": len(info["observed"]),
                     "since_seen": since,
                     "pred_hit": hit,

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from sabench.config import RunConfig, controller_config, estimator_config, flow_settings
 from sabench.controllers import SituationalAgent
-from sabench.monitor import ProcessMonitor
+from sabench.monitor import EpisodeMonitor, ProcessMonitor
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
 from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
@@ -166,7 +166,7 @@ def _run(
         xagent_policy=cfg.env.xagent_policy,
         trust_horizon=cfg.trust_horizon,
     )
-    monitor = ProcessMonitor()
+    monitor = EpisodeMonitor()
     job_monitor = ProcessMonitor()
     job_monitor.start()
     steps_log: list[dict[str, Any]] | None = [] if cfg.record_steps else None
@@ -182,7 +182,7 @@ def _run(
     )
     # One untimed warm-up episode on a seed no recorded episode uses, so the first recorded
     # episode does not carry the process's cold caches and lazy imports in its CPU figures.
-    run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, ProcessMonitor())
+    run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, EpisodeMonitor())
     for episode in bar:
         if INTERRUPT.is_set():
             raise KeyboardInterrupt
