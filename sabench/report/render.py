@@ -109,8 +109,8 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra
     out.write(
         "- Standard deviations and the CI bounds are in `summary.csv` "
         "(`<metric>_std`, `<metric>_lo`, `<metric>_hi`).\n"
-        "- psutil's `cpu_percent` per episode is left out here: it moves in clock ticks and is "
-        "noise on short episodes; each job's `metadata.json` holds it over the whole job.\n\n"
+        "- The per-episode `cpu_percent` is left out here: on episodes of milliseconds it says "
+        "little; each job's `metadata.json` holds psutil's `cpu_percent` over the whole job.\n\n"
     )
     out.write(extra)
     return out.getvalue()
