@@ -4,8 +4,9 @@
 Jobs are matched by their folder path below each root (``smoke/controller=dqn,...``). For every
 job both sides must be complete and hold the same outcomes: every column of ``episodes.csv`` (or
 ``.xz``) and of ``horizons.csv`` / ``horizon_episodes.csv`` except the ones that measure time or
-memory, which differ from run to run by nature. Exit status 0: the same; 1: differences (listed);
-2: a folder cannot be read.
+memory, which differ from run to run by nature (and those named by ``--ignore``). A table that
+differs is listed with its first difference, how many rows differ, and which. Exit status 0:
+the same; 1: differences (listed); 2: a folder cannot be read.
 """
 
 from __future__ import annotations
@@ -24,15 +25,16 @@ from sabench.runner import TIMING_COLUMNS
 HORIZON_COST_COLUMNS: tuple[str, ...] = ("observe_cpu_us", "rollout_cpu_us", "memory_kb")
 
 
-def _tables(job_dir: Path) -> dict[str, pd.DataFrame]:
+def _tables(job_dir: Path, ignore: tuple[str, ...] = ()) -> dict[str, pd.DataFrame]:
     out = {}
     file = episodes_file(job_dir)
     if file is not None:
-        out["episodes"] = pd.read_csv(file).drop(columns=list(TIMING_COLUMNS), errors="ignore")
+        drop = [*TIMING_COLUMNS, *ignore]
+        out["episodes"] = pd.read_csv(file).drop(columns=drop, errors="ignore")
     for name in ("horizons.csv", "horizon_episodes.csv"):
         if (job_dir / name).exists():
             table = pd.read_csv(job_dir / name)
-            out[name] = table.drop(columns=list(HORIZON_COST_COLUMNS), errors="ignore")
+            out[name] = table.drop(columns=[*HORIZON_COST_COLUMNS, *ignore], errors="ignore")
     return out
 
 
@@ -43,11 +45,20 @@ def _jobs(root: Path) -> dict[str, object]:
     }
 
 
+def _plain(value: object) -> object:
+    """A numpy scalar as the Python value it holds (for a readable repr)."""
+    item = getattr(value, "item", None)
+    return item() if callable(item) else value
+
+
 def _differ(a: pd.DataFrame, b: pd.DataFrame) -> str:
     if list(a.columns) != list(b.columns):
         return f"columns differ: {sorted(set(a.columns) ^ set(b.columns))}"
     if len(a) != len(b):
         return f"{len(a)} rows against {len(b)}"
+    differs = pd.Series(False, index=a.index)
+    columns = []
+    first = ""
     for column in a.columns:
         x, y = a[column], b[column]
         if pd.api.types.is_float_dtype(x) and pd.api.types.is_float_dtype(y):
@@ -55,16 +66,30 @@ def _differ(a: pd.DataFrame, b: pd.DataFrame) -> str:
         else:
             same = x.astype(str) == y.astype(str)
         if not same.all():
-            row = int((~same).to_numpy().argmax())
-            return (
-                f"column {column} differs first in row {row}: {x.iloc[row]!r} (baseline) vs "
-                f"{y.iloc[row]!r} (new)"
-            )
-    return ""
+            columns.append(column)
+            differs |= ~same
+            if not first:
+                row = int((~same).to_numpy().argmax())
+                first = (
+                    f"column {column} differs first in row {row}: {_plain(x.iloc[row])!r} "
+                    f"(baseline) vs {_plain(y.iloc[row])!r} (new)"
+                )
+    if not columns:
+        return ""
+    rows = differs.to_numpy().nonzero()[0]
+    ids = a["episode"].iloc[rows].tolist() if "episode" in a.columns else rows.tolist()
+    shown = ", ".join(str(i) for i in ids[:10]) + (", ..." if len(ids) > 10 else "")
+    label = "episodes" if "episode" in a.columns else "rows"
+    return f"{first}; {len(rows)} of {len(a)} rows differ ({label} {shown}) in {', '.join(columns)}"
 
 
-def compare(baseline: Path, new: Path) -> list[str]:
+def compare(baseline: Path, new: Path, ignore: tuple[str, ...] = ()) -> list[str]:
     """Every difference between the outcomes under ``baseline`` and under ``new`` (empty: none).
+
+    Args:
+        baseline: The reference results.
+        new: The results to check.
+        ignore: Columns left out besides those that measure time or memory.
 
     Raises:
         ResultsError: if a folder does not exist or holds no job.
@@ -77,7 +102,7 @@ def compare(baseline: Path, new: Path) -> list[str]:
         if a.status != "complete" or b.status != "complete":  # type: ignore[attr-defined]
             problems.append(f"{name}: not complete ({a.status} / {b.status})")  # type: ignore[attr-defined]
             continue
-        ta, tb = _tables(a.path), _tables(b.path)  # type: ignore[attr-defined]
+        ta, tb = _tables(a.path, ignore), _tables(b.path, ignore)  # type: ignore[attr-defined]
         if set(ta) != set(tb):
             problems.append(f"{name}: different result files {sorted(ta)} / {sorted(tb)}")
             continue
@@ -93,9 +118,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sabench.compare", description=__doc__)
     parser.add_argument("baseline", type=Path, help="the reference results (baselines/smoke)")
     parser.add_argument("new", type=Path, help="the results to check")
+    parser.add_argument(
+        "--ignore",
+        default="",
+        metavar="COLUMNS",
+        help="comma-separated columns to leave out too (e.g. decision_mem_kb, when the "
+        "components' state changed shape on purpose)",
+    )
     args = parser.parse_args(argv)
+    ignore = tuple(c.strip() for c in args.ignore.split(",") if c.strip())
     try:
-        problems = compare(args.baseline, args.new)
+        problems = compare(args.baseline, args.new, ignore)
     except ResultsError as err:
         print(f"sabench.compare: error: {err}", file=sys.stderr)
         return 2
