@@ -372,21 +372,32 @@ def bench_estimators(size: int, seconds: float) -> list[list[object]]:
     return out
 
 
-def bench_controllers(size: int, radius: int, seconds: float) -> list[list[object]]:
-    """Decision CPU per step of each controller (with its estimator) in full episodes."""
+#: (controller, estimator) rows of the controllers table; the committed DQN models are those of
+#: the default flow (the GRU live).
+CONTROLLER_CASES: tuple[tuple[str, str], ...] = (
+    ("dijkstra", "none"),
+    ("game", "none"),
+    ("game", "oracle"),
+    ("game", "kalman"),
+    ("game", "gru"),
+    ("dqn", "gru"),
+)
+
+
+def bench_controllers(
+    size: int, radius: int, seconds: float, rounds: int = 6
+) -> list[list[object]]:
+    """Decision CPU per step of each controller (with its estimator) in full episodes.
+
+    The cases take turns, ``rounds`` times, each running the same episodes from episode 0, so
+    a slow spell of the machine falls on all of them and the ratios to the game controller
+    alone compare like with like.
+    """
     from sabench.controllers import CONTROLLERS
     from sabench.estimators import ESTIMATORS
 
-    rows: list[list[object]] = []
-    game_alone = float("nan")
-    for controller, estimator in (
-        ("dijkstra", "none"),
-        ("game", "none"),
-        ("game", "oracle"),
-        ("game", "kalman"),
-        ("game", "gru"),
-        ("dqn", "gru"),  # the committed models are those of the default flow (the GRU live)
-    ):
+    agents: dict[tuple[str, str], SituationalAgent | str] = {}
+    for controller, estimator in CONTROLLER_CASES:
         ccfg = CONTROLLERS[controller]()
         if hasattr(ccfg, "train_if_missing"):
             ccfg.train_if_missing = False
@@ -395,31 +406,47 @@ def bench_controllers(size: int, radius: int, seconds: float) -> list[list[objec
             ecfg.train_if_missing = False
         try:
             flow = FlowSettings(estimator=ecfg, trust_horizon=7)
-            agent = SituationalAgent(ccfg.build(radius, flow), ecfg.build(), trust_horizon=7)
+            agents[(controller, estimator)] = SituationalAgent(
+                ccfg.build(radius, flow), ecfg.build(), trust_horizon=7
+            )
         except Exception as err:  # a missing pretrained model: say so in the table
-            rows.append([controller, estimator, f"n/a ({type(err).__name__})", "", "", "", ""])
+            agents[(controller, estimator)] = f"n/a ({type(err).__name__})"
+    env = GridWorldEnv(size=size, radius=radius)
+    done: dict[tuple[str, str], list[dict[str, object]]] = {case: [] for case in agents}
+    walls = dict.fromkeys(agents, 0.0)
+    for _ in range(rounds):
+        for (controller, estimator), agent in agents.items():
+            if isinstance(agent, str):
+                continue
+            labels = EpisodeLabels(
+                controller, estimator, size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7
+            )
+            out, wall = _timed_episodes(env, agent, labels, seconds / rounds)
+            done[(controller, estimator)] += out
+            walls[(controller, estimator)] += wall
+
+    def per_step(case: tuple[str, str]) -> float:
+        out = done[case]
+        steps = sum(int(r["steps"]) for r in out)  # type: ignore[call-overload]
+        return 1e6 * sum(float(r["decision_cpu_s"]) for r in out) / max(steps, 1)  # type: ignore[arg-type]
+
+    game_alone = per_step(("game", "none")) if done[("game", "none")] else float("nan")
+    rows: list[list[object]] = []
+    for case, agent in agents.items():
+        if isinstance(agent, str):
+            rows.append([*case, agent, "", "", "", ""])
             continue
-        env = GridWorldEnv(size=size, radius=radius)
-        labels = EpisodeLabels(
-            controller, estimator, size, radius, 1, 0.1, 0.1, "epsilon_shortest", 7
-        )
-        out, wall = _timed_episodes(env, agent, labels, seconds)
-        episode = len(out)
-        steps = sum(r["steps"] for r in out)
-        decided = sum(r["steps_observed"] + r["steps_estimating"] for r in out)
-        decision = sum(r["decision_cpu_s"] for r in out)
-        per_step = 1e6 * decision / steps
-        if (controller, estimator) == ("game", "none"):
-            game_alone = per_step
+        out = done[case]
+        steps = sum(int(r["steps"]) for r in out)  # type: ignore[call-overload]
+        decided = sum(int(r["steps_observed"]) + int(r["steps_estimating"]) for r in out)  # type: ignore[call-overload]
         rows.append(
             [
-                controller,
-                estimator,
-                f"{per_step:.2f}",
-                f"{per_step / game_alone:.2f}",
+                *case,
+                f"{per_step(case):.2f}",
+                f"{per_step(case) / game_alone:.2f}",
                 f"{decided / steps:.3f}",
-                episode,
-                f"{steps / wall:,.0f}",
+                len(out),
+                f"{steps / walls[case]:,.0f}",
             ]
         )
     return rows

@@ -219,9 +219,10 @@ def test_the_band_propagation_is_the_dict_propagation() -> None:
             probs = random_probs(rng)
             got, want = prop.step(got, probs), propagate(world, want, probs)
             assert_same_dist(got, want, f"seed {seed} h {h + 1}")
-            assert dist_mode(got) == dist_mode(want) or abs(
-                got[dist_mode(got)] - want[dist_mode(want)]
-            ) < 1e-12
+            assert (
+                dist_mode(got) == dist_mode(want)
+                or abs(got[dist_mode(got)] - want[dist_mode(want)]) < 1e-12
+            )
 
 
 def test_an_enclosed_cell_keeps_its_mass() -> None:
@@ -261,7 +262,6 @@ def reference_kalman(
     """Today's Kalman rollout written out: numpy inverses and the dict of the 3-sigma box."""
     x, p = np.asarray(kf.x, float), np.asarray(kf.P, float)
     free = est._free
-    size = free.shape[0]
     probs, dists = np.zeros((H, 4)), []
     for k in range(H):
         x = est_f() @ x
@@ -270,25 +270,48 @@ def reference_kalman(
         d = np.array(MOVES, float) - x[2:]
         w = np.exp(-0.5 * np.einsum("ni,ij,nj->n", d, np.linalg.inv(c), d))
         probs[k] = w / w.sum()
-        mean, cov = x[:2], p[:2, :2] + np.eye(2) * 1e-6
-        sd = np.sqrt(np.maximum(np.diag(cov), 0.25))
-        lo = np.maximum(np.floor(mean - 3 * sd).astype(int), 0)
-        hi = np.minimum(np.ceil(mean + 3 * sd).astype(int), size - 1)
-        if np.any(lo > hi):
-            lo = hi = np.clip(np.rint(mean), 0, size - 1).astype(int)
-        rows, cols = np.mgrid[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1]
-        dd = np.stack([rows.ravel() - mean[0], cols.ravel() - mean[1]], axis=1)
-        dens = np.exp(-0.5 * np.einsum("ni,ij,nj->n", dd, np.linalg.inv(cov), dd))
-        dens *= free[rows.ravel(), cols.ravel()]
-        total = dens.sum()
-        keep = dens > 1e-9 * total
-        dists.append(
-            {
-                (int(r), int(c)): float(v / total)
-                for r, c, v in zip(rows.ravel()[keep], cols.ravel()[keep], dens[keep], strict=True)
-            }
-        )
+        dists.append(reference_gaussian(free, x[:2], p[:2, :2]))
     return probs, dists
+
+
+def reference_gaussian(free: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> dict[Cell, float]:
+    """Today's Gaussian over the free cells of the 3-sigma box, as a dict (numpy inverse)."""
+    size = free.shape[0]
+    cov = cov + np.eye(2) * 1e-6
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.25))
+    lo = np.maximum(np.floor(mean - 3 * sd).astype(int), 0)
+    hi = np.minimum(np.ceil(mean + 3 * sd).astype(int), size - 1)
+    if np.any(lo > hi):
+        lo = hi = np.clip(np.rint(mean), 0, size - 1).astype(int)
+    rows, cols = np.mgrid[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1]
+    dd = np.stack([rows.ravel() - mean[0], cols.ravel() - mean[1]], axis=1)
+    dens = np.exp(-0.5 * np.einsum("ni,ij,nj->n", dd, np.linalg.inv(cov), dd))
+    dens *= free[rows.ravel(), cols.ravel()]
+    total = dens.sum()
+    keep = dens > 1e-9 * total
+    return {
+        (int(r), int(c)): float(v / total)
+        for r, c, v in zip(rows.ravel()[keep], cols.ravel()[keep], dens[keep], strict=True)
+    }
+
+
+def test_a_correlated_gaussian_is_todays_too() -> None:
+    """The general branch (correlated rows and columns), not taken by the filter itself."""
+    from sabench.estimators.kalman import gaussian_cells
+
+    rng = np.random.default_rng(3)
+    free = rng.random((15, 15)) > 0.2
+    for _ in range(200):
+        a = rng.normal(size=(2, 2)) * rng.uniform(0.2, 3)
+        cov = a @ a.T + np.eye(2) * 0.01
+        mean = rng.uniform(-1, 16, size=2)
+        want = reference_gaussian(free, mean, cov)
+        if len(want) == 0:
+            continue
+        got = gaussian_cells(free, mean, cov)
+        assert set(got) == set(want)
+        for c, v in want.items():
+            assert got[c] == pytest.approx(v, rel=1e-9, abs=1e-15)
 
 
 def est_f() -> np.ndarray:
@@ -320,3 +343,30 @@ def test_the_kalman_rollout_is_todays_at_every_horizon() -> None:
                     assert got.get(c, 0.0) == pytest.approx(v, rel=1e-9, abs=1e-15)
                 checked += 1
     assert checked > 1000
+
+
+def test_the_filters_inverse_is_numpys() -> None:
+    """The closed-form 2 x 2 inverse filterpy's update uses, against ``numpy.linalg.inv``."""
+    from sabench.estimators.kalman import inverse_2x2
+
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        a = rng.normal(size=(2, 2))
+        m = a @ a.T + np.eye(2) * rng.uniform(0.01, 2)
+        np.testing.assert_allclose(inverse_2x2(m), np.linalg.inv(m), rtol=1e-10, atol=1e-12)
+    est = ESTIMATORS["kalman"](horizon=H).build()
+    world, cells = trajectories(1)[0]
+    est.reset(Briefing(world, (0, 0), (1, 1), 2))
+    ref = None
+    for t, cell in enumerate(cells):
+        est.observe(t, {0: cell})
+        kf = est.filters[0][0]
+        if ref is None:
+            ref = KalmanFilter(dim_x=4, dim_z=2)
+            ref.F, ref.H, ref.Q, ref.R = kf.F.copy(), kf.H.copy(), kf.Q.copy(), kf.R.copy()
+            ref.x, ref.P = kf.x.copy(), kf.P.copy()
+        else:
+            ref.predict()
+            ref.update(np.array(cell, dtype=float))
+        np.testing.assert_allclose(kf.x, ref.x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(kf.P, ref.P, rtol=1e-10, atol=1e-12)

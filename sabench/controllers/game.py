@@ -66,13 +66,14 @@ class GameController(Controller):
             raise RuntimeError("reset() the controller before act()")
         size = world.size
         here = path.distance(pos[0] * size + pos[1])
-        beliefs_now: list[tuple[Mapping[Cell, float], Mapping[Cell, float]]] = []
+        # Per belief: its cell distributions now and next, and P(next at the o-agent's cell).
+        beliefs_now: list[tuple[Mapping[Cell, float], Mapping[Cell, float], float]] = []
         for b in beliefs:
             now = b.cells if b.cells else ({b.cell: 1.0} if b.cell is not None else {})
             nxt = b.next_cells
             if not nxt and b.cell is not None:
                 nxt = uniform_next(world, b.cell)
-            beliefs_now.append((now, nxt))
+            beliefs_now.append((now, nxt, nxt.get(pos, 0.0)))
         out = []
         for dr, dc in MOVES:
             target = (pos[0] + dr, pos[1] + dc)
@@ -81,10 +82,10 @@ class GameController(Controller):
                 phi = 0.0
             else:
                 target, delta, phi = pos, 0, 1.0
-            for now, nxt in beliefs_now:
+            for now, nxt, next_here in beliefs_now:
                 phi += nxt.get(target, 0.0)
                 if target != pos:
-                    phi += min(now.get(target, 0.0), nxt.get(pos, 0.0))
+                    phi += min(now.get(target, 0.0), next_here)
             out.append(-delta - self.chi * phi)
         return out
 

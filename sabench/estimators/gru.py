@@ -72,11 +72,12 @@ class GRUCellNumpy:
     """The trained ``GRUCell`` and head in numpy float32, for the online steps (no torch call).
 
     The same arithmetic as torch's ``GRUCell`` (gates ``r, z, n``; ``h' = (1 - z) * n + z * h``)
-    and ``Linear`` head. A state vector is one of 5 x 256 (last move or "unknown", occupancy of
-    the 8 neighbours), so the input half of every gate, ``W_ih x + b_ih``, is looked up in a
-    table of the 1,280 possible vectors made once per network (1,280 x 192 float32, 0.98 MB);
-    the recurrent half and the head's logits are one matrix-vector product of ``[W_hh; W_head]``
-    with ``h``. A hidden state is an ``(hidden,)`` float32 array, never changed in place.
+    and ``Linear`` head. A state vector is a one-hot last move (or "unknown") and the occupancy of
+    the 8 neighbours, so the input half of the gates, ``W_ih x + b_ih``, is the column of the
+    move (bias included, 5 x 192) plus the occupancy's part, looked up among the 256 possible
+    patterns (256 x 192 float32, 196 KB, made once per network); the recurrent half and the
+    head's logits are one matrix-vector product of ``[W_hh; W_head]`` with ``h``. A hidden state
+    is an ``(hidden,)`` float32 array, never changed in place.
     """
 
     def __init__(self, net: GRUNet) -> None:
@@ -88,12 +89,11 @@ class GRUCellNumpy:
             w_head = net.head.weight.detach().numpy().astype(np.float32)
             b_head = net.head.bias.detach().numpy().astype(np.float32)
         self.hidden = int(w_hh.shape[1])
-        # Row 5 * pattern + move of the table: occupancy bit k of `pattern` is neighbour k.
-        states = np.zeros((256 * 5, N_FEATURES), dtype=np.float32)
-        rows = np.arange(256 * 5)
-        states[rows, rows % 5] = 1.0
-        states[:, 5:] = ((rows // 5)[:, None] >> np.arange(8)) & 1
-        self.inputs = states @ w_ih.T + b_ih
+        #: Row ``pattern``: ``W_ih`` times the occupancy bits of ``pattern`` (bit k: neighbour k).
+        bits = ((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.float32)
+        self.occupancy = np.ascontiguousarray(bits @ w_ih[:, 5:].T)
+        #: Row ``move`` (4: unknown): its column of ``W_ih`` plus ``b_ih``.
+        self.moves = np.ascontiguousarray(w_ih[:, :5].T + b_ih)
         #: ``[W_hh; W_head]`` ``(3 hidden + 4, hidden)`` and its bias.
         self.recurrent = np.ascontiguousarray(np.concatenate([w_hh, w_head]))
         self.recurrent_bias = np.concatenate([b_hh, b_head])
@@ -103,8 +103,15 @@ class GRUCellNumpy:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the table and the matrices."""
-        arrays = (self.inputs, self.recurrent, self.recurrent_bias, self.zero, self.zero_out)
+        """Bytes of the tables and the matrices."""
+        arrays = (
+            self.occupancy,
+            self.moves,
+            self.recurrent,
+            self.recurrent_bias,
+            self.zero,
+            self.zero_out,
+        )
         return int(sum(a.nbytes for a in arrays))
 
     def out(self, h: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
@@ -112,11 +119,12 @@ class GRUCellNumpy:
         return self.recurrent @ h + self.recurrent_bias
 
     def step(
-        self, h: npt.NDArray[np.float32], out: npt.NDArray[np.float32], row: int
+        self, h: npt.NDArray[np.float32], out: npt.NDArray[np.float32], pattern: int, move: int
     ) -> npt.NDArray[np.float32]:
-        """The next hidden state from ``h`` (with ``out = self.out(h)``) and table row ``row``."""
+        """The next hidden state from ``h`` (with ``out = self.out(h)``), on entering a cell of
+        occupancy ``pattern`` by ``move`` (4: unknown)."""
         n = self.hidden
-        gi = self.inputs[row]
+        gi = self.occupancy[pattern] + self.moves[move]
         rz = expit(gi[: 2 * n] + out[: 2 * n])
         new = np.tanh(gi[2 * n :] + rz[:n] * out[2 * n : 3 * n])
         return new + rz[n:] * (h - new)
@@ -160,6 +168,10 @@ class GRUEstimator(Estimator):
         super().__init__(horizon, update_every)
         self.net = net.eval()
         self.cell = GRUCellNumpy(self.net)
+        tensors = [*self.net.parameters(), *self.net.buffers()]
+        #: Bytes of the weights, torch's and the numpy copy's (fixed: counted once).
+        self._weight_bytes = sum(t.numel() * t.element_size() for t in tensors) + self.cell.nbytes
+        self._weight_bytes += sys.getsizeof(self.cell) + attr_dict_bytes(self.cell)
         #: Per track: the hidden state ``(hidden,)`` float32.
         self.hidden: dict[int, npt.NDArray[np.float32]] = {}
         #: Per track: ``self.cell.out`` of the hidden state, for its next step and its logits.
@@ -176,8 +188,8 @@ class GRUEstimator(Estimator):
         size = self._size = world.size
         pattern = occupancy_patterns(world)
         legal = LEGAL_OF_OCCUPANCY[pattern]
-        # Table row of a state vector per flat cell: 5 * occupancy pattern + last move.
-        self._rows = 5 * pattern
+        # The occupancy pattern of every flat cell (its row of the cell's occupancy table).
+        self._rows = pattern
         self._mask = np.take(MASK_OF_LEGAL, legal, axis=0)
         self._propagator = WindowPropagator(legal, size)
 
@@ -189,7 +201,7 @@ class GRUEstimator(Estimator):
         else:
             h, out = self.hidden[index], self._out[index]
             last = track.last_action if track.last_action >= 0 else 4
-        h = self.hidden[index] = cell.step(h, out, self._rows.item(r * self._size + c) + last)
+        h = self.hidden[index] = cell.step(h, out, self._rows.item(r * self._size + c), last)
         self._out[index] = cell.out(h)
 
     def _rollout(self, index: int, track: Track) -> Rollout:
@@ -208,11 +220,11 @@ class GRUEstimator(Estimator):
         """Bytes of the weights, the hidden states and the per-map arrays.
 
         Counted: the parameters of the network (GRU and head, kept for training and checks) and
-        of its numpy copy used online (:class:`GRUCellNumpy`: the input table and
+        of its numpy copy used online (:class:`GRUCellNumpy`: the input tables and
         ``[W_hh; W_head]``, with its object by ``sys.getsizeof``); every track's hidden state
         ``(hidden,)`` float32 and the ``(3 hidden + 4,)`` float32 product kept with it, with the
         dicts holding them by ``sys.getsizeof``; and the arrays built from the briefing's map at
-        reset: the table row of every cell ``(L * L,)`` intp, the legal-move mask
+        reset: the occupancy pattern of every cell ``(L * L,)`` intp, the legal-move mask
         ``(L * L, 4)`` float32 and the propagation's arrays (its pattern and neighbours, with its
         object). Not counted: the map itself (the briefing's, borrowed), the Python objects of
         the torch modules, and the rollouts' distributions and feedback states, counted by
@@ -222,9 +234,7 @@ class GRUEstimator(Estimator):
             Bytes.
         """
         size = sys.getsizeof
-        tensors = [*self.net.parameters(), *self.net.buffers()]
-        weights = sum(t.numel() * t.element_size() for t in tensors) + self.cell.nbytes
-        weights += size(self.cell) + attr_dict_bytes(self.cell)
+        weights = self._weight_bytes
         states = size(self.hidden) + size(self._out)
         states += sum(h.nbytes for h in self.hidden.values())
         states += sum(o.nbytes for o in self._out.values())
@@ -390,14 +400,15 @@ class _Feedback:
         "c",
         "gru",
         "h",
+        "horizon",
         "index",
         "mask",
+        "origin",
         "out",
         "propagator",
         "r",
         "rows",
         "size",
-        "start",
     )
 
     def __init__(self, est: GRUEstimator, index: int, cell: tuple[int, int]) -> None:
@@ -408,14 +419,14 @@ class _Feedback:
         self.h, self.out = est.hidden[index], est._out[index]
         self.r, self.c = cell
         self.a = -1  # the move to feed back before the next horizon (none before the first)
-        self.start = self.propagator.start(cell, est.horizon)
+        self.origin, self.horizon = cell, est.horizon
 
     def __call__(self) -> npt.NDArray[np.float64]:
         r, c, a = self.r, self.c, self.a
         if a >= 0:  # the move predicted last becomes the next state
             dr, dc = MOVES[a]
             r, c = r + dr, c + dc
-            self.h = self.gru.step(self.h, self.out, self.rows.item(r * self.size + c) + a)
+            self.h = self.gru.step(self.h, self.out, self.rows.item(r * self.size + c), a)
             self.out = self.gru.out(self.h)
             self.r, self.c = r, c
         # The softmax of four logits, illegal moves masked to -inf: cheaper in Python.
@@ -428,12 +439,18 @@ class _Feedback:
 
     def cells(self, h: int, previous: Any, action_probs: npt.NDArray[np.float64]) -> GridDist:
         """Horizon ``h``'s cell distribution from horizon ``h - 1``'s."""
-        return self.propagator.step(previous if h > 1 else self.start, action_probs)
+        if h == 1:
+            return self.propagator.first(self.origin, self.horizon, action_probs)
+        return self.propagator.step(previous, action_probs)
 
     def held_bytes(self, est: GRUEstimator) -> int:
-        """Bytes of this object, of the start's window and of a hidden state of its own."""
+        """Bytes of this object and of the cell and hidden state it no longer shares with its
+        track (once the track has moved on)."""
         size = sys.getsizeof
-        total = size(self) + size(self.start) + self.start.nbytes
+        total = size(self)
+        track = est.tracks.get(self.index)
+        if track is None or self.origin is not track.cell:
+            total += size(self.origin)
         if self.h is not est.hidden.get(self.index):
             total += self.h.nbytes
         if self.out is not est._out.get(self.index):

@@ -49,9 +49,20 @@ def predict_moments(
     return x, p
 
 
-def _inverse2(m: npt.NDArray[np.float64]) -> tuple[float, float, float]:
-    """``(a, b, d)`` of the inverse ``[[a, b], [b, d]]`` of a symmetric 2 x 2 matrix."""
-    m00, m01, m11 = float(m[0, 0]), float(m[0, 1]), float(m[1, 1])
+def inverse_2x2(m: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """The inverse of a 2 x 2 matrix in closed form (filterpy's ``KalmanFilter.inv`` hook).
+
+    filterpy inverts the innovation covariance ``S`` (2 x 2 here: the position is observed)
+    with ``numpy.linalg.inv`` by default, whose call costs more than the arithmetic.
+    """
+    (a, b), (c, d) = m.tolist()
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]])
+
+
+def _inverse2(m00: float, m01: float, m11: float) -> tuple[float, float, float]:
+    """``(a, b, d)`` of the inverse ``[[a, b], [b, d]]`` of the symmetric ``[[m00, m01], [m01,
+    m11]]``."""
     det = m00 * m11 - m01 * m01
     return m11 / det, -m01 / det, m00 / det
 
@@ -65,19 +76,24 @@ def gaussian_cells(
     :class:`~sabench.estimators.propagation.GridDist` over the 3-sigma box.
     """
     size = free.shape[0]
-    cov = cov + np.eye(2) * 1e-6
-    m0, m1 = float(mean[0]), float(mean[1])
-    s0 = math.sqrt(max(float(cov[0, 0]), 0.25))
-    s1 = math.sqrt(max(float(cov[1, 1]), 0.25))
+    (c00, c01), (_, c11) = cov.tolist()
+    c00, c11 = c00 + 1e-6, c11 + 1e-6
+    m0, m1 = mean.tolist()
+    s0 = math.sqrt(max(c00, 0.25))
+    s1 = math.sqrt(max(c11, 0.25))
     lo0, hi0 = max(math.floor(m0 - 3 * s0), 0), min(math.ceil(m0 + 3 * s0), size - 1)
     lo1, hi1 = max(math.floor(m1 - 3 * s1), 0), min(math.ceil(m1 + 3 * s1), size - 1)
     if lo0 > hi0 or lo1 > hi1:
         lo0 = hi0 = min(max(round(m0), 0), size - 1)
         lo1 = hi1 = min(max(round(m1), 0), size - 1)
-    i00, i01, i11 = _inverse2(cov)
-    d0 = np.arange(lo0, hi0 + 1, dtype=np.float64)[:, None] - m0
-    d1 = np.arange(lo1, hi1 + 1, dtype=np.float64)[None, :] - m1
-    dens = np.exp(-0.5 * (i00 * d0 * d0 + (2.0 * i01) * d0 * d1 + i11 * d1 * d1))
+    i00, i01, i11 = _inverse2(c00, c01, c11)
+    d0 = np.arange(lo0 - m0, hi0 + 0.5 - m0)[:, None]
+    d1 = np.arange(lo1 - m1, hi1 + 0.5 - m1)[None, :]
+    if c01 == 0.0:
+        # Rows and columns independent (the filter's case: both axes move apart): a product.
+        dens = np.exp((-0.5 * i00) * d0 * d0) * np.exp((-0.5 * i11) * d1 * d1)
+    else:
+        dens = np.exp((-0.5 * i00) * d0 * d0 + (-i01) * d0 * d1 + (-0.5 * i11) * d1 * d1)
     dens *= free[lo0 : hi0 + 1, lo1 : hi1 + 1]
     total = float(dens.sum())
     if not total > 0:
@@ -94,8 +110,9 @@ def action_probs(
     velocity: npt.NDArray[np.float64], cov: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]:
     """Probability of each unit move under a Gaussian velocity, ``(4,)``."""
-    i00, i01, i11 = _inverse2(cov + np.eye(2) * 0.25)
-    v0, v1 = float(velocity[0]), float(velocity[1])
+    (c00, c01), (_, c11) = cov.tolist()
+    i00, i01, i11 = _inverse2(c00 + 0.25, c01, c11 + 0.25)
+    v0, v1 = velocity.tolist()
     w = []
     for m0, m1 in MOVES:
         d0, d1 = m0 - v0, m1 - v1
@@ -137,6 +154,7 @@ class KalmanEstimator(Estimator):
         if held is None:
             kf = KalmanFilter(dim_x=4, dim_z=2)
             kf.F, kf.H, kf.Q, kf.R = F.copy(), H.copy(), self.q.copy(), self.r.copy()
+            kf.inv = inverse_2x2  # filterpy's hook for the innovation's inverse
             kf.x = np.array([z[0], z[1], 0.0, 0.0])
             kf.P = self.p0.copy()
         else:

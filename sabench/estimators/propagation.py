@@ -85,6 +85,10 @@ class GridDist(Mapping[Cell, float]):
     def __len__(self) -> int:
         return int(np.count_nonzero(self.p > 0.0))
 
+    def __bool__(self) -> bool:
+        # A distribution holds mass somewhere; the truth test must not count the cells.
+        return True
+
     def mode(self) -> Cell:
         """The most likely cell; ties within 1e-12: the smallest ``(row, col)``."""
         flat = self.p.ravel()
@@ -154,6 +158,30 @@ class WindowPropagator:
         p = np.zeros((r1 - r0, size))
         p[origin[0] - r0, origin[1]] = 1.0
         return GridDist(r0, 0, p)
+
+    def first(self, origin: Cell, horizon: int, action_probs: npt.NDArray[np.float64]) -> GridDist:
+        """Horizon 1 from the point mass at ``origin``, in its window of ``horizon`` steps.
+
+        The same rule as :meth:`step` applied to one cell, move by move (at most four), which
+        costs a fraction of a step over the window: an observed step of the decision flow asks
+        for horizon 1 only.
+        """
+        size = self.size
+        r, c = origin
+        k = r * size + c
+        r0 = max(r - horizon, 0)
+        lo = r0 * size
+        rows = min(r + horizon + 1, size) - r0
+        p = np.zeros(rows * size)
+        pattern = self.pattern.item(k)
+        legal = [a for a in range(4) if pattern >> a & 1]
+        probs = action_probs.tolist()
+        total = sum(probs[a] for a in legal)
+        if not legal:
+            p[k - lo] = 1.0  # no legal move: the mass stays
+        for a in legal:
+            p[self.neighbour.item(k, a) - lo] = probs[a] / total if total > 0.0 else 1 / len(legal)
+        return GridDist(r0, 0, p.reshape(rows, size))
 
     def step(self, dist: GridDist, action_probs: npt.NDArray[np.float64]) -> GridDist:
         """``dist`` one step later under ``action_probs`` ``(4,)``, in the same window.
