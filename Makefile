@@ -22,8 +22,8 @@ CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper train test test-slow lint format bench report baseline \
-	baseline-check clean
+.PHONY: help install run horizon paper train test test-slow test-cluster lint format bench report \
+	baseline baseline-check clean
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -64,6 +64,9 @@ test: $(STAMP) ## Run the fast test suite (what CI runs)
 
 test-slow: $(STAMP) ## Run the slow tests too
 	$(PY) -m pytest -q
+
+test-cluster: $(STAMP) ## Run the Slurm tests on a one-node cluster started here (installs Slurm if missing)
+	SABENCH_SLURM_INSTALL=1 $(PY) -m pytest tests/test_cluster.py -q
 
 lint: $(STAMP) ## ruff lint and format check
 	$(VENV)/bin/ruff check sabench tests

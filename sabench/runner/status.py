@@ -16,6 +16,11 @@ States:
 ``corrupt``     status.json unreadable, or a result file missing or not matching its checksum
 ``complete``    every result file is present and matches its checksum
 ==============  =============================================================================
+
+A ``running`` marker names who runs the job: host, pid and, under Slurm, the Slurm job
+(:func:`owner`). Before a job is cleared to run again, :func:`live_owner` asks the pid (same
+host) or Slurm (``squeue``) whether that owner still runs it, and refuses a marker it cannot tell
+about (another host and no Slurm job) instead of clearing a job that may still be running.
 """
 
 from __future__ import annotations
@@ -23,7 +28,9 @@ from __future__ import annotations
 import datetime as dt
 import json
 import os
+import shutil
 import socket
+import subprocess
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -141,8 +148,9 @@ def check_folder(folder: Path, config: dict[str, Any]) -> JobState:
 
     Raises:
         ResultsError: if the folder holds a complete job of another config (naming the keys
-            that changed), is being run by a live process on this machine, or holds result
-            files with no completion marker.
+            that changed), is still being run (a live process on this machine, a live Slurm
+            job) or cannot be told not to be (:func:`live_owner`), or holds result files with
+            no completion marker.
     """
     state = job_state(folder)
     if state.state == "complete":
@@ -154,7 +162,7 @@ def check_folder(folder: Path, config: dict[str, Any]) -> JobState:
                 f" ({'; '.join(changes) or 'no readable config'}); results are never "
                 "overwritten: choose a new hydra.sweep.dir (or hydra.run.dir) or remove that folder"
             )
-    elif (alive := live_owner(state)) is not None:
+    elif (alive := live_owner(state, folder)) is not None:
         raise ResultsError(
             f"{folder} is being run by {alive}: is the same sweep running already? Wait for it "
             "or stop it, then run this command again"
@@ -191,21 +199,181 @@ def clear_job(folder: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def slurm_ids() -> dict[str, Any] | None:
+    """This process's Slurm job, from the environment Slurm sets (None: not in a Slurm job).
+
+    ``job_id`` is ``SLURM_JOB_ID``; an element of a job array adds ``array_job_id`` and
+    ``array_task_id``, a requeued job its ``restart_count``, and ``cluster`` the cluster's name.
+    """
+    job = os.environ.get("SLURM_JOB_ID")
+    if not job:
+        return None
+    ids: dict[str, Any] = {"job_id": job}
+    array, task = os.environ.get("SLURM_ARRAY_JOB_ID"), os.environ.get("SLURM_ARRAY_TASK_ID")
+    if array and task:
+        ids.update(array_job_id=array, array_task_id=task)
+    restarts = os.environ.get("SLURM_RESTART_COUNT", "")
+    ids["restart_count"] = int(restarts) if restarts.isdigit() else 0
+    if os.environ.get("SLURM_CLUSTER_NAME"):
+        ids["cluster"] = os.environ["SLURM_CLUSTER_NAME"]
+    return ids
+
+
 def owner() -> dict[str, Any]:
-    """Who runs a job: written into the ``running`` marker."""
-    return {"host": socket.gethostname(), "pid": os.getpid()}
+    """Who runs a job: written into the ``running`` marker (host, pid and any Slurm job)."""
+    out: dict[str, Any] = {"host": socket.gethostname(), "pid": os.getpid()}
+    slurm = slurm_ids()
+    if slurm is not None:
+        out["slurm"] = slurm
+    return out
 
 
-def live_owner(state: JobState) -> str | None:
-    """``pid N on HOST`` if a ``running`` job's process is alive on this machine, else None.
+#: Slurm job states after which none of the job's processes runs (``squeue -o %T``).
+SLURM_ENDED: frozenset[str] = frozenset(
+    {
+        "BOOT_FAIL",
+        "CANCELLED",
+        "COMPLETED",
+        "DEADLINE",
+        "FAILED",
+        "NODE_FAIL",
+        "OUT_OF_MEMORY",
+        "PREEMPTED",
+        "REVOKED",
+        "TIMEOUT",
+    }
+)
 
-    A job killed by SIGKILL leaves ``running`` behind with a dead pid: that one may be re-run.
-    One whose process still lives (the same sweep started twice) must not be cleared under it.
-    A marker from another host cannot be checked from here and is treated as stale.
+
+#: The way out of a marker whose liveness cannot be told.
+_REMOVE = "if you know that job has ended, remove that status.json and run this command again"
+
+
+def _slurm_spec(slurm: dict[str, Any]) -> str:
+    """The id ``squeue -j`` takes: ``ARRAY_TASK`` for an array element, else the job id."""
+    if slurm.get("array_job_id") and slurm.get("array_task_id") not in (None, ""):
+        return f"{slurm['array_job_id']}_{slurm['array_task_id']}"
+    return str(slurm["job_id"])
+
+
+def _squeue(spec: str) -> subprocess.CompletedProcess[str] | None:
+    """``squeue`` on one job, in every state (None: no ``squeue`` on PATH)."""
+    exe = shutil.which("squeue")
+    if exe is None:
+        return None
+    return subprocess.run(
+        [exe, "--noheader", "--states=all", f"--jobs={spec}", "--format=%T"],
+        capture_output=True,
+        text=True,
+        timeout=90,
+        check=False,
+    )
+
+
+def _slurm_cluster() -> str | None:
+    """The ClusterName of the Slurm this machine's clients talk to (None: cannot be read)."""
+    exe = shutil.which("scontrol")
+    if exe is None:
+        return None
+    try:
+        done = subprocess.run(
+            [exe, "show", "config"], capture_output=True, text=True, timeout=90, check=False
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    for line in done.stdout.splitlines():
+        key, _, value = line.partition("=")
+        if key.strip() == "ClusterName":
+            return value.strip()
+    return None
+
+
+def _slurm_owner(status: dict[str, Any], marker: str) -> str | None:
+    """Ask Slurm whether the job of a ``running`` marker still runs (see :func:`live_owner`)."""
+    slurm = status["slurm"]
+    if not isinstance(slurm, dict) or not slurm.get("job_id"):
+        raise ResultsError(f"{marker} holds an unreadable Slurm job ({slurm!r}); {_REMOVE}")
+    spec = _slurm_spec(slurm)
+    host = status.get("host", "an unknown host")
+    where = f"{marker} says Slurm job {spec} runs this job (on host {host})"
+    try:
+        done = _squeue(spec)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        raise ResultsError(f"{where}, and squeue could not be asked ({err}); {_REMOVE}") from None
+    if done is None:
+        raise ResultsError(
+            f"{where}, and there is no squeue here to ask whether it still runs: run this "
+            f"command where the Slurm commands reach that cluster; {_REMOVE}"
+        )
+    err = done.stderr.strip()
+    if done.returncode != 0 and "invalid job id" not in err.lower():
+        why = err.splitlines()[-1] if err else f"exit status {done.returncode}"
+        raise ResultsError(f"{where}, and squeue failed ({why}); {_REMOVE}")
+    states = {line.split()[0].rstrip("+").upper() for line in done.stdout.splitlines() if line}
+    alive = sorted(states - SLURM_ENDED)
+    if alive:
+        return f"Slurm job {spec} ({', '.join(alive)}, host {host}; `scancel {spec}` stops it)"
+    cluster = slurm.get("cluster")
+    if cluster and (here := _slurm_cluster()) != cluster:
+        raise ResultsError(
+            f"{where} of cluster {cluster}, but the Slurm reached from here is "
+            f"{here or 'unknown (scontrol show config failed)'}: run this command where the "
+            f"Slurm commands reach {cluster}; {_REMOVE}"
+        )
+    return None
+
+
+def live_owner(state: JobState, folder: Path | None = None) -> str | None:
+    """Who still runs a ``running`` job (``pid N on HOST``, ``Slurm job J (RUNNING, host H; ...)``),
+    or None if nobody does and the job may be cleared and run again.
+
+    - A marker with a Slurm job (written by a job under Slurm, :func:`owner`) is asked of Slurm
+      (``squeue``): pending, running, suspended or completing is alive; ended (completed,
+      cancelled, failed, timed out...) or unknown to Slurm is not. When the job is this
+      process's own (the same ``SLURM_JOB_ID``), the pid is checked on the same host instead.
+    - A marker without one, from this host: alive while its pid lives. A job killed by SIGKILL
+      leaves ``running`` behind with a dead pid: that one may be re-run.
+    - A marker without one from another host cannot be checked from here. One that names no
+      host at all (no sabench job writes such a marker) is stale.
+
+    Raises:
+        ResultsError: when liveness cannot be told (another host and no Slurm job; no
+            ``squeue`` here or ``squeue`` failing; a marker of another Slurm cluster), naming the
+            file, the host and what to do, rather than clearing a job that may still run.
     """
     status = state.status or {}
-    if state.state != "running" or status.get("host") != socket.gethostname():
+    if state.state != "running":
         return None
+    marker = str(folder / "status.json") if folder is not None else "status.json"
+    host = status.get("host")
+    here = socket.gethostname()
+    slurm = status.get("slurm")
+    if slurm is not None:
+        mine = slurm_ids()
+        same_job = (
+            isinstance(slurm, dict)
+            and slurm.get("job_id")
+            and mine is not None
+            and _slurm_spec(slurm) == _slurm_spec(mine)
+            and slurm.get("cluster") == mine.get("cluster")
+        )
+        if not same_job:
+            return _slurm_owner(status, marker)
+        if host != here:
+            if int(slurm.get("restart_count") or 0) < mine["restart_count"]:
+                return None  # written before this job was requeued: that run has ended
+            raise ResultsError(
+                f"{marker} says this very Slurm job ({_slurm_spec(mine)}) runs it on host "
+                f"{host}, which cannot be checked from {here}; {_REMOVE}"
+            )
+    elif host is None:
+        return None  # names no owner at all: not written by a job that could still run
+    elif host != here:
+        raise ResultsError(
+            f"{marker} says the job is running on host {host} (pid "
+            f"{status.get('pid', '?')}) with no Slurm job to ask, which cannot be checked from "
+            f"{here}: if it still runs there, wait for it; {_REMOVE}"
+        )
     pid = status.get("pid")
     if not isinstance(pid, int) or pid == os.getpid():
         return None
@@ -215,4 +383,4 @@ def live_owner(state: JobState) -> str | None:
         return None
     except PermissionError:
         pass  # alive, owned by someone else
-    return f"pid {pid} on {status['host']}"
+    return f"pid {pid} on {host}"
