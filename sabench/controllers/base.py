@@ -51,9 +51,8 @@ class Percept(NamedTuple):
     visible: Mapping[int, Cell]
 
 
-@dataclass(frozen=True)
-class XAgentBelief:
-    """The o-agent's belief about one x-agent, handed to a controller.
+class XAgentBelief(NamedTuple):
+    """The o-agent's belief about one x-agent, handed to a controller (immutable; made per step).
 
     Attributes:
         index: The x-agent's index.
