@@ -316,7 +316,9 @@ def bench_estimators(size: int, seconds: float) -> list[list[object]]:
 
     ``observe`` folds one sighting into a continuing track; "first horizon" is a rollout and its
     horizon-1 cell distribution (what an observed step of the flow asks for); "full rollout" is a
-    rollout and all ``H`` of its action and cell distributions.
+    rollout and all ``H`` of its action and cell distributions. Each is timed in a pass of its
+    own over the same trajectories (a pass observes every step; only its own part is timed), so
+    one part's allocations do not land in another's time.
     """
     from sabench.estimators import ESTIMATORS
     from sabench.estimators.data import XAgentSim
@@ -330,45 +332,45 @@ def bench_estimators(size: int, seconds: float) -> list[list[object]]:
         try:
             est = cfg.build()
         except Exception as err:  # a missing pretrained model: say so in the table
-            out.append([name, f"n/a ({type(err).__name__})", "", "", ""])
+            out.append([name, f"n/a ({type(err).__name__})", "", "", "", "", ""])
             continue
         horizon = est.horizon
-        observe_s = first_s = full_s = 0.0
-        n = 0
-        seed = 0
-        end = clock() + seconds
-        while clock() < end:
-            sim = XAgentSim(size, 0.1, 0.1, "epsilon_shortest", seed)
-            seed += 1
-            world = sim.map
-            start, goal = divmod(sim.world.starts[0], size), divmod(sim.world.goals[0], size)
-            est.reset(Briefing(world, start, goal, 3), sim if est.privileged else None)  # type: ignore[arg-type]
-            cell = divmod(sim.cell, size)
-            for t in range(40):
-                if t:
-                    cell = divmod(sim.step(), size)
-                t0 = clock()
-                est.observe(t, {0: cell})
-                t1 = clock()
-                rollout = est._rollout(0, est.tracks[0])
-                rollout.cell_dist(1)
-                t2 = clock()
-                rollout = est._rollout(0, est.tracks[0])
-                rollout.cell_dist(horizon)
-                t3 = clock()
-                observe_s += t1 - t0
-                first_s += t2 - t1
-                full_s += t3 - t2
-                n += 1
-        out.append(
-            [
-                name,
-                horizon,
-                f"{1e6 * observe_s / n:.1f}",
-                f"{1e6 * first_s / n:.1f}",
-                f"{1e6 * full_s / n:.1f}",
-            ]
-        )
+        row: list[object] = [name, horizon]
+        split = [0.0, 0.0]  # in the full pass: the action distributions, then the cells
+        for part in ("observe", "first", "full"):
+            spent = 0.0
+            n = seed = 0
+            end = clock() + seconds / 3
+            while clock() < end:
+                sim = XAgentSim(size, 0.1, 0.1, "epsilon_shortest", seed)
+                seed += 1
+                start, goal = divmod(sim.world.starts[0], size), divmod(sim.world.goals[0], size)
+                est.reset(Briefing(sim.map, start, goal, 3), sim if est.privileged else None)  # type: ignore[arg-type]
+                cell = divmod(sim.cell, size)
+                for t in range(40):
+                    if t:
+                        cell = divmod(sim.step(), size)
+                    t0 = clock()
+                    est.observe(t, {0: cell})
+                    if part == "observe":
+                        spent += clock() - t0
+                        n += 1
+                        continue
+                    t0 = clock()
+                    rollout = est._rollout(0, est.tracks[0])
+                    if part == "first":
+                        rollout.cell_dist(1)
+                    else:
+                        rollout.action_dist(horizon)
+                        t1 = clock()
+                        rollout.cell_dist(horizon)
+                        split[0] += t1 - t0
+                        split[1] += clock() - t1
+                    spent += clock() - t0
+                    n += 1
+            row.append(f"{1e6 * spent / n:.1f}")
+        row += [f"{1e6 * split[0] / n / horizon:.1f}", f"{1e6 * split[1] / n / horizon:.1f}"]
+        out.append(row)
     return out
 
 
@@ -720,7 +722,15 @@ def _micro(seconds: float) -> None:
     print("## Estimators: one call each (size 15, µs)\n")
     print(
         markdown_table(
-            ["estimator", "H", "observe", "rollout, first horizon", "full rollout (all H)"],
+            [
+                "estimator",
+                "H",
+                "observe",
+                "rollout, first horizon",
+                "full rollout (all H)",
+                "of which per horizon: actions",
+                "per horizon: cells",
+            ],
             bench_estimators(15, seconds),
         )
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import subprocess
+from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -63,14 +64,23 @@ def _is_output(path: str) -> bool:
 
 
 def package_versions() -> dict[str, str | None]:
-    """Installed version of each of :data:`PACKAGES` (None when absent)."""
-    out: dict[str, str | None] = {}
+    """Installed version of each of :data:`PACKAGES` (None when absent).
+
+    Read once per process (the versions of what the process has imported cannot change under
+    it; reading the installed metadata costs a few tens of ms, paid by every job otherwise).
+    """
+    return dict(_package_versions())
+
+
+@lru_cache(maxsize=1)
+def _package_versions() -> tuple[tuple[str, str | None], ...]:
+    out: list[tuple[str, str | None]] = []
     for name in PACKAGES:
         try:
-            out[name] = metadata.version(name)
+            out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+            out.append((name, None))
+    return tuple(out)
 
 
 def machine_info() -> dict[str, Any]:
