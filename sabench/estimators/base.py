@@ -86,6 +86,13 @@ class Rollout:
                 "a rollout needs a cell distribution per horizon or a way to make them"
             )
 
+    @classmethod
+    def lazy(cls, track: Track, horizon: int, steps: LazySteps) -> Rollout:
+        """A rollout from ``track``'s last sighting whose ``horizon`` horizons ``steps`` makes."""
+        return cls(
+            track.cell, track.t, None, horizon=horizon, next_actions=steps, extend=steps.cells
+        )
+
     def action_dist(self, h: int) -> npt.NDArray[np.float64]:
         """Predicted distribution of the x-agent's action at horizon ``h`` (``1..H``), ``(4,)``."""
         if not 1 <= h <= self.horizon:
@@ -129,6 +136,16 @@ class Rollout:
     def mode(self, h: int) -> Cell:
         """The most likely cell at horizon ``h`` (ties: the smallest ``(row, col)``)."""
         return dist_mode(self.cell_dist(h))
+
+
+class LazySteps(Protocol):
+    """What makes a lazy :class:`Rollout`'s horizons, one after another."""
+
+    def __call__(self) -> npt.NDArray[np.float64]:
+        """The next horizon's action distribution ``(4,)``."""
+
+    def cells(self, h: int, previous: CellDist, action_probs: npt.NDArray[np.float64]) -> CellDist:
+        """Horizon ``h``'s cell distribution, from horizon ``h - 1``'s and ``h``'s actions."""
 
 
 @dataclass

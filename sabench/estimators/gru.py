@@ -206,15 +206,7 @@ class GRUEstimator(Estimator):
 
     def _rollout(self, index: int, track: Track) -> Rollout:
         assert self._propagator is not None  # made at reset
-        steps = _Feedback(self, index, track.cell)
-        return Rollout(
-            track.cell,
-            track.t,
-            None,
-            horizon=self.horizon,
-            next_actions=steps,
-            extend=steps.cells,
-        )
+        return Rollout.lazy(track, self.horizon, _Feedback(self, index, track.cell))
 
     def _model_bytes(self) -> int:
         """Bytes of the weights, the hidden states and the per-map arrays.

@@ -174,14 +174,7 @@ class KalmanEstimator(Estimator):
     def _rollout(self, index: int, track: Track) -> Rollout:
         kf, _ = self.filters[index]
         steps = _Prediction(np.array(kf.x, float), np.array(kf.P, float), self.q, self._free)
-        return Rollout(
-            track.cell,
-            track.t,
-            None,
-            horizon=self.horizon,
-            next_actions=steps,
-            extend=steps.cells,
-        )
+        return Rollout.lazy(track, self.horizon, steps)
 
     def _model_bytes(self) -> int:
         """Bytes of the filters, the free-cell grid and the moments the rollouts hold.
