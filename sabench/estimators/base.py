@@ -216,6 +216,10 @@ def check_cell(world: GridMap, index: int, cell: object) -> Cell:
         ValueError: for NaN, infinite, non-integer or out-of-grid values (the guard filterpy's
             update does not have).
     """
+    if type(cell) is tuple and len(cell) == 2:
+        r, c = cell
+        if type(r) is int and type(c) is int and 0 <= r < world.size and 0 <= c < world.size:
+            return cell  # what the env hands over: nothing to convert
     try:
         r, c = cell  # type: ignore[misc]
         fr, fc = float(r), float(c)
