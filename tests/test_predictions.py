@@ -217,6 +217,9 @@ def test_the_band_propagation_is_the_dict_propagation() -> None:
         got, want = prop.start(origin, horizon), {origin: 1.0}
         for h in range(horizon):
             probs = random_probs(rng)
+            if h == 0:  # horizon 1 move by move, as the estimators make it, is the band step
+                first = prop.first(origin, horizon, probs)
+                np.testing.assert_array_equal(first.p, prop.step(got, probs).p)
             got, want = prop.step(got, probs), propagate(world, want, probs)
             assert_same_dist(got, want, f"seed {seed} h {h + 1}")
             assert (
