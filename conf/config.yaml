@@ -22,7 +22,8 @@ episodes: 100
 size: 15
 # Observation radius r: the o-agent sees the (2r+1) x (2r+1) window around it; 0 = blind.
 radius: 3
-# Steps after the last sighting during which the estimator's prediction is acted on.
+# Steps after the last sighting during which the estimator's prediction is acted on: an integer,
+# or auto (from the estimator's calibration; metadata.json records the value and its source).
 trust_horizon: 7
 # Also write steps.csv (one row per step: branch, action, collisions).
 record_steps: false
@@ -55,6 +56,31 @@ risk:
   threshold: 0.3
   # Thresholds the report shows h* for.
   thresholds: [0.1, 0.2, 0.3, 0.5]
+  # In the loop, an estimate flagged a cell when it gave it at least this probability.
+  flag_prob: 0.1
+
+# Calibrated prediction regions per horizon (docs/model.md "Prediction regions").
+conformal:
+  # Miscoverage: each horizon's region holds the true cell with probability 1 - alpha.
+  alpha: 0.1
+  # Regions in the loop (controller.belief=region): split (calibrated thresholds) or adaptive
+  # (each horizon's level updated online from the errors revealed h steps later).
+  method: split
+  # Calibration trajectories: a split of their own, disjoint from training and test.
+  calibration_episodes: 2000
+  # Seed of the calibration trajectories.
+  seed: 0
+  # Step size of the adaptive method.
+  gamma: 0.005
+  # Make a missing calibration on demand (false: refuse; `python -m sabench.train` makes one).
+  calibrate_if_missing: true
+  # The calibration world; a run in another (env.*) tests the calibration under shift.
+  data:
+    # Grid side; null means the run's size.
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
 
 hydra:
   job:

@@ -15,6 +15,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from sabench.conformal.settings import ConformalConfig
 from sabench.controllers import CONTROLLERS, ControllerConfig, FlowSettings
 from sabench.envs import GridWorldEnv, check_env_args
 from sabench.errors import ConfigError
@@ -89,6 +90,9 @@ class RiskConfig:
     threshold: float = 0.3
     #: Further thresholds the report shows h* for, so no conclusion hangs on one value.
     thresholds: list[float] = field(default_factory=lambda: [0.1, 0.2, 0.3, 0.5])
+    #: In the loop, an estimate "flagged" a cell when it gave it at least this probability
+    #: (the danger table says whether the cell where danger met the o-agent was flagged).
+    flag_prob: float = 0.1
 
     def model(self, threshold: float | None = None) -> RiskModel:
         """The :class:`~sabench.risk.RiskModel` of this block."""
@@ -117,8 +121,9 @@ class RunConfig:
     size: int = 15
     #: Observation radius r (0 = blind: always the shortest path).
     radius: int = 3
-    #: Steps after the last sighting during which the estimator's prediction is acted on.
-    trust_horizon: int = 7
+    #: Steps after the last sighting during which the estimator's prediction is acted on: a
+    #: non-negative integer, or "auto" (resolved per estimator from its calibration).
+    trust_horizon: Any = 7
     #: Also write steps.csv with every step's branch, action and collisions.
     record_steps: bool = False
     #: torch threads of the job (set and recorded; parallel jobs must not fight over cores).
@@ -130,6 +135,7 @@ class RunConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     horizon_study: HorizonSettings = field(default_factory=HorizonSettings)
     risk: RiskConfig = field(default_factory=RiskConfig)
+    conformal: ConformalConfig = field(default_factory=ConformalConfig)
     controller: Any = MISSING
     estimator: Any = MISSING
 
@@ -175,7 +181,12 @@ def validate(cfg: RunConfig) -> None:
         raise ConfigError(f"'task' must be one of {list(TASKS)} (got {cfg.task!r})")
     _int("seed", cfg.seed, 0)
     _int("episodes", cfg.episodes, 1)
-    _int("trust_horizon", cfg.trust_horizon, 0)
+    if cfg.trust_horizon != "auto":
+        th = cfg.trust_horizon
+        if isinstance(th, bool) or not isinstance(th, int) or th < 0:
+            raise ConfigError(
+                f"'trust_horizon' must be a non-negative integer or 'auto' (got {th!r})"
+            )
     _int("torch_threads", cfg.torch_threads, 1)
     try:
         check_env_args(
@@ -223,8 +234,22 @@ def validate(cfg: RunConfig) -> None:
                 f"{type(choice).__name__}; choose the option with {group}={name}"
             )
         choice.validate()
+    fp = cfg.risk.flag_prob
+    if isinstance(fp, bool) or not (isinstance(fp, int | float) and 0 < fp <= 1):
+        raise ConfigError(f"'risk.flag_prob' must be a number in (0, 1] (got {fp!r})")
     est = cfg.estimator
-    if est.name != "none" and cfg.trust_horizon + est.update_every > est.horizon:
+    cfg.conformal.validate(est.horizon)
+    belief = getattr(cfg.controller, "belief", "distribution")
+    if belief == "region" and est.name == "none":
+        raise ConfigError(
+            "'controller.belief=region' needs an estimator's calibrated regions (got "
+            "estimator=none); choose an estimator or controller.belief=distribution"
+        )
+    if (
+        est.name != "none"
+        and cfg.trust_horizon != "auto"
+        and cfg.trust_horizon + est.update_every > est.horizon
+    ):
         # In the estimating branch the belief about the next cell is horizon age + 1 of a rollout
         # that may be update_every - 1 steps old: past H there is no prediction to act on.
         raise ConfigError(
@@ -266,5 +291,58 @@ def estimator_config(cfg: RunConfig) -> EstimatorConfig:
 
 
 def flow_settings(cfg: RunConfig) -> FlowSettings:
-    """What decides which steps the run's decision flow hands the controller."""
-    return FlowSettings(estimator=cfg.estimator, trust_horizon=cfg.trust_horizon)
+    """What decides which steps the run's decision flow hands the controller.
+
+    ``trust_horizon=auto`` is resolved here (:func:`resolve_trust_horizon`).
+    """
+    return FlowSettings(estimator=cfg.estimator, trust_horizon=resolve_trust_horizon(cfg)[0])
+
+
+def resolve_trust_horizon(cfg: RunConfig) -> tuple[int, dict[str, Any]]:
+    """The trust horizon the run acts with, and where it came from (for metadata.json).
+
+    An integer is taken as it is. ``auto`` reads the estimator's calibration (made first if
+    missing and ``conformal.calibrate_if_missing``): with ``controller.belief=distribution``,
+    the largest age ``a`` with prediction risk ``R(a' + 1) <= R_max`` for every ``a' <= a``; with
+    ``region``, the largest age whose next-cell regions at level ``1 - alpha`` are smaller than
+    the x-agent's reachable set; at most ``H - update_every`` (the horizons a rollout predicts).
+    ``estimator=none`` has nothing to trust: 0.
+    """
+    cached = getattr(cfg, "_trust_resolved", None)
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    if cfg.trust_horizon != "auto":
+        out: tuple[int, dict[str, Any]] = (int(cfg.trust_horizon), {"source": "config"})
+    elif cfg.estimator.name == "none":
+        out = (0, {"source": "auto", "rule": "estimator=none: nothing to trust"})
+    else:
+        from sabench.conformal.calibration import obtain
+
+        est = cfg.estimator
+        hs = cfg.horizon_study
+        cal = obtain(est, cfg.conformal, cfg.size, hs.length or 4 * cfg.size, hs.min_history)
+        belief = getattr(cfg.controller, "belief", "distribution")
+        if belief == "region":
+            value = cal.trust_region(cfg.conformal.alpha)
+            rule = (
+                f"largest age whose next-cell region at level 1 - {cfg.conformal.alpha} is "
+                "smaller than the reachable set"
+            )
+        else:
+            value = cal.trust_distribution(cfg.risk.model())
+            rule = f"largest age a with R(a' + 1) <= R_max = {cfg.risk.threshold} for all a' <= a"
+        cap = est.horizon - est.update_every
+        out = (
+            min(value, cap),
+            {
+                "source": "auto",
+                "rule": rule,
+                "belief": belief,
+                "calibration": cal.key,
+                "calibration_path": str(cal.path) if cal.path else None,
+                "uncapped": value,
+                "cap": cap,
+            },
+        )
+    object.__setattr__(cfg, "_trust_resolved", out)
+    return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -69,7 +70,10 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> Study:
     tables = {}
     for job in sorted(p for p in sweep.iterdir() if p.is_dir()):
         table = pd.read_csv(job / "horizons.csv")
-        tables[str(table["estimator"].iloc[0])] = table
+        # One row per method and horizon; the accuracy columns repeat across methods.
+        tables[str(table["estimator"].iloc[0])] = table[table["method"] == "split"].reset_index(
+            drop=True
+        )
     return Study(root, sweep, root / "rep", tables)
 
 
@@ -90,6 +94,32 @@ def test_every_job_wrote_its_horizon_table(study: Study) -> None:
         assert table["cell_accuracy"].tolist() == pytest.approx(table["p_hit"].tolist())
         assert (table["episodes"] == 4).all()
         assert (table["rollout_cpu_us"] > 0).all() and (table["memory_kb"] > 0).all()
+
+
+def test_every_job_scored_its_calibrated_regions(study: Study) -> None:
+    for job in (p for p in study.sweep.iterdir() if p.is_dir()):
+        table = pd.read_csv(job / "horizons.csv")
+        assert sorted(set(table["method"])) == ["adaptive", "split"]
+        for _, by in table.groupby("method"):
+            assert by["horizon"].tolist() == list(range(1, 11))
+            assert by["coverage"].between(0, 1).all()
+            assert (by["coverage_lo"] <= by["coverage"] + 1e-9).all()
+            assert (by["region_cells"] >= 0).all()
+        # Accuracy does not depend on the method.
+        split, adaptive = (table[table["method"] == m].reset_index() for m in ("split", "adaptive"))
+        assert split["cell_accuracy"].tolist() == adaptive["cell_accuracy"].tolist()
+        joint = pd.read_csv(job / "coverage_joint.csv")
+        assert joint["method"].tolist() == ["split", "adaptive"]
+        assert joint["level"].tolist() == pytest.approx([0.9, 0.9])
+        meta = json.loads((job / "metadata.json").read_text())["conformal"]
+        assert meta["calibration"].startswith("calib-") and len(meta["thresholds_split"]) == 10
+    coverage = pd.read_csv(study.report / "coverage.csv")
+    assert sorted(set(coverage["estimator"])) == sorted(ESTIMATORS)
+    assert (study.report / "fig_coverage.png").read_bytes()[:8] == PNG
+    # With the test world the calibration's own, coverage sits near 1 - alpha for every
+    # estimator (4 tiny trajectories per job: a loose band).
+    split = coverage[coverage["method"] == "split"]
+    assert split.groupby("estimator")["coverage"].mean().between(0.75, 1.0).all()
 
 
 def test_jobs_are_complete(study: Study) -> None:

@@ -62,3 +62,7 @@ train:
 model_dir: null
 # Train the model when no file has its key (false: refuse instead).
 train_if_missing: true
+# What is marked in the window for x-agents: distribution (each hidden one's most likely cell)
+# or region (every cell of its calibrated region, and each x-agent's next-move region). Not
+# part of the model's key.
+belief: distribution

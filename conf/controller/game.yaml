@@ -7,3 +7,6 @@ defaults:
 name: game
 # chi: weight of the predicted collision probability against one step of distance.
 chi: 10.0
+# What phi_col weighs: distribution (the estimator's prediction) or region (every cell of its
+# calibrated prediction region counted as occupied; conformal.alpha sets the level).
+belief: distribution

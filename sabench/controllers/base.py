@@ -81,6 +81,20 @@ class XAgentBelief(NamedTuple):
         return min(c for c, p in self.cells.items() if p >= best - 1e-12)
 
 
+#: Values of ``controller.belief``: what the controller weighs for an x-agent's cells.
+#: ``distribution``: the estimator's predicted distribution; ``region``: every cell of its
+#: calibrated prediction region as possibly occupied (docs/model.md, "Prediction regions").
+BELIEFS: tuple[str, ...] = ("distribution", "region")
+
+
+def check_belief(value: object) -> None:
+    """Raise :class:`~sabench.errors.ConfigError` unless ``value`` is one of :data:`BELIEFS`."""
+    if value not in BELIEFS:
+        from sabench.errors import ConfigError
+
+        raise ConfigError(f"'controller.belief' must be one of {list(BELIEFS)} (got {value!r})")
+
+
 class Controller(ABC):
     """Chooses the o-agent's action when the decision flow hands it the decision.
 

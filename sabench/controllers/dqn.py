@@ -94,24 +94,37 @@ class NumpyQNet:
 
 
 def mark_beliefs(
-    obs: npt.NDArray[np.float32], pos: tuple[int, int], radius: int, beliefs: Sequence[XAgentBelief]
+    obs: npt.NDArray[np.float32],
+    pos: tuple[int, int],
+    radius: int,
+    beliefs: Sequence[XAgentBelief],
+    region: bool = False,
 ) -> npt.NDArray[np.float32]:
-    """``obs`` with the most likely cell of each estimated x-agent set to 1 in the window."""
+    """``obs`` with the most likely cell of each estimated x-agent set to 1 in the window.
+
+    With ``region`` (``controller.belief=region``: the beliefs hold calibrated regions), every
+    cell of each estimated x-agent's region and of every x-agent's next-move region is set.
+    """
     if not beliefs:
         return obs
     w = 2 * radius + 1
     out = obs
     for b in beliefs:
-        if b.cell is not None:
+        if region:
+            marks = list(b.next_cells) + ([] if b.cell is not None else list(b.cells))
+        elif b.cell is not None:
             continue
-        guess = b.mode()
-        if guess is None:
-            continue
-        dr, dc = guess[0] - pos[0], guess[1] - pos[1]
-        if -radius <= dr <= radius and -radius <= dc <= radius and (dr, dc) != (0, 0):
-            if out is obs:
-                out = obs.copy()
-            out[(dr + radius) * w + dc + radius] = 1.0
+        else:
+            guess = b.mode()
+            if guess is None:
+                continue
+            marks = [guess]
+        for cell in marks:
+            dr, dc = cell[0] - pos[0], cell[1] - pos[1]
+            if -radius <= dr <= radius and -radius <= dc <= radius and (dr, dc) != (0, 0):
+                if out is obs:
+                    out = obs.copy()
+                out[(dr + radius) * w + dc + radius] = 1.0
     return out
 
 
@@ -120,16 +133,17 @@ class DQNController(Controller):
 
     name = "dqn"
 
-    def __init__(self, net: NumpyQNet, radius: int) -> None:
+    def __init__(self, net: NumpyQNet, radius: int, belief: str = "distribution") -> None:
         self.net = net
         self.radius = radius
+        self.region = belief == "region"
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
         """Nothing to plan: the network decides from the observation."""
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
         """argmax of the q-values of the (belief-marked) observation."""
-        obs = mark_beliefs(percept.obs, percept.pos, self.radius, beliefs)
+        obs = mark_beliefs(percept.obs, percept.pos, self.radius, beliefs, self.region)
         return self.net.act(obs)
 
     def memory_bytes(self) -> int:
@@ -313,11 +327,18 @@ class DQNConfig:
     model_dir: str | None = None
     #: Train the model when no file has its key (false: refuse instead).
     train_if_missing: bool = True
+    #: What is marked in the window: the mode of each hidden x-agent's distribution, or every
+    #: cell of its calibrated region (and of each x-agent's next-move region). Not part of the
+    #: model's key: the model trained on the flow's marked modes is used either way.
+    belief: str = "distribution"
 
     def validate(self) -> None:
         """Check ranges."""
+        from sabench.controllers.base import check_belief
         from sabench.envs import check_env_args
         from sabench.estimators.settings import check_int, check_positive
+
+        check_belief(self.belief)
 
         check_int("controller.train_seed", self.train_seed, 0)
         if not self.net_arch or any(
@@ -418,7 +439,7 @@ class DQNConfig:
                 flush=True,
             )
             train_dqn(self, radius, path, flow=flow)
-        return DQNController(load_qnet(self, radius, path, flow), radius)
+        return DQNController(load_qnet(self, radius, path, flow), radius, self.belief)
 
 
 def load_qnet(

@@ -22,6 +22,7 @@ from sabench.controllers.base import Briefing, Controller, Percept, XAgentBelief
 from sabench.envs.maps import NextHopField
 
 if TYPE_CHECKING:
+    from sabench.conformal.regions import RegionBeliefs
     from sabench.envs.grid import GridWorldEnv
     from sabench.estimators.base import Estimator
 
@@ -45,6 +46,9 @@ class SituationalAgent:
         controller: Decides in the observed and estimating branches.
         estimator: Predicts hidden x-agents.
         trust_horizon: Steps after the last sighting during which the estimate is acted on.
+        regions: With ``controller.belief=region``, what turns each predicted distribution into
+            its calibrated region (every cell of it handed over with probability 1); None: the
+            distributions are handed over as they are.
 
     Attributes:
         branch_counts: Steps decided by each branch this episode, in :class:`Branch` order.
@@ -54,10 +58,17 @@ class SituationalAgent:
         estimator_cpu_s: Thread CPU spent in the estimator (observe and predictions).
     """
 
-    def __init__(self, controller: Controller, estimator: Estimator, trust_horizon: int) -> None:
+    def __init__(
+        self,
+        controller: Controller,
+        estimator: Estimator,
+        trust_horizon: int,
+        regions: RegionBeliefs | None = None,
+    ) -> None:
         self.controller = controller
         self.estimator = estimator
         self.trust_horizon = trust_horizon
+        self.regions = regions
         self._path: NextHopField | None = None
         self._size = 0
         self._last_seen: dict[int, int] = {}
@@ -86,6 +97,8 @@ class SituationalAgent:
         self.estimator_cpu_s = 0.0
         self.controller.reset(briefing, self._path)
         self.estimator.reset(briefing, env if self.estimator.privileged else None)
+        if self.regions is not None:
+            self.regions.reset(briefing.map)
 
     @property
     def path(self) -> NextHopField:
@@ -120,6 +133,9 @@ class SituationalAgent:
         if visible:
             for index in visible:
                 self._last_seen[index] = t
+            if self.regions is not None:
+                for index, cell in visible.items():
+                    self.regions.seen(index, t, cell)
         elif not active or not self._last_seen:
             return Branch.SHORTEST, [], planned  # nothing in sight, nothing to estimate
         beliefs: list[XAgentBelief] = []
@@ -174,7 +190,14 @@ class SituationalAgent:
     def _predict(self, index: int, t: int, ahead: int) -> Mapping[tuple[int, int], float]:
         if not self.estimator.active:
             return {}
-        return self.estimator.predict(index, t, ahead)
+        dist = self.estimator.predict(index, t, ahead)
+        regions = self.regions
+        if regions is None or not dist:
+            return dist
+        rollout = self.estimator.rollout(index, t)  # the one predict used (held, not remade)
+        assert rollout is not None  # predict returned a distribution
+        h = t + ahead - rollout.origin_t
+        return regions.region(index, dist, h, rollout.origin, t + ahead)
 
     def memory_bytes(self) -> int:
         """Bytes the o-agent's decision state holds: plan, controller, estimator, sightings.

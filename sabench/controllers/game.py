@@ -28,6 +28,7 @@ from sabench.controllers.base import (
     FlowSettings,
     Percept,
     XAgentBelief,
+    check_belief,
 )
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError
@@ -125,9 +126,13 @@ class GameConfig:
     name: str = "game"
     #: chi: weight of the collision probability against one step of distance (paper eq. 9).
     chi: float = 10.0
+    #: What phi_col weighs: the predicted distribution, or the calibrated region (each of its
+    #: cells counted as occupied with probability 1).
+    belief: str = "distribution"
 
     def validate(self) -> None:
-        """``chi`` must be >= 0."""
+        """``chi`` must be >= 0; ``belief`` one of :data:`BELIEFS`."""
+        check_belief(self.belief)
         if isinstance(self.chi, bool) or not (self.chi >= 0 and math.isfinite(self.chi)):
             raise ConfigError(f"'controller.chi' must be a finite number >= 0 (got {self.chi!r})")
 

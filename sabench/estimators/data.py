@@ -19,7 +19,7 @@ from sabench.envs.xagents import XAgentPolicy, spawn_xagents
 from sabench.types import MOVES
 
 #: Split name -> salt of its seeds.
-SPLITS: dict[str, int] = {"train": 101, "val": 202, "test": 303}
+SPLITS: dict[str, int] = {"train": 101, "val": 202, "test": 303, "calib": 404}
 #: Size of one state vector of the GRU (see :func:`state_features`).
 N_FEATURES = 13
 

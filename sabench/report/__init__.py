@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from sabench.errors import ResultsError
-from sabench.report import horizons, manifest, paper, scorecard, sweep
+from sabench.report import coverage, horizons, manifest, paper, scorecard, sweep
 from sabench.report.aggregate import (
     CELL_KEYS,
     METRICS,
@@ -82,7 +82,7 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd
     done = horizons.horizon_jobs(jobs)
     if not done:
         return "", pd.DataFrame(), 0.3
-    table = horizons.load_with_settings(done, "horizons.csv")
+    table, cov = coverage.split_methods(horizons.load_with_settings(done, "horizons.csv"))
     keys = [*horizons.split_keys(table), "horizon"]
     dup = table.duplicated(subset=keys, keep=False)
     if dup.any():
@@ -101,11 +101,19 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd
     pairs = horizons.paired(per_traj, seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     figs = horizons.figures(table, r_max, out_dir)
-    for name, frame in (
+    joint = horizons.load_with_settings(done, "coverage_joint.csv")
+    alpha = float(meta_alpha(done))
+    frames = [
         ("horizons.csv", table),
         ("trust_horizons.csv", trust),
         ("paired_estimators.csv", pairs),
-    ):
+    ]
+    coverage_text = ""
+    if not cov.empty:
+        figs.append(coverage.coverage_figure(cov, horizons.split_keys(table), alpha, out_dir))
+        frames += [("coverage.csv", cov), ("coverage_joint.csv", joint)]
+        coverage_text = coverage.coverage_markdown(cov, joint, horizons.split_keys(table), alpha)
+    for name, frame in frames:
         buf = io.StringIO()
         frame.to_csv(buf, index=False, float_format="%.6g")
         atomic_write_text(out_dir / name, buf.getvalue())
@@ -121,7 +129,39 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd
         r_max,
         figs,
     )
-    return text, trust, r_max
+    return text + coverage_text, trust, r_max
+
+
+def meta_alpha(jobs: list[Job]) -> float:
+    """``conformal.alpha`` of the first job that records it (0.1 if none does)."""
+    for job in jobs:
+        if job.path is None:
+            continue
+        cfg = json.loads((job.path / "metadata.json").read_text()).get("config", {})
+        if "conformal" in cfg:
+            return float(cfg["conformal"].get("alpha", 0.1))
+    return 0.1
+
+
+def _danger_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
+    """Write ``danger.csv`` and ``danger_horizons.csv``; return the Markdown ('' if no data)."""
+    done = [j for j in jobs if j.status == "complete"]
+    danger = horizons.load_with_settings(done, "danger.csv")
+    if danger.empty:
+        return ""
+    first = done[0].path
+    cfg = json.loads((first / "metadata.json").read_text()).get("config", {}) if first else {}
+    risk = cfg.get("risk", {})
+    near = float(risk.get("severities", [0.0, 0.5, 1.0])[1])
+    r_max = float(risk.get("threshold", 0.3))
+    table = coverage.danger_table(danger, near, r_max, seed)
+    ages = coverage.danger_horizon(table)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name, frame in (("danger.csv", table), ("danger_horizons.csv", ages)):
+        buf = io.StringIO()
+        frame.to_csv(buf, index=False, float_format="%.6g")
+        atomic_write_text(out_dir / name, buf.getvalue())
+    return coverage.danger_markdown(table, ages, r_max)
 
 
 @dataclass
@@ -204,6 +244,9 @@ def _compile_source(
     inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
     if not inloop.empty:
         sections.append(horizons.inloop_markdown(inloop))
+    danger_text = _danger_section(jobs, out_dir, seed)
+    if danger_text:
+        sections.append(danger_text)
     horizon_text, trust, r_max = _horizon_section(jobs, out_dir, seed)
     sections.append(horizon_text)
     readme.append(horizon_text.replace("](fig_", f"]({prefix}fig_"))

@@ -9,6 +9,7 @@ from typing import Any
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs import COLLISION_KINDS, GridWorldEnv
 from sabench.monitor import Monitor
+from sabench.runner.danger import DangerTally
 from sabench.runner.seeding import episode_seed
 
 #: Columns of episodes.csv that measure time or memory: they vary between identical runs and
@@ -51,6 +52,7 @@ def run_episode(
     monitor: Monitor,
     steps_log: list[dict[str, Any]] | None = None,
     inloop: dict[int, list[int]] | None = None,
+    danger: DangerTally | None = None,
 ) -> dict[str, Any]:
     """Run episode ``episode`` of master seed ``seed`` and return its row of episodes.csv.
 
@@ -69,6 +71,8 @@ def run_episode(
             cell was right).
         inloop: If given, in-loop accuracy of the estimating branch is added up in it: steps
             since last seen -> ``[checks, hits, sum of Manhattan errors]``.
+        danger: If given, each step's beliefs are checked against where the x-agents went
+            (:mod:`sabench.runner.danger`).
     """
     clock = time.thread_time
     monitor.start()
@@ -118,7 +122,10 @@ def run_episode(
                     slot[0] += 1
                     slot[1] += hit
                     slot[2] += err
+        x_before = env.xagent_pos if danger is not None and agent.last_beliefs else None
         obs, _reward, terminated, truncated, info = step(action)
+        if x_before is not None:
+            danger.add(episode, agent.last_beliefs, pos, env.agent_pos, x_before, env.xagent_pos)  # type: ignore[union-attr]
         pos = env.agent_pos
         after = distance(pos[0] * size + pos[1])
         if after >= before:

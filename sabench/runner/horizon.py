@@ -44,6 +44,9 @@ import numpy as np
 import pandas as pd
 
 from sabench.config import HorizonSettings
+from sabench.conformal.settings import METHODS
+from sabench.conformal.study import COLUMNS as COVERAGE_COLUMNS
+from sabench.conformal.study import CoverageScorer
 from sabench.controllers.base import Briefing
 from sabench.estimators.base import Estimator, Rollout
 from sabench.estimators.data import XAgentSim, split_seed
@@ -78,6 +81,7 @@ def evaluate(
     radius: int,
     seed: int,
     settings: HorizonSettings,
+    scorer: CoverageScorer | None = None,
 ) -> tuple[pd.DataFrame, dict[str, float]]:
     """Score ``estimator`` on the held-out trajectories.
 
@@ -93,10 +97,13 @@ def evaluate(
         radius: Observation radius (only for the briefing).
         seed: Master seed; trajectory ``i`` is ``split_seed(seed, "test", i)``.
         settings: Trajectories, their length, ``anchor_every`` and ``min_history``.
+        scorer: If given, each (anchor, horizon) is also scored against the calibrated regions
+            (:mod:`sabench.conformal.study`): the columns of its ``COLUMNS`` are added.
 
     Returns:
-        One row per (trajectory, anchor, horizon) with ``episode``, ``horizon``, ``action_hit``,
-        ``cell_hit``, ``manhattan``; and the estimator's cost figures (thread CPU in µs:
+        One row per (trajectory, anchor, horizon) with ``episode``, ``anchor`` (its step),
+        ``horizon``, ``action_hit``, ``cell_hit``, ``manhattan`` (and the scorer's columns);
+        and the estimator's cost figures (thread CPU in µs:
         ``observe_us`` per step, ``rollout_us`` per computed rollout, ``rollout_step_us`` per
         step with a rollout request, ``step_us`` their sum; counts ``rollouts`` computed,
         ``rollout_requests``, ``anchors``; ``memory_kb``).
@@ -108,7 +115,7 @@ def evaluate(
     H = estimator.horizon
     length = settings.length or 4 * size
     first = settings.min_history - 1  # the first step with min_history observations
-    rows: list[tuple[int, int, int, int, int]] = []
+    rows: list[tuple[float, ...]] = []
     observe_s = computed_s = held_s = 0.0
     n_observe = n_requests = n_computed = n_anchors = 0
     memory = 0
@@ -151,6 +158,8 @@ def evaluate(
             # The rollout in use may come from an earlier observation: step t + h is then its
             # horizon h + lag, and what lies past H is not predicted.
             lag = t - rollout.origin_t
+            if scorer is not None:
+                scorer.reveal(t)
             for h in range(1, H + 1 - lag):
                 true = cells[t + h]
                 prev = cells[t + h - 1]
@@ -158,10 +167,16 @@ def evaluate(
                 guess = rollout.mode(h + lag)
                 dist = abs(guess[0] - true[0]) + abs(guess[1] - true[1])
                 act = int(np.argmax(rollout.action_probs[h + lag - 1]))
-                rows.append((episode, h, int(MOVES[act] == move), int(dist == 0), dist))
-    table = pd.DataFrame(
-        rows, columns=["episode", "horizon", "action_hit", "cell_hit", "manhattan"]
-    )
+                row = (episode, t, h, int(MOVES[act] == move), int(dist == 0), dist)
+                if scorer is not None:
+                    row += scorer.score(world, rollout, t, h, lag, true)
+                rows.append(row)
+        if scorer is not None:
+            scorer.reveal(None)  # the trajectory is over: every error is revealed
+    columns = ["episode", "anchor", "horizon", "action_hit", "cell_hit", "manhattan"]
+    if scorer is not None:
+        columns += list(COVERAGE_COLUMNS)
+    table = pd.DataFrame(rows, columns=columns)
     observe_us = 1e6 * observe_s / max(n_observe, 1)
     rollout_step_us = 1e6 * (computed_s + held_s) / max(n_requests, 1)
     cost = {
@@ -182,6 +197,7 @@ def horizon_table(
 ) -> pd.DataFrame:
     """One row per horizon: accuracies, Manhattan error, event probabilities and risk, with CIs."""
     rng = np.random.default_rng(seed)
+    rng_coverage = np.random.default_rng([seed, 1])  # the accuracy CIs keep their draws
     out = []
     for h, group in samples.groupby("horizon", sort=True):
         clusters = group["episode"].to_numpy()
@@ -197,8 +213,53 @@ def horizon_table(
             row[f"p_{event}_lo"] = r.probabilities_lo[i]
             row[f"p_{event}_hi"] = r.probabilities_hi[i]
         row["risk"], row["risk_lo"], row["risk_hi"] = r.risk, r.risk_lo, r.risk_hi
-        out.append(row)
+        if "score" not in group:
+            out.append(row)
+            continue
+        for method in METHODS:
+            covered = group[f"covered_{method}"].to_numpy(dtype=float)[:, None]
+            c_lo, c_hi = cluster_bootstrap(covered, clusters, rng_coverage, n_boot)
+            out.append(
+                {
+                    "method": method,
+                    **row,
+                    "coverage": float(covered.mean()),
+                    "coverage_lo": float(c_lo[0]),
+                    "coverage_hi": float(c_hi[0]),
+                    "region_cells": float(group[f"region_{method}"].mean()),
+                }
+            )
     return pd.DataFrame(out)
+
+
+def joint_table(samples: pd.DataFrame, alpha: float, seed: int, n_boot: int = 1000) -> pd.DataFrame:
+    """``coverage_joint.csv``: per method, the share of anchors whose regions at level
+    ``1 - alpha / H`` hold the true cell at every horizon ``1..H`` (target ``1 - alpha``).
+
+    Only anchors scored at every horizon count (a rollout older than the anchor predicts fewer).
+    """
+    rng = np.random.default_rng(seed)
+    H = int(samples["horizon"].max())
+    rows = []
+    keys = ["episode", "anchor"]
+    full = samples.groupby(keys)["horizon"].transform("size") == H
+    for method in METHODS:
+        per_anchor = samples[full].groupby(keys)[f"covered_joint_{method}"].min().reset_index()
+        covered = per_anchor[f"covered_joint_{method}"].to_numpy(dtype=float)[:, None]
+        lo, hi = cluster_bootstrap(covered, per_anchor["episode"].to_numpy(), rng, n_boot)
+        rows.append(
+            {
+                "method": method,
+                "level": 1.0 - alpha,
+                "per_horizon_level": 1.0 - alpha / H,
+                "horizons": H,
+                "anchors": len(per_anchor),
+                "coverage": float(covered.mean()),
+                "coverage_lo": float(lo[0]),
+                "coverage_hi": float(hi[0]),
+            }
+        )
+    return pd.DataFrame(rows)
 
 
 def per_episode(samples: pd.DataFrame) -> pd.DataFrame:

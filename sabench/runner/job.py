@@ -30,11 +30,19 @@ from typing import Any
 import pandas as pd
 from tqdm import tqdm
 
-from sabench.config import RunConfig, controller_config, estimator_config, flow_settings
+from sabench.config import (
+    RunConfig,
+    controller_config,
+    estimator_config,
+    flow_settings,
+    resolve_trust_horizon,
+)
+from sabench.conformal.study import CoverageScorer
 from sabench.controllers import SituationalAgent
 from sabench.monitor import EpisodeMonitor, ProcessMonitor
+from sabench.runner.danger import DangerTally
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
-from sabench.runner.horizon import evaluate, horizon_table, per_episode
+from sabench.runner.horizon import evaluate, horizon_table, joint_table, per_episode
 from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.runner.provenance import git_info, machine_info, package_versions
 from sabench.runner.status import check_folder, clear_job, mark_failed, owner
@@ -44,7 +52,12 @@ RESULT_SCHEMA = "sabench.navigate/1"
 HORIZON_SCHEMA = "sabench.horizon/1"
 #: Files of a complete job per task, checksummed in status.json.
 RESULT_FILES: tuple[str, ...] = ("episodes.csv", "metadata.json")
-HORIZON_FILES: tuple[str, ...] = ("horizons.csv", "horizon_episodes.csv", "metadata.json")
+HORIZON_FILES: tuple[str, ...] = (
+    "horizons.csv",
+    "horizon_episodes.csv",
+    "coverage_joint.csv",
+    "metadata.json",
+)
 
 
 #: Episode index of the untimed warm-up episode (never recorded).
@@ -150,10 +163,13 @@ def _run(
     env = cfg.env.build(cfg.size, cfg.radius)
     controller_cfg = controller_config(cfg)
     estimator_cfg = estimator_config(cfg)
+    trust, trust_source = resolve_trust_horizon(cfg)
+    estimator = estimator_cfg.build()
     agent = SituationalAgent(
         controller_cfg.build(cfg.radius, flow_settings(cfg)),
-        estimator_cfg.build(),
-        cfg.trust_horizon,
+        estimator,
+        trust,
+        region_beliefs(cfg, estimator),
     )
     labels = EpisodeLabels(
         controller=controller_cfg.name,
@@ -164,13 +180,14 @@ def _run(
         obstacle_density=cfg.env.obstacle_density,
         epsilon=cfg.env.epsilon,
         xagent_policy=cfg.env.xagent_policy,
-        trust_horizon=cfg.trust_horizon,
+        trust_horizon=trust,
     )
     monitor = EpisodeMonitor()
     job_monitor = ProcessMonitor()
     job_monitor.start()
     steps_log: list[dict[str, Any]] | None = [] if cfg.record_steps else None
     inloop: dict[int, list[int]] = {}
+    danger = DangerTally(cfg.risk.flag_prob)
     rows = []
     name = ",".join(overrides) or out_dir.name
     bar = tqdm(
@@ -186,7 +203,9 @@ def _run(
     for episode in bar:
         if INTERRUPT.is_set():
             raise KeyboardInterrupt
-        rows.append(run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop))
+        rows.append(
+            run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop, danger)
+        )
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
     episodes_file = write_episodes(out_dir, table, cfg.compress)
@@ -194,9 +213,12 @@ def _run(
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
         atomic_write_text(out_dir / "inloop.csv", _csv(_inloop_table(inloop, labels)))
+    atomic_write_text(out_dir / "danger.csv", _csv(danger.table(labels)))
     metadata = {
         **_provenance(RESULT_SCHEMA, resolved, overrides, threads, started),
         "models": models_used(cfg),
+        "trust_horizon": {"value": trust, **trust_source},
+        "belief": getattr(controller_cfg, "belief", "distribution"),
         "episodes": len(rows),
         "columns": list(table.columns),
         "job": {
@@ -215,9 +237,32 @@ def _run(
         },
     }
     atomic_write_json(out_dir / "metadata.json", metadata)
-    extra = tuple(f for f in ("steps.csv", "inloop.csv") if (out_dir / f).exists())
+    extra = tuple(f for f in ("steps.csv", "inloop.csv", "danger.csv") if (out_dir / f).exists())
     _complete(out_dir, started, (episodes_file, "metadata.json", *extra))
     return table
+
+
+def region_beliefs(cfg: RunConfig, estimator: Any) -> Any:
+    """The calibrated regions of ``controller.belief=region`` (None under ``distribution``).
+
+    The estimator's calibration is loaded, or made first (with ``estimator``) if missing.
+    """
+    if getattr(cfg.controller, "belief", "distribution") != "region":
+        return None
+    from sabench.conformal.calibration import obtain
+    from sabench.conformal.regions import RegionBeliefs
+
+    hs = cfg.horizon_study
+    calibration = obtain(
+        cfg.estimator,
+        cfg.conformal,
+        cfg.size,
+        hs.length or 4 * cfg.size,
+        hs.min_history,
+        estimator=estimator,
+    )
+    c = cfg.conformal
+    return RegionBeliefs(calibration, c.alpha, c.method, c.gamma)
 
 
 def _provenance(
@@ -272,6 +317,18 @@ def _run_horizon(
     threads = set_torch_threads(cfg.torch_threads)
     estimator_cfg = estimator_config(cfg)
     estimator = estimator_cfg.build()
+    hs = cfg.horizon_study
+    from sabench.conformal.calibration import obtain  # the model store imports the runner
+
+    calibration = obtain(
+        estimator_cfg,
+        cfg.conformal,
+        cfg.size,
+        hs.length or 4 * cfg.size,
+        hs.min_history,
+        estimator=estimator,
+    )
+    scorer = CoverageScorer(calibration, cfg.conformal.alpha, cfg.conformal.gamma, cfg.seed)
     job_monitor = ProcessMonitor()
     job_monitor.start()
     samples, cost = evaluate(
@@ -283,8 +340,11 @@ def _run_horizon(
         cfg.radius,
         cfg.seed,
         cfg.horizon_study,
+        scorer,
     )
     table = horizon_table(samples, cfg.risk.model(), seed=cfg.seed)
+    joint = joint_table(samples, cfg.conformal.alpha, seed=cfg.seed)
+    joint.insert(0, "estimator", estimator_cfg.name)
     job = job_monitor.stop()
     labels = {
         "estimator": estimator_cfg.name,
@@ -304,6 +364,7 @@ def _run_horizon(
     episodes.insert(0, "estimator", estimator_cfg.name)
     atomic_write_text(out_dir / "horizons.csv", _csv(table))
     atomic_write_text(out_dir / "horizon_episodes.csv", _csv(episodes))
+    atomic_write_text(out_dir / "coverage_joint.csv", _csv(joint))
     metadata = {
         **_provenance(HORIZON_SCHEMA, resolved, overrides, threads, started),
         "models": models_used(cfg),
@@ -314,6 +375,16 @@ def _run_horizon(
             "threshold": cfg.risk.threshold,
         },
         "cost": cost,
+        "conformal": {
+            "calibration": calibration.key,
+            "calibration_path": str(calibration.path) if calibration.path else None,
+            "calibration_world": calibration.spec["world"],
+            "calibration_episodes": calibration.spec["episodes"],
+            "alpha": cfg.conformal.alpha,
+            "gamma": cfg.conformal.gamma,
+            "thresholds_split": [float(q) for q in scorer.split],
+            "levels_adaptive_end": [float(a) for a in scorer.adaptive.alphas],
+        },
         "columns": list(table.columns),
         "job": {"wall_s": job.wall_s, "process_cpu_s": job.cpu_s, "rss_peak_mb": job.rss_peak_mb},
     }

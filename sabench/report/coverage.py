@@ -1,0 +1,242 @@
+"""Calibrated regions and danger in the loop: the report's coverage and danger tables.
+
+Reads the conformal columns of ``horizons.csv`` (one row per method and horizon),
+``coverage_joint.csv`` (horizon jobs) and ``danger.csv`` (navigation jobs). Nothing is
+re-simulated.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from sabench.report.render import markdown_table
+from sabench.runner.io import atomic_write_bytes
+
+#: Keys of a navigation job that tell danger tables apart.
+DANGER_KEYS: tuple[str, ...] = ("estimator", "controller", "size", "radius", "trust_horizon")
+
+
+def split_methods(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``horizons.csv`` rows as (one row per horizon for the accuracy tables, the coverage rows).
+
+    Accuracy columns repeat across the methods' rows, so the ``split`` rows stand for them; a
+    job written before regions existed has no ``method`` column and only accuracy rows.
+    """
+    if "method" not in table:
+        return table, pd.DataFrame()
+    has = table["method"].notna()
+    accuracy = table[~has | (table["method"] == "split")].drop(columns=["method"])
+    keep = [c for c in table.columns if c not in ("coverage", "coverage_lo", "coverage_hi")]
+    accuracy = accuracy[[c for c in keep if c in accuracy]]
+    for col in ("region_cells",):
+        if col in accuracy:
+            accuracy = accuracy.drop(columns=[col])
+    return accuracy.reset_index(drop=True), table[has].reset_index(drop=True)
+
+
+def _png(fig: plt.Figure, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def coverage_figure(coverage: pd.DataFrame, keys: list[str], alpha: float, out_dir: Path) -> str:
+    """``fig_coverage.png``: coverage and region size per horizon (split solid, adaptive dashed)."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
+    colors: dict[str, str] = {}
+    for cell, g in coverage.groupby([*keys, "method"], sort=True):
+        cell = cell if isinstance(cell, tuple) else (cell,)
+        name = ", ".join(str(v) for v in cell[:-1])
+        method = cell[-1]
+        g = g.sort_values("horizon")
+        style = "-" if method == "split" else "--"
+        (line,) = axes[0].plot(
+            g["horizon"],
+            g["coverage"],
+            style,
+            marker="o",
+            color=colors.get(name),
+            label=f"{name} ({method})",
+        )
+        colors.setdefault(name, line.get_color())
+        axes[0].fill_between(
+            g["horizon"], g["coverage_lo"], g["coverage_hi"], color=line.get_color(), alpha=0.1
+        )
+        axes[1].plot(g["horizon"], g["region_cells"], style, marker="o", color=line.get_color())
+    axes[0].axhline(
+        1 - alpha, color="black", linestyle=":", label=f"target 1 - alpha = {1 - alpha}"
+    )
+    axes[0].set_ylabel("coverage (true cell inside the region)")
+    axes[0].set_title("Marginal coverage of the calibrated regions")
+    axes[1].set_ylabel("region size (cells, mean)")
+    axes[1].set_yscale("log")
+    axes[1].set_title("Region size")
+    for ax in axes:
+        ax.set_xlabel("horizon h (steps after the last observation)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    _png(fig, out_dir / "fig_coverage.png")
+    return "fig_coverage.png"
+
+
+def coverage_markdown(
+    coverage: pd.DataFrame, joint: pd.DataFrame, keys: list[str], alpha: float
+) -> str:
+    """Coverage and region size per estimator, method and horizon, and the joint guarantee."""
+    out = io.StringIO()
+    out.write("### Calibrated prediction regions per horizon\n\n")
+    out.write(
+        "Each estimator's regions are calibrated on a split of their own (randomized adaptive "
+        'prediction sets over its cell distribution; docs/model.md, "Prediction regions") and '
+        f"scored on the test trajectories at level 1 - alpha = {1 - alpha:g}. `split`: the "
+        "calibrated thresholds; `adaptive`: each horizon's level updated online from the errors "
+        "revealed h steps later. Each cell: coverage [95% CI] / mean region size in cells.\n\n"
+    )
+    for method, by_method in coverage.groupby("method", sort=False):
+        names = []
+        rows_by_h: dict[int, dict[str, str]] = {}
+        for cell, g in by_method.groupby(keys, sort=True):
+            cell = cell if isinstance(cell, tuple) else (cell,)
+            name = ", ".join(str(v) for v in cell)
+            names.append(name)
+            for _, r in g.iterrows():
+                rows_by_h.setdefault(int(r.horizon), {})[name] = (
+                    f"{r.coverage:.3f} [{r.coverage_lo:.3f}, {r.coverage_hi:.3f}] / "
+                    f"{r.region_cells:.1f}"
+                )
+        out.write(f"**{method}**\n\n")
+        rows = [[h, *[by.get(n, "–") for n in names]] for h, by in sorted(rows_by_h.items())]
+        out.write(markdown_table(["h", *names], rows))
+        out.write("\n")
+    if not joint.empty:
+        out.write(
+            "**Joint over horizons 1..H** (union bound: each horizon at 1 - alpha/H; Lindemann "
+            "et al. 2023): the share of anchors whose regions hold the true cell at every "
+            "horizon.\n\n"
+        )
+        jkeys = [k for k in keys if k in joint]
+        rows = [
+            [
+                ", ".join(str(r[k]) for k in jkeys),
+                r.method,
+                f"{r.level:g}",
+                f"{r.coverage:.3f} [{r.coverage_lo:.3f}, {r.coverage_hi:.3f}]",
+                int(r.anchors),
+            ]
+            for _, r in joint.iterrows()
+        ]
+        out.write(markdown_table(["estimator", "method", "level", "coverage", "anchors"], rows))
+        out.write("\n")
+    return out.getvalue()
+
+
+def danger_keys(danger: pd.DataFrame) -> list[str]:
+    """The navigation keys present, plus the swept config keys (dotted) that vary."""
+    keys = [k for k in DANGER_KEYS if k in danger]
+    return keys + [c for c in danger.columns if "." in c and danger[c].nunique() > 1]
+
+
+def danger_table(
+    danger: pd.DataFrame, near_severity: float, r_max: float, seed: int, n_boot: int = 1000
+) -> pd.DataFrame:
+    """Danger risk per age: ``P(met) + S_near * P(near)`` over the beliefs of that age, with a
+    95% CI resampling episodes, and the same counting only what the estimate did not flag."""
+    keys = danger_keys(danger)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for cell, g in danger.groupby([*keys, "age"], sort=True):
+        cell = cell if isinstance(cell, tuple) else (cell,)
+        per_ep = g.groupby("episode")[
+            ["beliefs", "met", "near", "met_flagged", "near_flagged"]
+        ].sum()
+        n = per_ep["beliefs"].to_numpy(float)
+        sev = per_ep["met"].to_numpy(float) + near_severity * per_ep["near"].to_numpy(float)
+        unflagged = sev - (
+            per_ep["met_flagged"].to_numpy(float)
+            + near_severity * per_ep["near_flagged"].to_numpy(float)
+        )
+        idx = rng.integers(0, len(n), size=(n_boot, len(n)))
+        boot = sev[idx].sum(1) / np.maximum(n[idx].sum(1), 1)
+        lo, hi = np.quantile(boot, [0.025, 0.975])
+        rows.append(
+            {
+                **dict(zip([*keys, "age"], cell, strict=True)),
+                "episodes": len(n),
+                "beliefs": int(n.sum()),
+                "p_met": per_ep["met"].sum() / n.sum(),
+                "p_near": per_ep["near"].sum() / n.sum(),
+                "danger": sev.sum() / n.sum(),
+                "danger_lo": lo,
+                "danger_hi": hi,
+                "danger_unflagged": unflagged.sum() / n.sum(),
+                "within_r_max": bool(hi <= r_max),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def danger_horizon(table: pd.DataFrame) -> pd.DataFrame:
+    """Per navigation cell: the largest age up to which the danger's upper CI stays within R_max
+    at every age (ages counted from 0; -1 if even age 0 fails), and the largest age seen."""
+    keys = danger_keys(table)
+    rows = []
+    for cell, g in table.groupby(keys, sort=True):
+        g = g.sort_values("age")
+        last = -1
+        for _, r in g.iterrows():
+            if int(r.age) != last + 1 or not r.within_r_max:
+                break
+            last = int(r.age)
+        cell = cell if isinstance(cell, tuple) else (cell,)
+        rows.append(
+            {
+                **dict(zip(keys, cell, strict=True)),
+                "danger_trust_age": last,
+                "ages_seen": int(g["age"].max()),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def danger_markdown(table: pd.DataFrame, horizons: pd.DataFrame, r_max: float) -> str:
+    """The danger section: risk per age and the age up to which it stays within R_max."""
+    out = io.StringIO()
+    out.write("## Danger in the loop: acting on a belief of age a\n\n")
+    out.write(
+        "From navigation runs: every belief handed to the controller (age 0: the x-agent is in "
+        "sight; age a: last seen a steps ago) is checked after the move against the true "
+        "x-agent. Danger = P(met: same cell or swap) x 1 + P(ended next to it) x the near "
+        "severity; *unflagged* counts only what the belief gave less than `risk.flag_prob`. "
+        f"Intervals: 95% bootstrap over episodes; R_max = {r_max}.\n\n"
+    )
+    keys = [k for k in horizons.columns if k not in ("danger_trust_age", "ages_seen")]
+    rows = [
+        [*[r[k] for k in keys], int(r.danger_trust_age), int(r.ages_seen)]
+        for _, r in horizons.iterrows()
+    ]
+    out.write(markdown_table([*keys, "danger within R_max up to age", "ages seen"], rows))
+    out.write("\n")
+    show = table[table["age"] <= 10]
+    rows = [
+        [
+            *[r[k] for k in keys],
+            int(r.age),
+            int(r.beliefs),
+            f"{r.danger:.4f} [{r.danger_lo:.4f}, {r.danger_hi:.4f}]",
+            f"{r.danger_unflagged:.4f}",
+            f"{r.p_met:.4f}",
+        ]
+        for _, r in show.iterrows()
+    ]
+    out.write(markdown_table([*keys, "age", "beliefs", "danger", "unflagged", "P(met)"], rows))
+    out.write("\nAll ages are in `danger.csv`.\n\n")
+    return out.getvalue()
