@@ -27,7 +27,9 @@ OPEN = GridMap(np.zeros((9, 9), dtype=bool))
 ORIGIN = (4, 4)
 
 
-def _dist(rng: np.random.Generator, k: int, top: float | None = None) -> dict[tuple[int, int], float]:
+def _dist(
+    rng: np.random.Generator, k: int, top: float | None = None
+) -> dict[tuple[int, int], float]:
     """A random distribution over ``k`` cells around the origin (``top``: mass of the first)."""
     cells = [(4 + dr, 4 + dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)][:k]
     p = rng.dirichlet(np.ones(k))
@@ -177,7 +179,7 @@ def test_store_round_trip_and_refusals(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.scores, cal.scores.astype(np.float32))
     assert back.key == cal.key and back.path == path
     other = {**cal.spec, "model": "gru-000000000000"}
-    with pytest.raises(ModelError, match="another model or config.*model"):
+    with pytest.raises(ModelError, match=r"another model or config.*model"):
         load(path, other)
     path.write_bytes(path.read_bytes() + b"x")
     with pytest.raises(ModelError, match="changed"):

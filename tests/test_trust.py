@@ -1,0 +1,196 @@
+"""Risk in the loop: the danger tally, region beliefs, ``trust_horizon=auto`` and its refusals."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sabench.config import resolve_trust_horizon, validate
+from sabench.conformal.calibration import calibration_spec, obtain
+from sabench.conformal.regions import RegionBeliefs
+from sabench.conformal.scores import Ranking
+from sabench.conformal.settings import ConformalConfig
+from sabench.controllers import (
+    Briefing,
+    GameConfig,
+    GameController,
+    Percept,
+    SituationalAgent,
+    XAgentBelief,
+)
+from sabench.envs import GridWorldEnv
+from sabench.envs.maps import GridMap
+from sabench.errors import ConfigError, ModelError
+from sabench.estimators import NoneConfig, OracleConfig, StationaryConfig
+from sabench.runner import run_job
+from sabench.runner.danger import DangerTally
+from sabench.runner.episode import EpisodeLabels
+from tests.helpers import tiny_config
+
+SMALL = ConformalConfig(calibration_episodes=300)
+
+
+def _belief(index: int, nxt: dict, cell=(0, 0), age: int = 0) -> XAgentBelief:
+    return XAgentBelief(index, cell if age == 0 else None, age, {cell: 1.0}, nxt)
+
+
+def test_danger_counts_meetings_swaps_near_misses_and_flags() -> None:
+    tally = DangerTally(flag_prob=0.2)
+    o_before, o_after = (2, 2), (2, 3)
+    beliefs = [
+        _belief(0, {(2, 3): 0.5}),  # x-agent 0 moves onto the o-agent's new cell: met, flagged
+        _belief(1, {(2, 2): 0.1}, age=2),  # x-agent 1 swaps with it: met, not flagged
+        _belief(2, {(1, 3): 0.9}, age=2),  # x-agent 2 ends next to it: near, flagged
+    ]
+    x_before = [(3, 3), (2, 3), (0, 3)]
+    x_after = [(2, 3), (2, 2), (1, 3)]
+    tally.add(5, beliefs, o_before, o_after, x_before, x_after)
+    labels = EpisodeLabels("game", "gru", 8, 3, 3, 0.1, 0.1, "epsilon_shortest", 7)
+    table = tally.table(labels).set_index("age")
+    assert table.loc[0, ["beliefs", "met", "near", "met_flagged", "flagged"]].tolist() == [
+        1,
+        1,
+        0,
+        1,
+        1,
+    ]
+    age2 = table.loc[2]
+    assert age2[["beliefs", "met", "near", "met_flagged", "near_flagged"]].tolist() == [
+        2,
+        1,
+        1,
+        0,
+        1,
+    ]
+    assert (table["episode"] == 5).all()
+
+
+def test_game_treats_every_region_cell_as_occupied() -> None:
+    world = GridMap(np.zeros((5, 5), dtype=bool))
+    goal_field = world.field_to(2 * 5 + 4)
+    game = GameController(chi=10.0)
+    game.reset(Briefing(world, (2, 2), (2, 4), 2), goal_field)
+    # A region that holds the cell ahead: with probability 0.05 the distribution would not
+    # stop the o-agent (10 * 0.05 < 1 step of detour), the region's 1 does.
+    weak = [_belief(0, {(2, 3): 0.05, (1, 2): 0.95}, cell=(1, 3))]
+    region = [_belief(0, {(2, 3): 1.0, (1, 2): 1.0}, cell=(1, 3))]
+    percept = Percept(0, np.zeros(1, dtype=np.float32), (2, 2), {0: (1, 3)})
+    assert game.act(percept, weak) == 3  # right, along the path
+    assert game.act(percept, region) != 3
+
+
+def test_region_beliefs_in_the_flow_are_the_calibrated_regions() -> None:
+    cfg = tiny_config(estimator=OracleConfig(), conformal=SMALL, size=8)
+    est = cfg.estimator.build()
+    cal = obtain(cfg.estimator, SMALL, 8, 32, 4, estimator=est, out=None)
+    regions = RegionBeliefs(cal, 0.1)
+    agent = SituationalAgent(GameController(), est, 3, regions)
+    env = GridWorldEnv(size=8, radius=3, n_xagents=2)
+    seen = 0
+    for episode in range(10):
+        _, _ = env.reset(seed=episode)
+        agent.reset(Briefing(env.grid_map, env.agent_pos, env.goal, 3), env)
+        for t in range(20):
+            visible = env.observed_cells()
+            action, _ = agent.act(Percept(t, np.zeros(1, dtype=np.float32), env.agent_pos, visible))
+            for b in agent.last_beliefs:
+                if b.cell is not None and b.next_cells:
+                    seen += 1
+                    assert set(b.next_cells.values()) == {1.0}
+                    rollout = est.rollout(b.index, t)
+                    want = Ranking(rollout.cell_dist(1), rollout.origin, env.grid_map).cells(
+                        float(cal.thresholds(0.1)[0])
+                    )
+                    assert sorted(b.next_cells) == sorted(want)
+            _, _, term, trunc, _ = env.step(action)
+            if term or trunc:
+                break
+    assert seen > 0
+
+
+def test_auto_resolves_to_the_calibrated_horizon(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    cfg = tiny_config(
+        estimator=OracleConfig(), controller=GameConfig(), conformal=SMALL, trust_horizon="auto"
+    )
+    value, source = resolve_trust_horizon(cfg)
+    cal = obtain(cfg.estimator, SMALL, cfg.size, 4 * cfg.size, cfg.horizon_study.min_history)
+    assert value == cal.trust_distribution(cfg.risk.model())
+    assert source["calibration"] == cal.key and source["source"] == "auto"
+    run_job(cfg, tmp_path / "job")
+    episodes = pd.read_csv(tmp_path / "job" / "episodes.csv")
+    assert (episodes["trust_horizon"] == value).all()
+    meta = json.loads((tmp_path / "job" / "metadata.json").read_text())
+    assert meta["trust_horizon"]["value"] == value
+    assert meta["trust_horizon"]["calibration"] == cal.key
+    # Under belief=region the region rule decides.
+    region = tiny_config(
+        estimator=OracleConfig(),
+        controller=GameConfig(belief="region"),
+        conformal=SMALL,
+        trust_horizon="auto",
+    )
+    assert resolve_trust_horizon(region)[0] == min(cal.trust_region(0.1), 9)
+    # No estimator: nothing to trust.
+    none = tiny_config(trust_horizon="auto")
+    assert resolve_trust_horizon(none)[0] == 0
+    # danger.csv is written by every navigation job.
+    danger = pd.read_csv(tmp_path / "job" / "danger.csv")
+    assert {"age", "beliefs", "met", "near", "flagged"} <= set(danger.columns)
+
+
+def test_a_calibration_of_another_config_is_refused(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    est = StationaryConfig()
+    cal = obtain(est, SMALL, 8, 32, 4)
+    assert cal.path is not None and cal.path.exists()
+    # Another horizon asks for another key: a different file, never this one.
+    other = replace(est, horizon=8)
+    spec = calibration_spec(other, SMALL, 8, 32, 4)
+    assert spec != cal.spec
+    # A file under the right name made for another config is refused.
+    sidecar = cal.path.with_suffix(".json")
+    data = json.loads(sidecar.read_text())
+    data["spec"]["estimator"]["horizon"] = 8
+    sidecar.write_text(json.dumps(data))
+    with pytest.raises(ModelError, match="another model or config"):
+        obtain(est, SMALL, 8, 32, 4)
+    with pytest.raises(ModelError, match=r"sabench\.train"):
+        obtain(est, replace(SMALL, calibrate_if_missing=False, seed=7), 8, 32, 4)
+
+
+@pytest.mark.parametrize(
+    ("changes", "needle"),
+    [
+        ({"trust_horizon": "soon"}, "'trust_horizon' must be a non-negative integer or 'auto'"),
+        ({"trust_horizon": -1}, "'trust_horizon' must be"),
+        ({"conformal": ConformalConfig(alpha=0.0)}, "'conformal.alpha' must be a number in (0, 1)"),
+        ({"conformal": ConformalConfig(alpha=1.0)}, "'conformal.alpha'"),
+        (
+            {"conformal": ConformalConfig(alpha=0.01, calibration_episodes=500)},
+            "H/alpha - 1 = 999",
+        ),
+        ({"conformal": ConformalConfig(method="online")}, "'conformal.method' must be one of"),
+    ],
+)
+def test_bad_trust_and_conformal_values_are_refused(changes, needle) -> None:
+    cfg = tiny_config()
+    bad = replace(cfg, estimator=StationaryConfig(), **changes)
+    with pytest.raises(ConfigError) as err:
+        validate(bad)
+    assert needle in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_region_belief_without_an_estimator_is_refused() -> None:
+    cfg = tiny_config()
+    bad = replace(cfg, controller=GameConfig(belief="region"), estimator=NoneConfig())
+    with pytest.raises(ConfigError, match="needs an estimator"):
+        validate(bad)
+    with pytest.raises(ConfigError, match=r"'controller\.belief' must be one of"):
+        validate(replace(cfg, controller=GameConfig(belief="box")))
