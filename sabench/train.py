@@ -1,7 +1,10 @@
-"""``python -m sabench.train (controller=dqn | estimator=gru) [overrides] [-m] [--out DIR]``.
+"""``python -m sabench.train (controller=dqn | estimator=NAME) [overrides] [-m] [--out DIR]``.
 
 Trains the model a config asks for and saves it under the key of that config (see
 :mod:`sabench.models`), so a later ``python -m sabench.run`` with the same config finds it.
+``estimator=NAME`` (any estimator but ``none``) also makes the estimator's calibration of
+prediction regions (:mod:`sabench.conformal.calibration`) in the same folder, after its model
+if it has one.
 ``-m`` trains one model per sweep point. The config is the run's own (``conf/config.yaml``);
 every point is validated before any training starts.
 """
@@ -9,13 +12,14 @@ every point is validated before any training starts.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
 from sabench import models
-from sabench.config import flow_settings, register_configs, to_run_config
+from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ModelError
 from sabench.preflight import CONF_DIR, expand, preflight
 from sabench.runner.job import set_torch_threads
@@ -53,10 +57,13 @@ def main(argv: list[str] | None = None) -> int:
                         cfg.radius, args.out, force=args.force, flow=flow_settings(cfg)
                     )
                 )
+            if cfg.estimator.name != "none" and not trains_controller:
+                # The estimator's calibrated regions, beside its model (made after it).
+                paths.append(_calibrate(cfg, args.out, force=args.force))
             if not paths:
                 raise ConfigError(
                     f"controller={cfg.controller.name} and estimator={cfg.estimator.name} have "
-                    "nothing to train; choose controller=dqn or estimator=gru"
+                    "nothing to train; choose controller=dqn or an estimator"
                 )
             for path in paths:
                 print(f"{','.join(point) or 'defaults'}: {path}")
@@ -64,6 +71,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sabench.train: error: {err}", file=sys.stderr)
         return 2
     return 0
+
+
+def _calibrate(cfg: RunConfig, out: Path, force: bool) -> Path:
+    """Make (or check) the estimator's calibration in ``out``; return its path."""
+    from sabench.conformal import calibration as cal
+
+    hs = cfg.horizon_study
+    length = hs.length or 4 * cfg.size
+    spec = cal.calibration_spec(cfg.estimator, cfg.conformal, cfg.size, length, hs.min_history)
+    path = Path(out) / f"{cal.calibration_key(spec)}.npz"
+    if path.exists() and not force:
+        cal.load(path, spec)  # refuses a corrupted or mismatched file
+        return path
+    estimator = cfg.estimator
+    if hasattr(estimator, "model_dir"):  # the model just trained into out, not another
+        estimator = dataclasses.replace(estimator, model_dir=str(out))
+    made = cal.calibrate(estimator.build(), spec)
+    return cal.save(made, Path(out))
 
 
 if __name__ == "__main__":

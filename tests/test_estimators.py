@@ -600,7 +600,11 @@ def test_train_command(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert train_main([*args, "--out", str(out)]) == 0
     cfg = GRUConfig(hidden=8, max_epochs=2, data=GRUData(n_train=20, n_val=5))
     key = models.model_key("gru", cfg.spec())
-    assert sorted(p.name for p in out.iterdir()) == [f"{key}.json", f"{key}.pt"]
+    # The model, then the estimator's calibration made with it (and no model trained elsewhere).
+    names = sorted(p.name for p in out.iterdir())
+    assert names[2:] == [f"{key}.json", f"{key}.pt"]
+    assert names[0].startswith("calib-") and names[1] == names[0].replace(".json", ".npz")
+    assert not (tmp_path / "outputs" / "models").exists()
     assert isinstance(load_gru(cfg, out / f"{key}.pt"), GRUNet)
     stamp = (out / f"{key}.pt").stat().st_mtime_ns
     assert train_main([*args, "--out", str(out)]) == 0  # found, checked, not retrained
@@ -612,7 +616,12 @@ def test_train_command_refuses_an_untrainable_estimator(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    assert train_main(["estimator=kalman"]) == 2
+    assert train_main(["estimator=none"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("sabench.train: error: ")
-    assert "kalman" in err[0]
+    assert "estimator=none" in err[0]
+    # An estimator without a model gets its calibration of prediction regions.
+    out = tmp_path / "cal"
+    args = ["estimator=kalman", "size=8", "conformal.calibration_episodes=200", "--out", str(out)]
+    assert train_main(args) == 0
+    assert len(list(out.glob("calib-*.npz"))) == 1 and len(list(out.glob("calib-*.json"))) == 1
