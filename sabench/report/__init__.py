@@ -6,7 +6,7 @@ import io
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -143,12 +143,13 @@ def meta_alpha(jobs: list[Job]) -> float:
     return 0.1
 
 
-def _danger_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
-    """Write ``danger.csv`` and ``danger_horizons.csv``; return the Markdown ('' if no data)."""
+def _danger_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.DataFrame]:
+    """Write ``danger.csv`` and ``danger_horizons.csv``; return the Markdown ('' if no data) and
+    the ages up to which danger stays within R_max."""
     done = [j for j in jobs if j.status == "complete"]
     danger = horizons.load_with_settings(done, "danger.csv")
     if danger.empty:
-        return ""
+        return "", pd.DataFrame()
     first = done[0].path
     cfg = json.loads((first / "metadata.json").read_text()).get("config", {}) if first else {}
     risk = cfg.get("risk", {})
@@ -161,7 +162,7 @@ def _danger_section(jobs: list[Job], out_dir: Path, seed: int) -> str:
         buf = io.StringIO()
         frame.to_csv(buf, index=False, float_format="%.6g")
         atomic_write_text(out_dir / name, buf.getvalue())
-    return coverage.danger_markdown(table, ages, r_max)
+    return coverage.danger_markdown(table, ages, r_max), ages
 
 
 @dataclass
@@ -187,6 +188,7 @@ class SourceResult:
     trust: pd.DataFrame
     r_max: float
     markdown: str
+    danger: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 def _compile_source(
@@ -244,7 +246,7 @@ def _compile_source(
     inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
     if not inloop.empty:
         sections.append(horizons.inloop_markdown(inloop))
-    danger_text = _danger_section(jobs, out_dir, seed)
+    danger_text, danger_ages = _danger_section(jobs, out_dir, seed)
     if danger_text:
         sections.append(danger_text)
     horizon_text, trust, r_max = _horizon_section(jobs, out_dir, seed)
@@ -263,7 +265,9 @@ def _compile_source(
             )
             + "\n",
         )
-    return SourceResult(source, jobs, episodes, figures, fig4, trust, r_max, "".join(readme))
+    return SourceResult(
+        source, jobs, episodes, figures, fig4, trust, r_max, "".join(readme), danger_ages
+    )
 
 
 def _section_names(sources: list[Path]) -> list[str]:
@@ -401,6 +405,11 @@ def _scorecard(results: list[SourceResult], seed: int) -> list[scorecard.Check]:
         checks += scorecard.horizon_claim(studies[0].trust, studies[0].r_max, name(studies[0]))
     else:
         checks.append(scorecard.not_measured(scorecard.CLAIM_HORIZON, "no horizon study"))
+    dangers = [r for r in results if not r.danger.empty]
+    if dangers:
+        checks += scorecard.danger_claim(dangers[0].danger, name(dangers[0]))
+    else:
+        checks.append(scorecard.not_measured(scorecard.CLAIM_DANGER, "no navigation run"))
     return checks
 
 
