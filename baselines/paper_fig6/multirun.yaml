@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: baselines/paper_fig6
+    dir: /tmp/bl/paper_fig6
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
@@ -123,7 +123,7 @@ hydra:
   overrides:
     hydra:
     - hydra/launcher=joblib
-    - hydra.sweep.dir='baselines/paper_fig6'
+    - hydra.sweep.dir='/tmp/bl/paper_fig6'
     task:
     - experiment=paper_fig6
     - compress=true
@@ -211,9 +211,23 @@ risk:
   - 0.2
   - 0.3
   - 0.5
+  flag_prob: 0.1
+conformal:
+  alpha: 0.1
+  method: split
+  calibration_episodes: 2000
+  seed: 0
+  gamma: 0.005
+  calibrate_if_missing: true
+  data:
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
 controller:
   name: game
   chi: 10.0
+  belief: distribution
 estimator:
   name: gru
   horizon: 10

@@ -409,7 +409,9 @@ def _scorecard(results: list[SourceResult], seed: int) -> list[scorecard.Check]:
     if dangers:
         checks += scorecard.danger_claim(dangers[0].danger, name(dangers[0]))
     else:
-        checks.append(scorecard.not_measured(scorecard.CLAIM_DANGER, "no navigation run"))
+        checks.append(
+            scorecard.not_measured(scorecard.CLAIM_DANGER, "no navigation job wrote danger.csv")
+        )
     return checks
 
 
