@@ -194,3 +194,42 @@ def test_region_belief_without_an_estimator_is_refused() -> None:
         validate(bad)
     with pytest.raises(ConfigError, match=r"'controller\.belief' must be one of"):
         validate(replace(cfg, controller=GameConfig(belief="box")))
+
+
+def test_danger_table_ages_and_the_scorecard_reading() -> None:
+    from sabench.report import coverage
+
+    rows = []
+    for episode in range(40):
+        for age in range(8):
+            # Age 5 is dangerous: every belief of that age met the x-agent.
+            met = 2 if age == 5 else 0
+            rows.append(
+                {
+                    "estimator": "gru",
+                    "controller": "game",
+                    "size": 15,
+                    "radius": 3,
+                    "trust_horizon": 7,
+                    "episode": episode,
+                    "age": age,
+                    "beliefs": 2,
+                    "met": met,
+                    "near": 0,
+                    "met_flagged": met // 2,
+                    "near_flagged": 0,
+                    "flagged": 1,
+                }
+            )
+    table = coverage.danger_table(pd.DataFrame(rows), near_severity=0.5, r_max=0.3, seed=0)
+    by_age = table.set_index("age")
+    assert by_age.loc[5, "danger"] == 1.0 and by_age.loc[4, "danger"] == 0.0
+    assert by_age.loc[5, "danger_unflagged"] == 0.5
+    ages = coverage.danger_horizon(table)
+    assert ages["danger_trust_age"].tolist() == [4] and ages["ages_seen"].tolist() == [7]
+    (check,) = coverage.danger_claim(ages)
+    assert check.verdict == "inconclusive" and "up to age 4" in check.measured
+    ages.loc[:, "danger_trust_age"] = 7
+    assert coverage.danger_claim(ages)[0].verdict == "supported"
+    ages.loc[:, "danger_trust_age"] = 2
+    assert coverage.danger_claim(ages)[0].verdict == "not supported"

@@ -407,10 +407,10 @@ def _scorecard(results: list[SourceResult], seed: int) -> list[scorecard.Check]:
         checks.append(scorecard.not_measured(scorecard.CLAIM_HORIZON, "no horizon study"))
     dangers = [r for r in results if not r.danger.empty]
     if dangers:
-        checks += scorecard.danger_claim(dangers[0].danger, name(dangers[0]))
+        checks += coverage.danger_claim(dangers[0].danger, name(dangers[0]))
     else:
         checks.append(
-            scorecard.not_measured(scorecard.CLAIM_DANGER, "no navigation job wrote danger.csv")
+            scorecard.not_measured(coverage.CLAIM_DANGER, "no navigation job wrote danger.csv")
         )
     return checks
 

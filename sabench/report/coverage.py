@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from sabench.report import scorecard
 from sabench.report.render import markdown_table
 from sabench.runner.io import atomic_write_bytes
 
@@ -240,3 +241,52 @@ def danger_markdown(table: pd.DataFrame, horizons: pd.DataFrame, r_max: float) -
     out.write(markdown_table([*keys, "age", "beliefs", "danger", "unflagged", "P(met)"], rows))
     out.write("\nAll ages are in `danger.csv`.\n\n")
     return out.getvalue()
+
+
+CLAIM_DANGER = (
+    "about seven steps, read as danger in the loop: acting on the estimate stays within R_max"
+)
+
+
+def danger_claim(ages: pd.DataFrame, source: str = "") -> list[scorecard.Check]:
+    """The paper's seven steps under the danger reading, over the navigation cells with the GRU:
+    the largest age up to which the danger's upper 95% bound stays within R_max, in the worst
+    cell (a lower bound where it holds at every age the run acted on, up to ``trust_horizon``)."""
+    paper, tolerance = scorecard.PAPER_HORIZON, scorecard.HORIZON_TOLERANCE
+    rows = ages[ages["estimator"] == "gru"] if "estimator" in ages else ages.iloc[0:0]
+    if rows.empty:
+        return [scorecard.not_measured(CLAIM_DANGER, "no navigation run with the GRU")]
+    criterion = (
+        f"danger within R_max up to age >= {paper - tolerance} in every cell "
+        f"(a failure at an age <= {paper - 3}: not supported)"
+    )
+    # Cells that acted on estimates for fewer steps than the claim say nothing about it.
+    reach = rows[rows["ages_seen"] >= paper - tolerance]
+    if reach.empty:
+        longest = int(rows["ages_seen"].max())
+        return [
+            scorecard.Check(
+                CLAIM_DANGER,
+                "gru",
+                f"no run acted on estimates older than {longest} steps (trust_horizon)",
+                criterion,
+                "inconclusive",
+                source,
+            )
+        ]
+    rows = reach
+    worst = rows.loc[rows["danger_trust_age"].idxmin()]
+    age, seen = int(worst["danger_trust_age"]), int(worst["ages_seen"])
+    bound = age == seen  # held at every age acted on: the true value may be larger
+    if age >= paper - tolerance:
+        verdict = "supported"
+    elif not bound and age + 1 <= paper - 3:  # it failed at age + 1
+        verdict = "not supported"
+    else:
+        verdict = "inconclusive"
+    measured = (
+        f"within R_max up to age {age} in the worst of {len(rows)} cells (median "
+        f"{rows['danger_trust_age'].median():g}); "
+        + ("it held at every age acted on there" if bound else f"ages acted on 0..{seen}")
+    )
+    return [scorecard.Check(CLAIM_DANGER, "gru", measured, criterion, verdict, source)]

@@ -488,54 +488,6 @@ def horizon_claim(trust: pd.DataFrame, r_max: float, source: str = "") -> list[C
     return out
 
 
-CLAIM_DANGER = (
-    "about seven steps, read as danger in the loop: acting on the estimate stays within R_max"
-)
-
-
-def danger_claim(ages: pd.DataFrame, source: str = "") -> list[Check]:
-    """The paper's seven steps under the danger reading, over the navigation cells with the GRU:
-    the largest age up to which the danger's upper 95% bound stays within R_max, in the worst
-    cell (a lower bound where it holds at every age the run acted on, up to ``trust_horizon``)."""
-    rows = ages[ages["estimator"] == "gru"] if "estimator" in ages else ages.iloc[0:0]
-    if rows.empty:
-        return [not_measured(CLAIM_DANGER, "no navigation run with the GRU")]
-    criterion = (
-        f"danger within R_max up to age >= {PAPER_HORIZON - HORIZON_TOLERANCE} in every cell "
-        f"(a failure at an age <= {PAPER_HORIZON - 3}: not supported)"
-    )
-    # Cells that acted on estimates for fewer steps than the claim say nothing about it.
-    reach = rows[rows["ages_seen"] >= PAPER_HORIZON - HORIZON_TOLERANCE]
-    if reach.empty:
-        longest = int(rows["ages_seen"].max())
-        return [
-            Check(
-                CLAIM_DANGER,
-                "gru",
-                f"no run acted on estimates older than {longest} steps (trust_horizon)",
-                criterion,
-                "inconclusive",
-                source,
-            )
-        ]
-    rows = reach
-    worst = rows.loc[rows["danger_trust_age"].idxmin()]
-    age, seen = int(worst["danger_trust_age"]), int(worst["ages_seen"])
-    bound = age == seen  # held at every age acted on: the true value may be larger
-    if age >= PAPER_HORIZON - HORIZON_TOLERANCE:
-        verdict = "supported"
-    elif not bound and age <= PAPER_HORIZON - 3:
-        verdict = "not supported"
-    else:
-        verdict = "inconclusive"
-    measured = (
-        f"within R_max up to age {age} in the worst of {len(rows)} cells (median "
-        f"{rows['danger_trust_age'].median():g}); "
-        + ("it held at every age acted on there" if bound else f"ages acted on 0..{seen}")
-    )
-    return [Check(CLAIM_DANGER, "gru", measured, criterion, verdict, source)]
-
-
 def table(checks: list[Check]) -> pd.DataFrame:
     """The scorecard as a table, one row per check."""
     return pd.DataFrame([asdict(c) for c in checks])
