@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # conf/config.yaml) over three radii on a small grid.
 RUN_ARGS ?= -m radius=0,3,7
 # The horizon study of `make horizon` (every estimator on the same held-out trajectories).
-HORIZON_ARGS ?= task=horizon -m estimator=gru,kalman,last_action,stationary,oracle
+HORIZON_ARGS ?= task=horizon -m estimator=gru,goal,kalman,last_action,stationary,oracle
 # The controllers' evidence sweep (shortest path, game-theoretic, DQN; paired episodes; the GRU
 # estimate live, the default).
 CONTROLLER_ARGS ?= -m controller=dijkstra,game,dqn radius=0,3,7 episodes=500
@@ -22,8 +22,8 @@ CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper train test test-slow test-cluster lint format bench report \
-	baseline baseline-check clean
+.PHONY: help install run horizon paper trust train test test-slow test-cluster lint format bench \
+	report baseline baseline-check clean
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -53,11 +53,21 @@ paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then the 
 	    hydra.sweep.dir=outputs/paper/$$e || status=1; done; \
 	$(PY) -m sabench.report $(PAPER_OUT) --out reports || status=1; exit $$status
 
-train: $(STAMP) ## Retrain the default GRU and the DQN of radius 0..7 (GRU live) into baselines/models
+trust: $(STAMP) ## Run issue 11's evidence (trust horizon x belief x estimator, alpha sweep), then its report
+	$(PY) -m sabench.run experiment=trust $(LAUNCHER) progress=false hydra.sweep.dir=outputs/trust/trust
+	$(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
+	  progress=false hydra.sweep.dir=outputs/trust/trust
+	$(PY) -m sabench.run experiment=trust_alpha $(LAUNCHER) progress=false \
+	  hydra.sweep.dir=outputs/trust/alpha
+	$(PY) -m sabench.report outputs/trust/trust outputs/trust/alpha --out outputs/trust/report
+train: $(STAMP) ## Retrain the default GRU, the DQN of radius 0..7 (GRU live) and the calibrations into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
 	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).
 	$(PY) -m sabench.train controller=dqn estimator=gru -m radius=0,1,2,3,4,5,6,7 \
 	  --out baselines/models --force
+	@# Each estimator's calibration of prediction regions at the Fig. 6 and smoke sizes.
+	$(PY) -m sabench.train -m estimator=gru,goal,kalman,last_action,stationary,oracle size=10,15 \
+	  --out baselines/models
 
 test: $(STAMP) ## Run the fast test suite (what CI runs)
 	$(PY) -m pytest -m "not slow" -q

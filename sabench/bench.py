@@ -311,6 +311,10 @@ def bench_dqn_inference(radius: int, seconds: float) -> dict[str, float] | None:
     }
 
 
+#: Estimators of the estimators table, in its order.
+ESTIMATOR_ROWS: tuple[str, ...] = ("gru", "kalman", "oracle", "goal", "last_action")
+
+
 def bench_estimators(size: int, seconds: float) -> list[list[object]]:
     """Per call of each estimator on x-agent trajectories: observe, and a rollout (µs).
 
@@ -325,7 +329,7 @@ def bench_estimators(size: int, seconds: float) -> list[list[object]]:
 
     clock = time.perf_counter
     out: list[list[object]] = []
-    for name in ("gru", "kalman", "oracle", "last_action"):
+    for name in ESTIMATOR_ROWS:
         cfg = ESTIMATORS[name]()
         if hasattr(cfg, "train_if_missing"):
             cfg.train_if_missing = False
@@ -372,6 +376,85 @@ def bench_estimators(size: int, seconds: float) -> list[list[object]]:
         row += [f"{1e6 * split[0] / n / horizon:.1f}", f"{1e6 * split[1] / n / horizon:.1f}"]
         out.append(row)
     return out
+
+
+#: (size, obstacle density) rows of the goal estimator's table: the paper's size, the largest map
+#: with exact hops by default (1440 free cells <= exact_max_free 1500), the largest size.
+GOAL_CASES: tuple[tuple[int, float], ...] = ((15, 0.1), (40, 0.1), (100, 0.1))
+
+
+def bench_goal(
+    size: int,
+    density: float,
+    episodes: int = 3,
+    steps: int | None = None,
+    rollouts: int = 8,
+    hops: str = "auto",
+) -> dict[str, float]:
+    """The goal estimator (default settings) on x-agent tracks of one size: thread CPU.
+
+    Each episode is an :class:`~sabench.estimators.data.XAgentSim` track (epsilon 0.1) seen at
+    every step. A first pass makes no rollout and times ``reset`` and ``observe`` with
+    :func:`time.thread_time` (what the targets at ``L = 100`` are about). A second pass over the
+    same tracks also makes ``rollouts`` full rollouts (all ``H`` horizons) per episode, evenly
+    spaced, and times them and, apart, ``observe`` (with relaxed hops the fields the rollouts
+    build enter the next updates).
+
+    Args:
+        size: Grid side ``L``.
+        density: Obstacle density.
+        episodes: Tracks (world seeds ``0..episodes-1``).
+        steps: Steps per track; None means ``4 * size``.
+        rollouts: Full rollouts timed per track in the second pass.
+        hops: ``estimator.hops`` (the default ``auto`` chooses by the map's free cells).
+
+    Returns:
+        ``reset_ms`` (mean per episode), ``observe_us`` (mean per step, first pass),
+        ``observe_rollouts_us`` (the same, second pass), ``rollout_ms`` (mean per full
+        rollout), ``memory_mb`` (largest ``memory_bytes`` at an episode's end) and ``exact``
+        (1.0 if the hops were exact).
+    """
+    from sabench.estimators import GoalConfig
+    from sabench.estimators.data import XAgentSim
+
+    clock = time.thread_time
+    steps = steps or 4 * size
+    every = max(steps // max(rollouts, 1), 1)
+    est = GoalConfig(hops=hops).build()
+    reset_s = rollout_s = 0.0
+    observe_s = [0.0, 0.0]
+    n_rollouts = 0
+    memory = 0
+    for second in (0, 1):
+        for seed in range(episodes):
+            sim = XAgentSim(size, density, 0.1, "epsilon_shortest", seed)
+            start, goal = divmod(sim.world.starts[0], size), divmod(sim.world.goals[0], size)
+            t0 = clock()
+            est.reset(Briefing(sim.map, start, goal, 3))
+            if not second:
+                reset_s += clock() - t0
+            cell = divmod(sim.cell, size)
+            for t in range(steps):
+                if t:
+                    cell = divmod(sim.step(), size)
+                t0 = clock()
+                est.observe(t, {0: cell})
+                observe_s[second] += clock() - t0
+                if second and t % every == every - 1:
+                    t0 = clock()
+                    est._rollout(0, est.tracks[0]).cell_dist(est.horizon)
+                    rollout_s += clock() - t0
+                    n_rollouts += 1
+            memory = max(memory, est.memory_bytes())
+    n_steps = episodes * steps
+    return {
+        "reset_ms": 1e3 * reset_s / episodes,
+        "observe_us": 1e6 * observe_s[0] / n_steps,
+        "observe_rollouts_us": 1e6 * observe_s[1] / n_steps,
+        "rollout_ms": 1e3 * rollout_s / max(n_rollouts, 1),
+        "memory_mb": memory / 1e6,
+        "exact": float(est.exact),
+    }
 
 
 #: (controller, estimator) rows of the controllers table; the committed DQN models are those of
@@ -737,6 +820,44 @@ def _micro(seconds: float) -> None:
     print(
         "Targets: a full rollout of H = 10 at most 60 µs for the GRU and the Kalman filter; "
         "observe at most 10 µs (GRU) and 25 µs (Kalman; filterpy's own update is about 17 µs).\n"
+    )
+
+    print("## Goal estimator by grid size (default settings, thread CPU)\n")
+    rows = []
+    for size, density in GOAL_CASES:
+        m = bench_goal(size, density)
+        rows.append(
+            [
+                size,
+                density,
+                "exact" if m["exact"] else "relaxed",
+                f"{m['reset_ms']:.2f}",
+                f"{m['observe_us']:.0f}",
+                f"{m['observe_rollouts_us']:.0f}",
+                f"{m['rollout_ms']:.2f}",
+                f"{m['memory_mb']:.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "size",
+                "obstacles",
+                "hops (auto)",
+                "reset ms",
+                "observe µs/step (no rollouts)",
+                "observe µs/step (8 rollouts per track)",
+                "full rollout ms (all H)",
+                "memory MB",
+            ],
+            rows,
+        )
+    )
+    print(
+        "Targets at size 100 (density 0.1): reset at most 50 ms, observe at most 1 ms per step "
+        "(mean over 3 tracks of 400 steps, rollouts excluded). With exact hops the first move "
+        "or rollout of an episode builds every goal's field (in observe, first pass). With "
+        "relaxed hops the rollouts' fields enter the updates (second pass).\n"
     )
 
     print("## Controllers: decision CPU of the o-agent (size 15, radius 3, 1 x-agent)\n")

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from sabench.bench import bench_controllers, bench_estimators, bench_runner, bench_runner_parts
+from sabench.bench import (
+    bench_controllers,
+    bench_estimators,
+    bench_goal,
+    bench_runner,
+    bench_runner_parts,
+)
 
 
 def test_the_runner_table_replays_the_same_episodes() -> None:
@@ -17,9 +23,19 @@ def test_the_runner_table_replays_the_same_episodes() -> None:
 
 def test_the_estimator_and_controller_tables_have_a_row_each() -> None:
     rows = bench_estimators(8, 0.3)
-    assert [r[0] for r in rows] == ["gru", "kalman", "oracle", "last_action"]
+    assert [r[0] for r in rows] == ["gru", "kalman", "oracle", "goal", "last_action"]
     assert all(len(r) == 7 and float(r[2]) > 0 for r in rows)  # type: ignore[arg-type]
     table = bench_controllers(8, 2, 0.6, rounds=2)
     by = {(r[0], r[1]): r for r in table}
     assert by[("game", "none")][3] == "1.00"  # the reference of the ratios
     assert all(float(r[2]) > 0 for r in table)  # type: ignore[arg-type]
+
+
+def test_the_goal_table_measures_both_hops() -> None:
+    exact = bench_goal(8, 0.1, episodes=1, steps=20, rollouts=2)
+    relaxed = bench_goal(8, 0.1, episodes=1, steps=20, rollouts=2, hops="relaxed")
+    assert exact["exact"] == 1.0 and relaxed["exact"] == 0.0
+    for m in (exact, relaxed):
+        assert m["reset_ms"] > 0 and m["observe_us"] > 0 and m["rollout_ms"] > 0
+        assert m["observe_rollouts_us"] > 0
+        assert m["memory_mb"] > 0

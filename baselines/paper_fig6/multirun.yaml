@@ -2,26 +2,15 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: /tmp/bl/paper_fig6
+    dir: baselines/paper_fig6
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
-    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
-    n_jobs: -1
-    backend: null
-    prefer: processes
-    require: null
-    verbose: 0
-    timeout: null
-    pre_dispatch: 2*n_jobs
-    batch_size: auto
-    temp_folder: null
-    max_nbytes: null
-    mmap_mode: r
+    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
     params:
-      estimator: gru,kalman,last_action,stationary,oracle
+      estimator: gru,goal,kalman,last_action,stationary,oracle
   help:
     app_name: ${hydra.job.name}
     header: '${hydra.help.app_name} is powered by Hydra.
@@ -122,8 +111,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra/launcher=joblib
-    - hydra.sweep.dir='/tmp/bl/paper_fig6'
+    - hydra.sweep.dir='baselines/paper_fig6'
     task:
     - experiment=paper_fig6
     - compress=true
@@ -171,7 +159,7 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: joblib
+      hydra/launcher: basic
       hydra/output: default
   verbose: false
 task: horizon

@@ -10,4 +10,4 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      estimator: gru,kalman,last_action,stationary,oracle
+      estimator: gru,goal,kalman,last_action,stationary,oracle

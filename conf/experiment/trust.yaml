@@ -12,6 +12,6 @@ hydra:
   sweeper:
     params:
       size: 15,30
-      estimator: gru,kalman
+      estimator: gru,goal,kalman
       trust_horizon: 0,1,auto,7
       controller.belief: distribution,region

@@ -13,5 +13,5 @@ hydra:
   sweeper:
     params:
       size: 15,30
-      estimator: gru,kalman
+      estimator: gru,goal,kalman
       conformal.alpha: 0.2,0.1,0.05,0.01

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from sabench.estimators.base import CellDist, Estimator, EstimatorConfig, Rollout, Track
+from sabench.estimators.goal import GoalConfig, GoalEstimator
 from sabench.estimators.gru import GRUConfig, GRUEstimator
 from sabench.estimators.kalman import KalmanConfig, KalmanEstimator
 from sabench.estimators.none import NoEstimator, NoneConfig
@@ -25,6 +26,7 @@ ESTIMATORS: dict[str, type] = {
     "stationary": StationaryConfig,
     "last_action": LastActionConfig,
     "oracle": OracleConfig,
+    "goal": GoalConfig,
     "kalman": KalmanConfig,
     "gru": GRUConfig,
 }
@@ -36,6 +38,8 @@ __all__ = [
     "EstimatorConfig",
     "GRUConfig",
     "GRUEstimator",
+    "GoalConfig",
+    "GoalEstimator",
     "KalmanConfig",
     "KalmanEstimator",
     "LastActionConfig",

@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: /tmp/bl/smoke_horizon
+    dir: baselines/smoke/smoke_horizon
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
@@ -10,7 +10,7 @@ hydra:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
     params:
-      estimator: gru,kalman,last_action,stationary,oracle
+      estimator: gru,goal,kalman,last_action,stationary,oracle
   help:
     app_name: ${hydra.job.name}
     header: '${hydra.help.app_name} is powered by Hydra.
@@ -111,7 +111,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir='/tmp/bl/smoke_horizon'
+    - hydra.sweep.dir='baselines/smoke/smoke_horizon'
     task:
     - experiment=smoke_horizon
     - compress=true

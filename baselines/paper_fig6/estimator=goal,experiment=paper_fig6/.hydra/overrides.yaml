@@ -1,0 +1,4 @@
+- estimator=goal
+- experiment=paper_fig6
+- compress=True
+- progress=False

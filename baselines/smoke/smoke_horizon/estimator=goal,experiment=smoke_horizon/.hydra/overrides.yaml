@@ -1,0 +1,4 @@
+- estimator=goal
+- experiment=smoke_horizon
+- compress=True
+- progress=False
