@@ -233,3 +233,41 @@ def test_danger_table_ages_and_the_scorecard_reading() -> None:
     assert coverage.danger_claim(ages)[0].verdict == "supported"
     ages.loc[:, "danger_trust_age"] = 2
     assert coverage.danger_claim(ages)[0].verdict == "not supported"
+
+
+def test_evidence_pairs_each_setting_with_no_estimator() -> None:
+    from sabench.report import trust
+
+    rows = []
+    for episode in range(50):
+        base = {"seed": 0, "episode": episode, "size": 15, "radius": 3, "controller": "game"}
+        rows.append(
+            {
+                **base,
+                "job": "a",
+                "estimator": "none",
+                "trust_horizon": 0,
+                "collisions_agent": 0,
+                "steps": 20,
+            }
+        )
+        rows.append(
+            {
+                **base,
+                "job": "b",
+                "estimator": "gru",
+                "trust_horizon": 7,
+                "collisions_agent": int(episode % 10 == 0),
+                "steps": 18,
+            }
+        )
+    table = trust.evidence(pd.DataFrame(rows), [], seed=0, n_boot=200)
+    (row,) = table.to_dict("records")
+    assert row["episodes"] == 50 and row["belief"] == "distribution"
+    assert row["collisions_agent_diff"] == pytest.approx(0.1)
+    assert row["steps_diff"] == pytest.approx(-2.0)
+    assert row["collisions_agent_diff_lo"] > 0  # 5 collisions in 50 episodes against none
+    text = trust.evidence_markdown(table)
+    assert "| 15 | gru | 7 | distribution |" in text and text.rstrip().count("| no |") == 1
+    only_none = pd.DataFrame([r for r in rows if r["estimator"] == "none"])
+    assert trust.evidence(only_none, [], 0, 10).empty

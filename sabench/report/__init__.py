@@ -13,6 +13,7 @@ import pandas as pd
 
 from sabench.errors import ResultsError
 from sabench.report import coverage, horizons, manifest, paper, scorecard, sweep
+from sabench.report import trust as trust_evidence
 from sabench.report.aggregate import (
     CELL_KEYS,
     METRICS,
@@ -102,7 +103,7 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd
     out_dir.mkdir(parents=True, exist_ok=True)
     figs = horizons.figures(table, r_max, out_dir)
     joint = horizons.load_with_settings(done, "coverage_joint.csv")
-    alpha = float(meta_alpha(done))
+    alpha = float(coverage.meta_alpha(done))
     frames = [
         ("horizons.csv", table),
         ("trust_horizons.csv", trust),
@@ -130,39 +131,6 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd
         figs,
     )
     return text + coverage_text, trust, r_max
-
-
-def meta_alpha(jobs: list[Job]) -> float:
-    """``conformal.alpha`` of the first job that records it (0.1 if none does)."""
-    for job in jobs:
-        if job.path is None:
-            continue
-        cfg = json.loads((job.path / "metadata.json").read_text()).get("config", {})
-        if "conformal" in cfg:
-            return float(cfg["conformal"].get("alpha", 0.1))
-    return 0.1
-
-
-def _danger_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.DataFrame]:
-    """Write ``danger.csv`` and ``danger_horizons.csv``; return the Markdown ('' if no data) and
-    the ages up to which danger stays within R_max."""
-    done = [j for j in jobs if j.status == "complete"]
-    danger = horizons.load_with_settings(done, "danger.csv")
-    if danger.empty:
-        return "", pd.DataFrame()
-    first = done[0].path
-    cfg = json.loads((first / "metadata.json").read_text()).get("config", {}) if first else {}
-    risk = cfg.get("risk", {})
-    near = float(risk.get("severities", [0.0, 0.5, 1.0])[1])
-    r_max = float(risk.get("threshold", 0.3))
-    table = coverage.danger_table(danger, near, r_max, seed)
-    ages = coverage.danger_horizon(table)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for name, frame in (("danger.csv", table), ("danger_horizons.csv", ages)):
-        buf = io.StringIO()
-        frame.to_csv(buf, index=False, float_format="%.6g")
-        atomic_write_text(out_dir / name, buf.getvalue())
-    return coverage.danger_markdown(table, ages, r_max), ages
 
 
 @dataclass
@@ -246,7 +214,14 @@ def _compile_source(
     inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
     if not inloop.empty:
         sections.append(horizons.inloop_markdown(inloop))
-    danger_text, danger_ages = _danger_section(jobs, out_dir, seed)
+    evidence = trust_evidence.evidence(episodes, jobs, seed, n_boot) if not episodes.empty else None
+    if evidence is not None and not evidence.empty:
+        buf = io.StringIO()
+        evidence.to_csv(buf, index=False, float_format="%.6g")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out_dir / "trust_evidence.csv", buf.getvalue())
+        readme.append(trust_evidence.evidence_markdown(evidence))
+    danger_text, danger_ages = coverage.danger_section(jobs, out_dir, seed)
     if danger_text:
         sections.append(danger_text)
     horizon_text, trust, r_max = _horizon_section(jobs, out_dir, seed)

@@ -8,6 +8,7 @@ re-simulated.
 from __future__ import annotations
 
 import io
+import json
 from pathlib import Path
 
 import matplotlib
@@ -18,8 +19,10 @@ import numpy as np
 import pandas as pd
 
 from sabench.report import scorecard
+from sabench.report.collect import Job
+from sabench.report.horizons import load_with_settings
 from sabench.report.render import markdown_table
-from sabench.runner.io import atomic_write_bytes
+from sabench.runner.io import atomic_write_bytes, atomic_write_text
 
 #: Keys of a navigation job that tell danger tables apart.
 DANGER_KEYS: tuple[str, ...] = ("estimator", "controller", "size", "radius", "trust_horizon")
@@ -290,3 +293,36 @@ def danger_claim(ages: pd.DataFrame, source: str = "") -> list[scorecard.Check]:
         + ("it held at every age acted on there" if bound else f"ages acted on 0..{seen}")
     )
     return [scorecard.Check(CLAIM_DANGER, "gru", measured, criterion, verdict, source)]
+
+
+def meta_alpha(jobs: list[Job]) -> float:
+    """``conformal.alpha`` of the first job that records it (0.1 if none does)."""
+    for job in jobs:
+        if job.path is None:
+            continue
+        cfg = json.loads((job.path / "metadata.json").read_text()).get("config", {})
+        if "conformal" in cfg:
+            return float(cfg["conformal"].get("alpha", 0.1))
+    return 0.1
+
+
+def danger_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.DataFrame]:
+    """Write ``danger.csv`` and ``danger_horizons.csv``; return the Markdown ('' if no data) and
+    the ages up to which danger stays within R_max."""
+    done = [j for j in jobs if j.status == "complete"]
+    danger = load_with_settings(done, "danger.csv")
+    if danger.empty:
+        return "", pd.DataFrame()
+    first = done[0].path
+    cfg = json.loads((first / "metadata.json").read_text()).get("config", {}) if first else {}
+    risk = cfg.get("risk", {})
+    near = float(risk.get("severities", [0.0, 0.5, 1.0])[1])
+    r_max = float(risk.get("threshold", 0.3))
+    table = danger_table(danger, near, r_max, seed)
+    ages = danger_horizon(table)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name, frame in (("danger.csv", table), ("danger_horizons.csv", ages)):
+        buf = io.StringIO()
+        frame.to_csv(buf, index=False, float_format="%.6g")
+        atomic_write_text(out_dir / name, buf.getvalue())
+    return danger_markdown(table, ages, r_max), ages
