@@ -59,6 +59,8 @@ trust: $(STAMP) ## Run issue 11's evidence (trust horizon x belief x estimator, 
 	  progress=false hydra.sweep.dir=outputs/trust/trust
 	$(PY) -m sabench.run experiment=trust_alpha $(LAUNCHER) progress=false \
 	  hydra.sweep.dir=outputs/trust/alpha
+	$(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
+	  progress=false hydra.sweep.dir=outputs/trust/alpha
 	$(PY) -m sabench.report outputs/trust/trust outputs/trust/alpha --out outputs/trust/report
 train: $(STAMP) ## Retrain the default GRU, the DQN of radius 0..7 (GRU live) and the calibrations into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force

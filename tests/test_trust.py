@@ -139,6 +139,11 @@ def test_auto_resolves_to_the_calibrated_horizon(tmp_path: Path, monkeypatch) ->
     # No estimator: nothing to trust.
     none = tiny_config(trust_horizon="auto")
     assert resolve_trust_horizon(none)[0] == 0
+    # The report tells an auto job from an integer job of the same resolved number.
+    from sabench.report.collect import find_jobs, job_config
+
+    (job,) = find_jobs(tmp_path / "job")
+    assert job_config(job)["trust.source"] == '"auto"'
     # danger.csv is written by every navigation job.
     danger = pd.read_csv(tmp_path / "job" / "danger.csv")
     assert {"age", "beliefs", "met", "near", "flagged"} <= set(danger.columns)

@@ -171,7 +171,12 @@ def job_config(job: Job) -> dict[str, str]:
     if job.path is None or not (job.path / "metadata.json").exists():
         return {}
     meta = json.loads((job.path / "metadata.json").read_text())
-    return _flatten(meta.get("config") or {})
+    out = _flatten(meta.get("config") or {})
+    if (meta.get("config") or {}).get("trust_horizon") == "auto":
+        # The column trust_horizon holds the resolved number, which an integer trust horizon of
+        # another job may share: this key keeps the two apart.
+        out["trust.source"] = json.dumps("auto")
+    return out
 
 
 def varying_settings(

@@ -310,7 +310,8 @@ def danger_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.D
     """Write ``danger.csv`` and ``danger_horizons.csv``; return the Markdown ('' if no data) and
     the ages up to which danger stays within R_max."""
     done = [j for j in jobs if j.status == "complete"]
-    danger = load_with_settings(done, "danger.csv")
+    frames = [load_with_settings(done, name) for name in ("danger.csv", "danger.csv.xz")]
+    danger = pd.concat([f for f in frames if not f.empty] or [pd.DataFrame()], ignore_index=True)
     if danger.empty:
         return "", pd.DataFrame()
     first = done[0].path

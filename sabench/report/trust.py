@@ -60,12 +60,20 @@ def evidence(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int) ->
         eps[belief] = "distribution"
     eps[belief] = eps[belief].astype(str).str.strip('"').replace("-", "distribution")
     keys = [k for k in PAIR_KEYS if k in eps]
-    base = eps[eps["estimator"] == "none"]
+    base = eps[eps["estimator"] == "none"][[*keys, *(c for c, _ in METRICS)]]
+    with_estimator = eps[eps["estimator"] != "none"]
+    # Other swept keys (conformal.alpha, estimator.*) split the rows too.
+    swept = [
+        c
+        for c in with_estimator.columns
+        if "." in c and c not in (belief, "trust.source") and with_estimator[c].nunique() > 1
+    ]
     rng = np.random.default_rng(seed)
     rows = []
-    for (size, name, trust, bel), g in eps[eps["estimator"] != "none"].groupby(
-        ["size", "estimator", "trust", belief], sort=True
+    for cell, g in with_estimator.groupby(
+        ["size", "estimator", "trust", belief, *swept], sort=True
     ):
+        size, name, trust, bel, *values = cell
         both = g.merge(base, on=keys, suffixes=("", "_none"))
         if both.empty:
             continue
@@ -74,6 +82,7 @@ def evidence(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int) ->
             "estimator": name,
             "trust_horizon": trust,
             "belief": bel,
+            **{k: str(v).strip('"') for k, v in zip(swept, values, strict=True)},
             "episodes": len(both),
         }
         idx = rng.integers(0, len(both), size=(n_boot, len(both)))
@@ -107,6 +116,7 @@ def evidence_markdown(table: pd.DataFrame) -> str:
         "below 0). `auto (n)`: "
         "`trust_horizon=auto`, resolved to n from the estimator's calibration.\n\n"
     )
+    swept = [c for c in table.columns if "." in c]
     rows = []
     for _, r in table.iterrows():
         keeps = r.collisions_agent_diff_hi <= SAFE_MARGIN and r.steps_diff_hi < 0
@@ -116,6 +126,7 @@ def evidence_markdown(table: pd.DataFrame) -> str:
                 r.estimator,
                 r.trust_horizon,
                 r.belief,
+                *[r[c] for c in swept],
                 f"{r.collisions_agent:.3f}",
                 f"{r.collisions_agent_diff:+.3f} [{r.collisions_agent_diff_lo:+.3f}, "
                 f"{r.collisions_agent_diff_hi:+.3f}]",
@@ -131,6 +142,7 @@ def evidence_markdown(table: pd.DataFrame) -> str:
                 "estimator",
                 "trust_horizon",
                 "belief",
+                *swept,
                 "agent collisions",
                 "minus none",
                 "steps",

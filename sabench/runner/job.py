@@ -213,7 +213,11 @@ def _run(
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
         atomic_write_text(out_dir / "inloop.csv", _csv(_inloop_table(inloop, labels)))
-    atomic_write_text(out_dir / "danger.csv", _csv(danger.table(labels)))
+    danger_text = _csv(danger.table(labels))
+    if cfg.compress:  # as episodes.csv.xz: xz writes no timestamp, the bytes repeat
+        atomic_write_bytes(out_dir / "danger.csv.xz", lzma.compress(danger_text.encode(), preset=9))
+    else:
+        atomic_write_text(out_dir / "danger.csv", danger_text)
     metadata = {
         **_provenance(RESULT_SCHEMA, resolved, overrides, threads, started),
         "models": models_used(cfg),
@@ -237,7 +241,8 @@ def _run(
         },
     }
     atomic_write_json(out_dir / "metadata.json", metadata)
-    extra = tuple(f for f in ("steps.csv", "inloop.csv", "danger.csv") if (out_dir / f).exists())
+    names = ("steps.csv", "inloop.csv", "danger.csv", "danger.csv.xz")
+    extra = tuple(f for f in names if (out_dir / f).exists())
     _complete(out_dir, started, (episodes_file, "metadata.json", *extra))
     return table
 
