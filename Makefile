@@ -92,11 +92,13 @@ bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tabl
 	$(PY) -m sabench.bench $(BENCH_ARGS)
 
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)
-	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) --out reports
+	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) baselines/trust/trust \
+	  baselines/trust/alpha --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
-baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers)
-	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers
+baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers, trust)
+	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
+	  baselines/trust
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status
@@ -105,6 +107,13 @@ baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, 
 	    hydra.sweep.dir=baselines/smoke/$$e || exit 1; done
 	$(PY) -m sabench.run $(CONTROLLER_ARGS) compress=true progress=false \
 	  hydra.sweep.dir=baselines/controllers
+	@# Issue 11's evidence: trust horizon x belief x estimator, and the alpha sweep, each with
+	@# estimator=none on the same episodes.
+	for e in trust trust_alpha; do d=$${e#trust_}; \
+	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
+	    hydra.sweep.dir=baselines/trust/$$d || exit 1; \
+	  $(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
+	    compress=true progress=false hydra.sweep.dir=baselines/trust/$$d || exit 1; done
 	# Hydra's own record of its settings and the empty logs are not needed to report.
 	find baselines -name run.log -delete -o -name hydra.yaml -path '*/.hydra/*' -delete
 	$(MAKE) report

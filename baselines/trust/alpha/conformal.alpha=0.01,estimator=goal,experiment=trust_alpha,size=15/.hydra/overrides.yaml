@@ -1,0 +1,6 @@
+- size=15
+- estimator=goal
+- conformal.alpha=0.01
+- compress=True
+- progress=False
+- experiment=trust_alpha

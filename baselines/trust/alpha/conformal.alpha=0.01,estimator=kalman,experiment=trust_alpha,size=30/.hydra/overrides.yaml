@@ -1,0 +1,6 @@
+- size=30
+- estimator=kalman
+- conformal.alpha=0.01
+- compress=True
+- progress=False
+- experiment=trust_alpha

@@ -1,0 +1,6 @@
+- size=30
+- estimator=gru
+- conformal.alpha=0.05
+- compress=True
+- progress=False
+- experiment=trust_alpha

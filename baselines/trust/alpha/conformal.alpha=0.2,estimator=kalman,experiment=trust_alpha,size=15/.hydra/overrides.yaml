@@ -1,0 +1,6 @@
+- size=15
+- estimator=kalman
+- conformal.alpha=0.2
+- compress=True
+- progress=False
+- experiment=trust_alpha

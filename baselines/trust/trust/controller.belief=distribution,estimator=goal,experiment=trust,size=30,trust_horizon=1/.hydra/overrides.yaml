@@ -1,0 +1,7 @@
+- size=30
+- estimator=goal
+- trust_horizon=1
+- controller.belief=distribution
+- compress=True
+- progress=False
+- experiment=trust

@@ -1,0 +1,7 @@
+- size=30
+- estimator=goal
+- trust_horizon=7
+- controller.belief=distribution
+- compress=True
+- progress=False
+- experiment=trust

@@ -1,0 +1,7 @@
+- size=30
+- estimator=kalman
+- trust_horizon=auto
+- controller.belief=distribution
+- compress=True
+- progress=False
+- experiment=trust

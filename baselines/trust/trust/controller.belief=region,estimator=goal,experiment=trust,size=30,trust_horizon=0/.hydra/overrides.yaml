@@ -1,0 +1,7 @@
+- size=30
+- estimator=goal
+- trust_horizon=0
+- controller.belief=region
+- compress=True
+- progress=False
+- experiment=trust

@@ -1,0 +1,7 @@
+- size=30
+- estimator=gru
+- trust_horizon=0
+- controller.belief=region
+- compress=True
+- progress=False
+- experiment=trust

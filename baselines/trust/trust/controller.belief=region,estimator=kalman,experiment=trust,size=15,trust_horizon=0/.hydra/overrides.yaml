@@ -1,0 +1,7 @@
+- size=15
+- estimator=kalman
+- trust_horizon=0
+- controller.belief=region
+- compress=True
+- progress=False
+- experiment=trust

@@ -1,0 +1,7 @@
+- size=15
+- estimator=kalman
+- trust_horizon=auto
+- controller.belief=region
+- compress=True
+- progress=False
+- experiment=trust

@@ -1,0 +1,7 @@
+- size=30
+- estimator=kalman
+- trust_horizon=7
+- controller.belief=region
+- compress=True
+- progress=False
+- experiment=trust
