@@ -276,3 +276,27 @@ def test_evidence_pairs_each_setting_with_no_estimator() -> None:
     assert "| 15 | gru | 7 | distribution |" in text and text.rstrip().count("| no |") == 1
     only_none = pd.DataFrame([r for r in rows if r["estimator"] == "none"])
     assert trust.evidence(only_none, [], 0, 10).empty
+
+
+def test_the_dqn_window_marks_every_region_cell() -> None:
+    from sabench.controllers.dqn import mark_beliefs
+
+    radius, w = 2, 5
+    obs = np.zeros(w * w + 2, dtype=np.float32)
+    pos = (5, 5)
+    hidden = XAgentBelief(0, None, 2, {(4, 6): 1.0, (3, 5): 1.0}, {(4, 5): 1.0, (9, 9): 1.0})
+    seen = XAgentBelief(1, (6, 4), 0, {(6, 4): 1.0}, {(6, 5): 1.0, (7, 4): 1.0})
+
+    def marked(out):
+        return {
+            (pos[0] + i // w - radius, pos[1] + i % w - radius)
+            for i in np.flatnonzero(out[: w * w])
+        }
+
+    # The distribution reading marks the hidden x-agent's most likely cell only.
+    assert marked(mark_beliefs(obs, pos, radius, [hidden, seen])) == {(3, 5)}
+    # The region reading marks its region now and next, and the seen one's next-move region
+    # (cells outside the window are left out).
+    region = marked(mark_beliefs(obs, pos, radius, [hidden, seen], region=True))
+    assert region == {(4, 6), (3, 5), (4, 5), (6, 5), (7, 4)}
+    assert not obs.any()  # the observation itself is never changed
