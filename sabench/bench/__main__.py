@@ -1,0 +1,262 @@
+"""``python -m sabench.bench`` (the package docstring says what it measures)."""
+
+from __future__ import annotations
+
+import argparse
+
+import sabench.bench
+from sabench.bench.deciders import (
+    GOAL_CASES,
+    bench_controllers,
+    bench_dqn_inference,
+    bench_estimators,
+    bench_goal,
+)
+from sabench.bench.env import ENV_CASES, bench_env, bench_fields, bench_runner, bench_runner_parts
+from sabench.bench.presets import presets_section, train_section
+from sabench.report.render import markdown_table
+
+SECTIONS: tuple[str, ...] = ("micro", "presets", "train")
+
+
+bench_doc = sabench.bench.__doc__
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the tables."""
+    parser = argparse.ArgumentParser(prog="python -m sabench.bench", description=bench_doc)
+    parser.add_argument("--quick", action="store_true", help="0.5 s per micro row instead of 3 s")
+    parser.add_argument(
+        "--sections",
+        default=",".join(SECTIONS),
+        help=f"comma-separated, of {', '.join(SECTIONS)} (default: all)",
+    )
+    args = parser.parse_args(argv)
+    sections = [x.strip() for x in args.sections.split(",") if x.strip()]
+    unknown = sorted(set(sections) - set(SECTIONS))
+    if unknown:
+        parser.error(f"--sections: unknown {unknown}; choose from {list(SECTIONS)}")
+    if "micro" in sections:
+        _micro(0.5 if args.quick else 3.0)
+    if "presets" in sections:
+        presets_section()
+    if "train" in sections:
+        train_section()
+
+
+def _micro(seconds: float) -> None:
+    """The env, maps, runner, DQN inference and controller tables."""
+
+    print("## Env: random actions, resets included (steps/s)\n")
+    rows = []
+    for case in ENV_CASES:
+        m = bench_env(case, seconds)
+        rows.append(
+            [
+                case.size,
+                case.radius,
+                case.density,
+                case.n_xagents,
+                f"{m['steps_s']:,.0f}",
+                f"{m['between_resets_s']:,.0f}",
+                f"{m['reset_ms']:.3f}",
+                f"{m['steps_per_episode']:.0f}",
+                f"{m['ratio_to_bare']:.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "size",
+                "radius",
+                "obstacles",
+                "x-agents",
+                "steps/s overall",
+                "steps/s between resets",
+                "ms/reset",
+                "steps/episode",
+                "ratio to bare grid",
+            ],
+            rows,
+        )
+    )
+    print(
+        "Target for the first row (the headline case): >= 150,000 steps/s overall and <= 1 ms per "
+        "reset. 'bare grid': a numpy grid step with no x-agent and no line of sight, same run.\n"
+    )
+
+    print("## Maps and shortest-path fields (µs)\n")
+    rows = []
+    for size in (15, 32, 64, 100):
+        m = bench_fields(size, seconds / 2)
+        rows.append([size, f"{m['map_us']:.0f}", f"{m['field_us']:.0f}"])
+    print(markdown_table(["size", "map build (graph)", "next-hop field (one BFS)"], rows))
+
+    print("## Runner: shortest-path flow, full episodes with measurement\n")
+    rows = []
+    parts = {}
+    for size, radius in ((15, 3), (64, 5)):
+        m = bench_runner(size, radius, seconds)
+        parts[(size, radius)] = (m["steps_episode"], bench_runner_parts(size, radius, seconds))
+        rows.append(
+            [
+                size,
+                radius,
+                m["episodes"],
+                f"{m['episodes_s']:,.0f}",
+                f"{m['steps_s']:,.0f}",
+                f"{m['steps_episode']:.1f}",
+                f"{m['env_us_step']:.2f}",
+                f"{m['env_reset_us']:.0f}",
+                f"{m['decision_us_step']:.2f}",
+                f"{m['added_us_step']:.2f}",
+                f"{m['added_us_step'] / m['env_us_step']:.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "size",
+                "radius",
+                "episodes",
+                "episodes/s",
+                "steps/s",
+                "steps/episode",
+                "env step CPU µs",
+                "env reset CPU µs",
+                "decision CPU µs/step",
+                "runner adds CPU µs/step",
+                "runner adds / env step",
+            ],
+            rows,
+        )
+    )
+    print(
+        "The same episodes are replayed on the env alone (its reset with the episode's seed, "
+        "then the recorded actions); 'runner adds' is the rest of the process CPU, decisions "
+        "excluded. Target: at most the env's own cost per step (ratio <= 1).\n"
+    )
+    print(
+        "What the runner keeps, each part timed on its own (µs; per step: per-episode parts "
+        "divided by the steps of an episode):\n"
+    )
+    (steps15, parts15), (steps64, parts64) = parts[(15, 3)], parts[(64, 5)]
+    table = []
+    for (name, us15, per), (_, us64, _) in zip(parts15, parts64, strict=True):
+        per_step15 = us15 / steps15 if per == "episode" else us15
+        per_step64 = us64 / steps64 if per == "episode" else us64
+        table.append(
+            [name, per, f"{us15:.2f}", f"{per_step15:.2f}", f"{us64:.2f}", f"{per_step64:.2f}"]
+        )
+    print(
+        markdown_table(
+            ["part", "per", "15 / 3: µs", "15 / 3: µs/step", "64 / 5: µs", "64 / 5: µs/step"],
+            table,
+        )
+    )
+
+    print("## DQN inference per decision (pretrained model, µs)\n")
+    rows = []
+    for radius in (3, 7):
+        m = bench_dqn_inference(radius, seconds)
+        if m is None:
+            rows.append([radius, "no pretrained model", "", "", ""])
+            continue
+        rows.append(
+            [
+                radius,
+                f"{m['numpy_us']:.2f}",
+                f"{m['torch_us']:.2f}",
+                f"{m['sb3_us']:.2f}",
+                "yes" if m["same_actions"] else "NO",
+            ]
+        )
+    print(
+        markdown_table(
+            ["radius", "numpy (sabench)", "torch forward", "SB3 predict", "same actions as SB3"],
+            rows,
+        )
+    )
+    print("Target: at most 15 µs per DQN decision, actions identical to SB3.\n")
+
+    print("## Estimators: one call each (size 15, µs)\n")
+    print(
+        markdown_table(
+            [
+                "estimator",
+                "H",
+                "observe",
+                "rollout, first horizon",
+                "full rollout (all H)",
+                "of which per horizon: actions",
+                "per horizon: cells",
+            ],
+            bench_estimators(15, seconds),
+        )
+    )
+    print(
+        "Targets: a full rollout of H = 10 at most 60 µs for the GRU and the Kalman filter; "
+        "observe at most 10 µs (GRU) and 25 µs (Kalman; filterpy's own update is about 17 µs).\n"
+    )
+
+    print("## Goal estimator by grid size (default settings, thread CPU)\n")
+    rows = []
+    for size, density in GOAL_CASES:
+        m = bench_goal(size, density)
+        rows.append(
+            [
+                size,
+                density,
+                "exact" if m["exact"] else "relaxed",
+                f"{m['reset_ms']:.2f}",
+                f"{m['observe_us']:.0f}",
+                f"{m['observe_rollouts_us']:.0f}",
+                f"{m['rollout_ms']:.2f}",
+                f"{m['memory_mb']:.2f}",
+            ]
+        )
+    print(
+        markdown_table(
+            [
+                "size",
+                "obstacles",
+                "hops (auto)",
+                "reset ms",
+                "observe µs/step (no rollouts)",
+                "observe µs/step (8 rollouts per track)",
+                "full rollout ms (all H)",
+                "memory MB",
+            ],
+            rows,
+        )
+    )
+    print(
+        "Targets at size 100 (density 0.1): reset at most 50 ms, observe at most 1 ms per step "
+        "(mean over 3 tracks of 400 steps, rollouts excluded). With exact hops the first move "
+        "or rollout of an episode builds every goal's field (in observe, first pass). With "
+        "relaxed hops the rollouts' fields enter the updates (second pass).\n"
+    )
+
+    print("## Controllers: decision CPU of the o-agent (size 15, radius 3, 1 x-agent)\n")
+    print(
+        markdown_table(
+            [
+                "controller",
+                "estimator",
+                "decision CPU µs/step",
+                "ratio to game alone",
+                "share of steps decided by the controller",
+                "episodes",
+                "steps/s",
+            ],
+            bench_controllers(15, 3, seconds),
+        )
+    )
+    print(
+        "Target: game + gru and game + kalman at most 4x game alone (same run). Decision CPU "
+        "counts the o-agent's reset and every step's decision, whatever branch decided it.\n"
+    )
+
+
+if __name__ == "__main__":
+    main()
