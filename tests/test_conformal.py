@@ -189,3 +189,29 @@ def test_store_round_trip_and_refusals(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match="unreadable"):
         load(path, cal.spec)
     json.dumps(cal.spec)  # the spec is plain JSON
+
+
+def test_a_calibration_made_now_equals_the_one_loaded(tmp_path: Path) -> None:
+    from sabench.conformal.calibration import calibrate
+    from sabench.estimators import StationaryConfig
+
+    spec = {
+        "version": 1,
+        "estimator": {"name": "stationary", "horizon": 3},
+        "model": None,
+        "world": {
+            "size": 8,
+            "obstacle_density": 0.1,
+            "epsilon": 0.1,
+            "xagent_policy": "epsilon_shortest",
+        },
+        "episodes": 30,
+        "seed": 0,
+        "length": 32,
+        "min_history": 4,
+    }
+    made = calibrate(StationaryConfig(horizon=3).build(), spec)
+    back = load(save(made, tmp_path), spec)
+    np.testing.assert_array_equal(made.scores, back.scores)
+    np.testing.assert_array_equal(made.region_curve, back.region_curve)
+    assert made.thresholds(0.1).tolist() == back.thresholds(0.1).tolist()

@@ -131,7 +131,7 @@ def test_compressed_episodes_are_deterministic_and_exact_but_for_timings(tmp_pat
 
     run_job(tiny_config(compress=True), tmp_path / "a")
     status = json.loads((tmp_path / "a" / "status.json").read_text())
-    assert set(status["files"]) == {"episodes.csv.xz", "metadata.json", "danger.csv"}
+    assert set(status["files"]) == {"episodes.csv.xz", "metadata.json", "danger.csv.xz"}
     assert not (tmp_path / "a" / "episodes.csv").exists()
     a = pd.read_csv(tmp_path / "a" / "episodes.csv.xz")
     plain = run_tiny(tmp_path / "plain")

@@ -210,6 +210,10 @@ def calibrate(estimator: Estimator, spec: dict[str, Any]) -> Calibration:
             curve[h - 1] += ranking.sizes(Q_GRID, us)
             counted[h - 1] += 1
     curve /= np.maximum(counted, 1)[:, None]
+    # Kept as the file keeps them (float32), so a calibration just made and one loaded give the
+    # same thresholds, regions and trust horizons to the last bit.
+    scores = scores.astype(np.float32).astype(np.float64)
+    curve = curve.astype(np.float32).astype(np.float64)
     info = {
         "made": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "seconds": round(time.time() - started, 2),
