@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 
 class GoalEstimator(Estimator):
-    """Bayesian inference of each x-agent's goal, and its posterior predictive (module doc).
+    """Bayesian inference of each x-agent's goal, and its posterior predictive (package docstring).
 
     Args:
         horizon: ``H``, the horizons ``1..H`` of a rollout.
@@ -162,7 +162,7 @@ class GoalEstimator(Estimator):
         graph = csr_matrix((ones, dst.astype(np.int32), indptr), shape=(n_free, n_free))
         _, comp = connected_components(graph, directed=False)
         self._comp = comp.astype(np.int32)
-        # A fixed random order among free cells, for ties of the posterior (module docstring).
+        # A fixed random order among free cells, for ties of the posterior (package docstring).
         self._tie = np.random.default_rng(n_free).random(n_free)
         if not self.exact:
             self._graph = graph

@@ -234,7 +234,7 @@ class _JointSteps:
         self.filled[cells] = True
 
     def _arrive(self, mass: npt.NDArray[np.float64]) -> None:
-        """Redraw the goal of the mass standing on it (module docstring)."""
+        """Redraw the goal of the mass standing on it (package docstring: "Goals kept")."""
         near = self.near
         if not near.shape[0]:
             return
