@@ -8,6 +8,8 @@ defaults:
   - controller: game
   # What the o-agent believes about a hidden x-agent (conf/estimator/).
   - estimator: gru
+  # Which window the o-agent scans at each step (conf/sensing/); fixed: the whole radius.
+  - sensing: fixed
   - _self_
   # A preset sweep that reproduces one of the paper's figures (conf/experiment/); none by default.
   - experiment: null

@@ -21,6 +21,7 @@ from sabench.envs import GridWorldEnv, check_env_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
 from sabench.risk import RiskModel
+from sabench.sensing import SENSING
 
 
 @dataclass
@@ -138,6 +139,7 @@ class RunConfig:
     conformal: ConformalConfig = field(default_factory=ConformalConfig)
     controller: Any = MISSING
     estimator: Any = MISSING
+    sensing: Any = MISSING
 
 
 def register_configs() -> None:
@@ -149,6 +151,8 @@ def register_configs() -> None:
         cs.store(group="controller", name=f"base_{name}", node=schema)
     for name, schema in ESTIMATORS.items():
         cs.store(group="estimator", name=f"base_{name}", node=schema)
+    for name, schema in SENSING.items():
+        cs.store(group="sensing", name=f"base_{name}", node=schema)
 
 
 def to_run_config(cfg: DictConfig) -> RunConfig:
@@ -224,6 +228,7 @@ def validate(cfg: RunConfig) -> None:
     for group, registry, choice in (
         ("controller", CONTROLLERS, cfg.controller),
         ("estimator", ESTIMATORS, cfg.estimator),
+        ("sensing", SENSING, cfg.sensing),
     ):
         name = getattr(choice, "name", None)
         if name not in registry:
@@ -233,7 +238,15 @@ def validate(cfg: RunConfig) -> None:
                 f"'{group}.name' is {name!r} but its keys are those of "
                 f"{type(choice).__name__}; choose the option with {group}={name}"
             )
-        choice.validate()
+        if group == "sensing":
+            choice.validate(cfg.radius)
+        else:
+            choice.validate()
+    if cfg.sensing.name != "fixed" and cfg.controller.name == "dqn":
+        raise ConfigError(
+            f"'sensing={cfg.sensing.name}' needs a controller that reads beliefs, not the window "
+            "(the DQN's input is its fixed radius's window); use controller=game or sensing=fixed"
+        )
     fp = cfg.risk.flag_prob
     if isinstance(fp, bool) or not (isinstance(fp, int | float) and 0 < fp <= 1):
         raise ConfigError(f"'risk.flag_prob' must be a number in (0, 1] (got {fp!r})")
@@ -278,6 +291,12 @@ def validate(cfg: RunConfig) -> None:
                 f"({cfg.estimator.update_every}) share a factor, so anchors would line up with the "
                 "rollout refresh; choose an anchor_every coprime with update_every (1 always is)"
             )
+
+
+def run_radius(cfg: RunConfig) -> int:
+    """The env's radius: the largest the sensing policy may use (``sensing.r_max``, else
+    ``radius``); ``episodes.csv``'s ``radius`` holds it."""
+    return int(cfg.sensing.radius(cfg.radius))
 
 
 def controller_config(cfg: RunConfig) -> ControllerConfig:

@@ -115,7 +115,7 @@ def _groups() -> dict[str, list[str]]:
     loader = GlobalHydra.instance().config_loader()
     return {
         group: sorted(o for o in loader.get_group_options(group) if not o.startswith("base_"))
-        for group in ("env", "controller", "estimator", "experiment")
+        for group in ("env", "controller", "estimator", "sensing", "experiment")
     }
 
 

@@ -11,6 +11,7 @@ from sabench.config import EnvConfig, RunConfig, validate
 from sabench.controllers import DijkstraConfig
 from sabench.estimators import NoneConfig
 from sabench.runner import TIMING_COLUMNS, run_job
+from sabench.sensing import FixedSensingConfig
 
 
 def tiny_config(**changes: object) -> RunConfig:
@@ -24,6 +25,7 @@ def tiny_config(**changes: object) -> RunConfig:
         env=replace(EnvConfig(), **env_changes),  # type: ignore[arg-type]
         controller=DijkstraConfig(),
         estimator=NoneConfig(),
+        sensing=FixedSensingConfig(),
     )
     cfg = replace(cfg, **changes)  # type: ignore[arg-type]
     validate(cfg)
@@ -32,7 +34,7 @@ def tiny_config(**changes: object) -> RunConfig:
 
 def run_tiny(out: Path, **changes: object) -> pd.DataFrame:
     """Run a tiny job into ``out`` and return the episodes.csv it wrote."""
-    overrides = [f"{k}={v}" for k, v in changes.items() if k != "env"]
+    overrides = [f"{k}={v}" for k, v in changes.items() if k not in ("env", "sensing")]
     run_job(tiny_config(**changes), out, overrides=overrides)
     return pd.read_csv(out / "episodes.csv")
 

@@ -8,9 +8,11 @@ from typing import Any
 
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs import COLLISION_KINDS, GridWorldEnv
+from sabench.envs.sight import sight_offsets
 from sabench.monitor import Monitor
 from sabench.runner.danger import DangerTally
 from sabench.runner.seeding import episode_seed
+from sabench.sensing import SensingPolicy, Window, param_columns
 
 #: Columns of episodes.csv that measure time or memory: they vary between identical runs and
 #: are left out when two runs are compared for reproducibility.
@@ -41,6 +43,16 @@ class EpisodeLabels:
     epsilon: float
     xagent_policy: str
     trust_horizon: int
+    #: The sensing policy's name and its ``sensing_*`` parameter columns.
+    sensing: str = "fixed"
+    sensing_params: tuple[tuple[str, Any], ...] = ()
+
+    def columns(self) -> dict[str, Any]:
+        """The row's config columns, every ``sensing_*`` parameter column included."""
+        out = {k: v for k, v in self.__dict__.items() if k != "sensing_params"}
+        out.update(param_columns(None))
+        out.update(dict(self.sensing_params))
+        return out
 
 
 def run_episode(
@@ -53,6 +65,7 @@ def run_episode(
     steps_log: list[dict[str, Any]] | None = None,
     inloop: dict[int, list[int]] | None = None,
     danger: DangerTally | None = None,
+    sensing: SensingPolicy | None = None,
 ) -> dict[str, Any]:
     """Run episode ``episode`` of master seed ``seed`` and return its row of episodes.csv.
 
@@ -73,6 +86,9 @@ def run_episode(
             since last seen -> ``[checks, hits, sum of Manhattan errors]``.
         danger: If given, each step's beliefs are checked against where the x-agents went
             (:mod:`sabench.runner.danger`).
+        sensing: The policy choosing each step's scanned window (:mod:`sabench.sensing`);
+            None scans the env's whole window every step (``fixed``). The choice is timed as
+            decision; its cost (``sensing_cells``) is counted here from the true x-agents.
     """
     clock = time.thread_time
     monitor.start()
@@ -98,12 +114,29 @@ def run_episode(
     t = 0
     terminated = truncated = False
     act, step, observed_cells = agent.act, env.step, env.observed_cells
+    if sensing is not None:
+        sensing.reset()
+    cost = SensingCost(env)
+    last_sensed: int | None = None
     while not (terminated or truncated):
         # Only the observed x-agents reach the o-agent; the others stay hidden from it.
-        percept = Percept(t, obs, pos, observed_cells())
+        visible = observed_cells()
         t0 = clock()
+        if sensing is not None:
+            planned = agent.path.next_action(pos[0] * size + pos[1])
+            since = None if last_sensed is None else t - last_sensed
+            window = sensing.window(t, pos, planned, agent.last_beliefs, since)
+            visible = {
+                i: c for i, c in visible.items() if window.contains(c[0] - pos[0], c[1] - pos[1])
+            }
+        else:
+            window = Window.square(env.radius)
+        if visible:
+            last_sensed = t
+        percept = Percept(t, obs, pos, visible)
         action, branch = act(percept)
         decision_s += clock() - t0
+        cost.add(window, pos)
         since, hit = -1, -1
         if branch == Branch.ESTIMATING:
             # Ground truth is read here, in the runner, after the decision: never by the agent.
@@ -157,7 +190,7 @@ def run_episode(
         "episode": episode,
         "seed": seed,
         "map_id": map_id,
-        **labels.__dict__,
+        **labels.columns(),
         "success": success,
         "steps": t,
         "shortest_path": shortest,
@@ -166,6 +199,11 @@ def run_episode(
         **{f"collisions_{kind}": counts[kind] for kind in COLLISION_KINDS},
         "route_changes": route_changes,
         **{f"steps_{name}": agent.branch_counts[i] for i, name in enumerate(BRANCH_NAMES)},
+        "sensing_cells": cost.window_cells + cost.los_cells,
+        "sensing_window_cells": cost.window_cells,
+        "sensing_los_cells": cost.los_cells,
+        "sensing_blind_steps": cost.blind_steps,
+        "sensing_reach_mean": cost.reach_sum / max(t, 1),
         "estimator_calls": agent.estimator_calls,
         "estimate_checks": est_checks,
         "estimate_hits": est_hits,
@@ -182,3 +220,35 @@ def run_episode(
         "wall_s": sample.wall_s,
     }
     return row
+
+
+class SensingCost:
+    """What the scanned windows of an episode cost: their cells and the line-of-sight cells
+    checked for the x-agents inside them (each line up to its first obstacle, as the env scans)."""
+
+    def __init__(self, env: GridWorldEnv) -> None:
+        self.env = env
+        self.window_cells = 0
+        self.los_cells = 0
+        self.blind_steps = 0
+        self.reach_sum = 0
+
+    def add(self, window: Window, pos: tuple[int, int]) -> None:
+        """Count one step's window around ``pos``."""
+        if window.blind:
+            self.blind_steps += 1
+            return
+        self.window_cells += window.cells
+        self.reach_sum += window.reach
+        env = self.env
+        width = env.size + 2
+        blocked = env.grid_map.blocked
+        here = (pos[0] + 1) * width + pos[1] + 1
+        for xr, xc in env.xagent_pos:
+            dr, dc = xr - pos[0], xc - pos[1]
+            if not window.contains(dr, dc):
+                continue
+            for off in sight_offsets(dr, dc, width):
+                self.los_cells += 1
+                if blocked[here + off]:
+                    break

@@ -36,6 +36,7 @@ from sabench.config import (
     estimator_config,
     flow_settings,
     resolve_trust_horizon,
+    run_radius,
 )
 from sabench.conformal.study import CoverageScorer
 from sabench.controllers import SituationalAgent
@@ -160,13 +161,14 @@ def _run(
     started: str,
 ) -> pd.DataFrame:
     threads = set_torch_threads(cfg.torch_threads)
-    env = cfg.env.build(cfg.size, cfg.radius)
+    radius = run_radius(cfg)
+    env = cfg.env.build(cfg.size, radius)
     controller_cfg = controller_config(cfg)
     estimator_cfg = estimator_config(cfg)
     trust, trust_source = resolve_trust_horizon(cfg)
     estimator = estimator_cfg.build()
     agent = SituationalAgent(
-        controller_cfg.build(cfg.radius, flow_settings(cfg)),
+        controller_cfg.build(radius, flow_settings(cfg)),
         estimator,
         trust,
         region_beliefs(cfg, estimator),
@@ -175,13 +177,16 @@ def _run(
         controller=controller_cfg.name,
         estimator=estimator_cfg.name,
         size=cfg.size,
-        radius=cfg.radius,
+        radius=radius,
         n_xagents=cfg.env.n_xagents,
         obstacle_density=cfg.env.obstacle_density,
         epsilon=cfg.env.epsilon,
         xagent_policy=cfg.env.xagent_policy,
         trust_horizon=trust,
+        sensing=cfg.sensing.name,
+        sensing_params=tuple(cfg.sensing.params().items()),
     )
+    sensing = sensing_policy(cfg, estimator, radius)
     monitor = EpisodeMonitor()
     job_monitor = ProcessMonitor()
     job_monitor.start()
@@ -199,12 +204,14 @@ def _run(
     )
     # One untimed warm-up episode on a seed no recorded episode uses, so the first recorded
     # episode does not carry the process's cold caches and lazy imports in its CPU figures.
-    run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, EpisodeMonitor())
+    run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, EpisodeMonitor(), sensing=sensing)
     for episode in bar:
         if INTERRUPT.is_set():
             raise KeyboardInterrupt
         rows.append(
-            run_episode(env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop, danger)
+            run_episode(
+                env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop, danger, sensing
+            )
         )
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
@@ -245,6 +252,31 @@ def _run(
     extra = tuple(f for f in names if (out_dir / f).exists())
     _complete(out_dir, started, (episodes_file, "metadata.json", *extra))
     return table
+
+
+def sensing_policy(cfg: RunConfig, estimator: Any, radius: int) -> Any:
+    """The run's sensing policy; None for ``fixed`` at the env's radius (nothing to filter).
+
+    ``sensing=risk`` reads the prediction risk per age from the estimator's calibration (made
+    first if missing); without an estimator every tracked x-agent counts as risky.
+    """
+    if cfg.sensing.name == "fixed":
+        return None
+    context: dict[str, Any] = {"flag_prob": cfg.risk.flag_prob, "r_risk": cfg.risk.threshold}
+    if cfg.sensing.name == "risk" and cfg.estimator.name != "none":
+        from sabench.conformal.calibration import obtain
+
+        hs = cfg.horizon_study
+        calibration = obtain(
+            cfg.estimator,
+            cfg.conformal,
+            cfg.size,
+            hs.length or 4 * cfg.size,
+            hs.min_history,
+            estimator=estimator,
+        )
+        context["risk_by_age"] = calibration.risk(cfg.risk.model())
+    return cfg.sensing.build(radius, **context)
 
 
 def region_beliefs(cfg: RunConfig, estimator: Any) -> Any:

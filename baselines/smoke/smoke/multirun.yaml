@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: baselines/smoke/smoke
+    dir: /tmp/sm/smoke
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
@@ -113,7 +113,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir='baselines/smoke/smoke'
+    - hydra.sweep.dir='/tmp/sm/smoke'
     task:
     - experiment=smoke
     - compress=true
@@ -151,6 +151,7 @@ hydra:
     output_dir: ???
     choices:
       experiment: smoke
+      sensing: fixed
       estimator: gru
       controller: game
       env: grid
@@ -201,9 +202,23 @@ risk:
   - 0.2
   - 0.3
   - 0.5
+  flag_prob: 0.1
+conformal:
+  alpha: 0.1
+  method: split
+  calibration_episodes: 2000
+  seed: 0
+  gamma: 0.005
+  calibrate_if_missing: true
+  data:
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
 controller:
   name: game
   chi: 10.0
+  belief: distribution
 estimator:
   name: gru
   horizon: 10
@@ -228,3 +243,6 @@ estimator:
     length: 96
   model_dir: null
   train_if_missing: true
+sensing:
+  name: fixed
+  r_max: null

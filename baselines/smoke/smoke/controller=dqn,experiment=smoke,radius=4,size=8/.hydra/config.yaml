@@ -35,6 +35,19 @@ risk:
   - 0.2
   - 0.3
   - 0.5
+  flag_prob: 0.1
+conformal:
+  alpha: 0.1
+  method: split
+  calibration_episodes: 2000
+  seed: 0
+  gamma: 0.005
+  calibrate_if_missing: true
+  data:
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
 controller:
   name: dqn
   train_seed: 0
@@ -66,6 +79,7 @@ controller:
     eval_episodes: 20
   model_dir: null
   train_if_missing: true
+  belief: distribution
 estimator:
   name: gru
   horizon: 10
@@ -90,3 +104,6 @@ estimator:
     length: 96
   model_dir: null
   train_if_missing: true
+sensing:
+  name: fixed
+  r_max: null

@@ -35,9 +35,23 @@ risk:
   - 0.2
   - 0.3
   - 0.5
+  flag_prob: 0.1
+conformal:
+  alpha: 0.1
+  method: split
+  calibration_episodes: 2000
+  seed: 0
+  gamma: 0.005
+  calibrate_if_missing: true
+  data:
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
 controller:
   name: game
   chi: 10.0
+  belief: distribution
 estimator:
   name: gru
   horizon: 10
@@ -62,3 +76,6 @@ estimator:
     length: 96
   model_dir: null
   train_if_missing: true
+sensing:
+  name: fixed
+  r_max: null
