@@ -17,7 +17,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from sabench.conformal.settings import ConformalConfig
 from sabench.controllers import CONTROLLERS, ControllerConfig, FlowSettings
-from sabench.envs import GridWorldEnv, check_env_args
+from sabench.envs import GridWorldEnv, check_env_args, check_sensor_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
 from sabench.risk import RiskModel
@@ -46,6 +46,12 @@ class EnvConfig:
     reward_collision: float = 10.0
     #: Bonus for reaching the goal.
     reward_goal: float = 10.0
+    #: Probability that a visible x-agent is detected at a step (1: perfect sensing).
+    detect_prob: float = 1.0
+    #: Probability that a detection is reported in a random free neighbouring cell.
+    position_noise: float = 0.0
+    #: Steps by which detections arrive late.
+    sensing_delay: int = 0
 
     def build(self, size: int, radius: int) -> GridWorldEnv:
         """The environment for grid side ``size`` and observation radius ``radius``."""
@@ -61,6 +67,9 @@ class EnvConfig:
             reward_step=self.reward_step,
             reward_collision=self.reward_collision,
             reward_goal=self.reward_goal,
+            detect_prob=self.detect_prob,
+            position_noise=self.position_noise,
+            sensing_delay=self.sensing_delay,
         )
 
 
@@ -212,6 +221,13 @@ def validate(cfg: RunConfig) -> None:
         value = getattr(cfg.env, key)
         if not math.isfinite(value):
             raise ConfigError(f"'env.{key}' must be finite (got {value})")
+    try:
+        check_sensor_args(cfg.env.detect_prob, cfg.env.position_noise, cfg.env.sensing_delay)
+    except ConfigError as err:
+        message = str(err)
+        for key in ("detect_prob", "position_noise", "sensing_delay"):
+            message = message.replace(f"'{key}'", f"'env.{key}'")
+        raise ConfigError(message) from None
     hs = cfg.horizon_study
     _int("horizon_study.episodes", hs.episodes, 1)
     _int("horizon_study.anchor_every", hs.anchor_every, 1)

@@ -21,3 +21,9 @@ reward_step: 0.1
 reward_collision: 10.0
 # Bonus for reaching the goal.
 reward_goal: 10.0
+# Imperfect sensors (default off). A visible x-agent is detected with this probability per step.
+detect_prob: 1.0
+# A detection is reported in a random free neighbouring cell with this probability.
+position_noise: 0.0
+# Detections arrive this many steps late.
+sensing_delay: 0

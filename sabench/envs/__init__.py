@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from sabench.envs.grid import COLLISION_KINDS, GridWorldEnv, check_env_args
+from sabench.envs.grid import COLLISION_KINDS, GridWorldEnv, check_env_args, check_sensor_args
 from sabench.envs.maps import GridMap, NextHopField, World, draw_world
 from sabench.envs.xagents import XAGENT_POLICIES
 
@@ -22,5 +22,6 @@ __all__ = [
     "NextHopField",
     "World",
     "check_env_args",
+    "check_sensor_args",
     "draw_world",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from types import MappingProxyType
 from typing import Any, ClassVar
 
@@ -18,6 +19,16 @@ from sabench.types import MOVES, BoolGrid, Cell, ObsArray
 
 #: Collision kinds, as they appear in ``info["collisions"]`` and in the results.
 COLLISION_KINDS: tuple[str, ...] = ("agent", "obstacle", "wall")
+
+
+def check_sensor_args(detect_prob: float, position_noise: float, sensing_delay: int) -> None:
+    """Raise :class:`ConfigError` naming the first imperfect-sensor argument out of range."""
+    for key, value in (("detect_prob", detect_prob), ("position_noise", position_noise)):
+        ok = not isinstance(value, bool) and isinstance(value, int | float)
+        if not (ok and 0.0 <= value <= 1.0):
+            raise ConfigError(f"'{key}' must be a probability in [0, 1] (got {value!r})")
+    if isinstance(sensing_delay, bool) or not isinstance(sensing_delay, int) or sensing_delay < 0:
+        raise ConfigError(f"'sensing_delay' must be an integer >= 0 (got {sensing_delay!r})")
 
 
 def check_env_args(
@@ -142,8 +153,12 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         reward_step: float = 0.1,
         reward_collision: float = 10.0,
         reward_goal: float = 10.0,
+        detect_prob: float = 1.0,
+        position_noise: float = 0.0,
+        sensing_delay: int = 0,
     ) -> None:
         check_env_args(size, radius, obstacle_density, n_xagents, epsilon, max_steps, xagent_policy)
+        check_sensor_args(detect_prob, position_noise, sensing_delay)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 f"'render_mode' must be one of {self.metadata['render_modes']} or None "
@@ -163,6 +178,13 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
             float(reward_collision),
             float(reward_goal),
         )
+        self.detect_prob = float(detect_prob)
+        self.position_noise = float(position_noise)
+        self.sensing_delay = int(sensing_delay)
+        self._imperfect = detect_prob < 1.0 or position_noise > 0.0 or sensing_delay > 0
+        self._noise: np.random.Generator | None = None
+        self._pending: deque[dict[int, Cell]] = deque()
+        self._reported: dict[int, Cell] = {}
         w = 2 * self.radius + 1
         self._window = w
         self._obs_len = w * w + 2
@@ -236,7 +258,10 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         return MappingProxyType(self.observed_cells())
 
     def observed_cells(self) -> dict[int, Cell]:
-        """The x-agents observed this step as a new dict: index -> cell."""
+        """The x-agents observed this step as a new dict: index -> cell (with imperfect sensors:
+        the detections reported now, possibly missed, displaced or late)."""
+        if self._imperfect:
+            return dict(self._reported)
         return {i: self._xpos[i] for i in self._visible}
 
     @property
@@ -256,6 +281,11 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         # The x-agents' randomness is one stream spawned from the episode's generator after the
         # world is drawn, so it does not depend on anything the o-agent does.
         self._xpolicies = spawn_xagents(world, rng, self.xagent_policy, self.epsilon)
+        if self._imperfect:
+            # The sensors' own stream, drawn after everything else: the world and the x-agents'
+            # paths are those of perfect sensing.
+            self._noise = np.random.default_rng(rng.integers(2**63))
+            self._pending = deque()
         size = self.size
         self._pos = divmod(world.starts[0], size)
         self._xpos = [divmod(s, size) for s in world.starts[1:]]
@@ -344,9 +374,48 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
                         break
                 else:
                     visible.append(i)
-                    obs[(dr + rad) * w + dc + rad] = 1.0
+                    if not self._imperfect:
+                        obs[(dr + rad) * w + dc + rad] = 1.0
+        if self._imperfect:
+            self._report(visible, obs)
+            self._visible = tuple(self._reported)
+            return obs
         self._visible = tuple(visible)
         return obs
+
+    def _report(self, visible: list[int], obs: ObsArray) -> None:
+        """Imperfect sensors: detect, displace and delay this step's sightings, then mark what
+        is reported now in the window."""
+        noise = self._noise
+        assert noise is not None  # made at reset
+        size = self.size
+        blocked, width = self._blocked, size + 2
+        now: dict[int, Cell] = {}
+        for i in visible:
+            if self.detect_prob < 1.0 and noise.random() >= self.detect_prob:
+                continue  # missed
+            cell = self._xpos[i]
+            if self.position_noise > 0.0 and noise.random() < self.position_noise:
+                r0, c0 = cell
+                free = [
+                    (r0 + dr, c0 + dc)
+                    for dr, dc in MOVES
+                    if not blocked[(r0 + dr + 1) * width + c0 + dc + 1]
+                ]
+                if free:
+                    cell = free[int(noise.integers(len(free)))]
+            now[i] = cell
+        self._pending.append(now)
+        if len(self._pending) > self.sensing_delay:
+            self._reported = self._pending.popleft()
+        else:
+            self._reported = {}
+        r, c = self._pos
+        rad, w = self.radius, self._window
+        for xr, xc in self._reported.values():
+            dr, dc = xr - r, xc - c
+            if -rad <= dr <= rad and -rad <= dc <= rad:
+                obs[(dr + rad) * w + dc + rad] = 1.0
 
     def render(self) -> Any:
         """An RGB array ``(H, W, 3)`` (``rgb_array``) or a string (``ansi``) per ``render_mode``."""

@@ -43,6 +43,10 @@ class EpisodeLabels:
     epsilon: float
     xagent_policy: str
     trust_horizon: int
+    #: Imperfect sensors (env keys; 1, 0, 0: perfect).
+    detect_prob: float = 1.0
+    position_noise: float = 0.0
+    sensing_delay: int = 0
     #: The sensing policy's name and its ``sensing_*`` parameter columns.
     sensing: str = "fixed"
     sensing_params: tuple[tuple[str, Any], ...] = ()

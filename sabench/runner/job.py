@@ -183,6 +183,9 @@ def _run(
         epsilon=cfg.env.epsilon,
         xagent_policy=cfg.env.xagent_policy,
         trust_horizon=trust,
+        detect_prob=cfg.env.detect_prob,
+        position_noise=cfg.env.position_noise,
+        sensing_delay=cfg.env.sensing_delay,
         sensing=cfg.sensing.name,
         sensing_params=tuple(cfg.sensing.params().items()),
     )

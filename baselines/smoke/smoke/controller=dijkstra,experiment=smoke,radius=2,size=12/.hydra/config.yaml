@@ -18,6 +18,9 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
 horizon_study:
   episodes: 100
   length: null
