@@ -22,7 +22,7 @@ CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper trust train test test-slow test-cluster lint format bench \
+.PHONY: help install run horizon paper trust frontier train test test-slow test-cluster lint format bench \
 	report baseline baseline-check clean
 
 help: ## List the targets
@@ -62,6 +62,12 @@ trust: $(STAMP) ## Run issue 11's evidence (trust horizon x belief x estimator, 
 	$(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/trust/alpha
 	$(PY) -m sabench.report outputs/trust/trust outputs/trust/alpha --out outputs/trust/report
+frontier: $(STAMP) ## Run the safety-versus-sensing frontier (every sensing policy, sizes 15-60), then its report
+	$(PY) -m sabench.run experiment=frontier $(LAUNCHER) progress=false \
+	  hydra.sweep.dir=outputs/frontier/frontier
+	$(PY) -m sabench.run -m sensing=periodic sensing.k=4 radius=3,7 size=15,30,60 episodes=500 \
+	  $(LAUNCHER) progress=false hydra.sweep.dir=outputs/frontier/frontier
+	$(PY) -m sabench.report outputs/frontier/frontier --out outputs/frontier/report
 train: $(STAMP) ## Retrain the default GRU, the DQN of radius 0..7 (GRU live) and the calibrations into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
 	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).

@@ -9,8 +9,8 @@ defaults:
 name: risk
 # Largest radius the policy may use; null means the top-level radius.
 r_max: null
-# Radius with nothing tracked.
-r_min: 1
+# Radius with nothing tracked; null means 1 (or r_max where that is smaller).
+r_min: null
 # Radius while something is tracked but nothing is dangerous; null means r_max.
 r_track: null
 # Steps within which a flagged predicted cell (risk.flag_prob) counts as near the o-agent.

@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from sabench.errors import ResultsError
-from sabench.report import coverage, horizons, manifest, paper, scorecard, sweep
+from sabench.report import coverage, frontier, horizons, manifest, paper, scorecard, sweep
 from sabench.report import trust as trust_evidence
 from sabench.report.aggregate import (
     CELL_KEYS,
@@ -187,6 +187,8 @@ def _compile_source(
             "they would be averaged together. Report each setting as its own sweep; every cell "
             f"is in `{prefix}summary.md`.\n\n"
         )
+    if not episodes.empty and frontier.is_frontier(episodes):
+        readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
     if not summary.empty and not paper.is_fig4(episodes) and not paper.is_fig5(episodes):
         # A sweep of no figure's shape (or a single run): its table, and each swept key.
         readme.append(results_markdown(summary, prefix))

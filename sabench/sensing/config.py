@@ -68,8 +68,8 @@ class RiskSensingConfig(FixedSensingConfig):
     """Schema of ``conf/sensing/risk.yaml`` (rule in :class:`~sabench.sensing.RiskSensing`)."""
 
     name: str = "risk"
-    #: Radius with nothing tracked.
-    r_min: int = 1
+    #: Radius with nothing tracked; null means 1 (or r_max where that is smaller).
+    r_min: int | None = None
     #: Radius while something is tracked but nothing is dangerous; null: r_max.
     r_track: int | None = None
     #: Steps within which a flagged predicted cell counts as near the o-agent.
@@ -82,27 +82,33 @@ class RiskSensingConfig(FixedSensingConfig):
     def validate(self, radius: int) -> None:
         super().validate(radius)
         r_max = self.radius(radius)
-        check_int("sensing.r_min", self.r_min, 0)
-        if self.r_min > r_max:
-            raise ConfigError(
-                f"'sensing.r_min' must be <= sensing.r_max ({r_max}) (got {self.r_min})"
-            )
+        if self.r_min is not None:
+            check_int("sensing.r_min", self.r_min, 0)
+            if self.r_min > r_max:
+                raise ConfigError(
+                    f"'sensing.r_min' must be <= sensing.r_max ({r_max}) (got {self.r_min})"
+                )
+        r_min = self.low(r_max)
         if self.r_track is not None:
             check_int("sensing.r_track", self.r_track, 0)
-            if not self.r_min <= self.r_track <= r_max:
+            if not r_min <= self.r_track <= r_max:
                 raise ConfigError(
                     f"'sensing.r_track' must be in [sensing.r_min, sensing.r_max] = "
-                    f"[{self.r_min}, {r_max}] (got {self.r_track})"
+                    f"[{r_min}, {r_max}] (got {self.r_track})"
                 )
         check_int("sensing.reach", self.reach, 0)
         check_int("sensing.hold", self.hold, 0)
         check_int("sensing.grow_every", self.grow_every, 0)
 
+    def low(self, r_max: int) -> int:
+        """``r_min``, with null read as 1 (or ``r_max`` where that is smaller)."""
+        return min(1, r_max) if self.r_min is None else self.r_min
+
     def build(self, radius: int, **context: Any) -> SensingPolicy:
         r_max = self.radius(radius)
         return RiskSensing(
             r_max,
-            self.r_min,
+            self.low(r_max),
             r_max if self.r_track is None else self.r_track,
             self.reach,
             float(context.get("flag_prob", 0.1)),
