@@ -188,3 +188,31 @@ def test_frontier_finds_r_star_the_front_and_the_iso_safety_ratio() -> None:
     assert pd.isna(table.loc["heading r=3", "iso_safety_ratio"])  # not as safe as r*
     assert not table.loc["fixed r=3", "pareto"] and table.loc["periodic r=3 k=2", "pareto"]
     assert table.loc["fixed r=1", "pareto"]  # the cheapest point is on the front
+
+
+def test_the_frontier_smoke_preset_runs_and_reports(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", *args], cwd=tmp_path, capture_output=True, text=True, env=env
+        )
+
+    sweep = tmp_path / "frontier"
+    done = run("sabench.run", "experiment=frontier_smoke", "episodes=6", f"hydra.sweep.dir={sweep}")
+    assert done.returncode == 0, done.stderr
+    rep = run("sabench.report", str(sweep), "--out", str(tmp_path / "rep"), "--boot", "200")
+    assert rep.returncode == 0, rep.stderr
+    table = pd.read_csv(tmp_path / "rep" / "frontier.csv")
+    assert len(table) == 2 * 3 * 4  # sizes x radii x policies
+    assert set(table["sensing"]) == {"fixed", "periodic", "risk", "heading"}
+    assert table["pareto"].any() and (tmp_path / "rep" / "frontier.png").exists()
+    fixed = table[table["sensing"] == "fixed"]
+    assert (fixed.sort_values("radius").groupby("size")["cells_per_step"].diff().dropna() > 0).all()
+    assert "Safety against sensing" in (tmp_path / "rep" / "README.md").read_text()
