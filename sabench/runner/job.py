@@ -41,6 +41,7 @@ from sabench.config import (
 from sabench.conformal.study import CoverageScorer
 from sabench.controllers import SituationalAgent
 from sabench.monitor import EpisodeMonitor, ProcessMonitor
+from sabench.runner.calibrated import region_beliefs, sensing_policy
 from sabench.runner.danger import DangerTally
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, joint_table, per_episode
@@ -255,54 +256,6 @@ def _run(
     extra = tuple(f for f in names if (out_dir / f).exists())
     _complete(out_dir, started, (episodes_file, "metadata.json", *extra))
     return table
-
-
-def sensing_policy(cfg: RunConfig, estimator: Any, radius: int) -> Any:
-    """The run's sensing policy; None for ``fixed`` at the env's radius (nothing to filter).
-
-    ``sensing=risk`` reads the prediction risk per age from the estimator's calibration (made
-    first if missing); without an estimator every tracked x-agent counts as risky.
-    """
-    if cfg.sensing.name == "fixed":
-        return None
-    context: dict[str, Any] = {"flag_prob": cfg.risk.flag_prob, "r_risk": cfg.risk.threshold}
-    if cfg.sensing.name == "risk" and cfg.estimator.name != "none":
-        from sabench.conformal.calibration import obtain
-
-        hs = cfg.horizon_study
-        calibration = obtain(
-            cfg.estimator,
-            cfg.conformal,
-            cfg.size,
-            hs.length or 4 * cfg.size,
-            hs.min_history,
-            estimator=estimator,
-        )
-        context["risk_by_age"] = calibration.risk(cfg.risk.model())
-    return cfg.sensing.build(radius, **context)
-
-
-def region_beliefs(cfg: RunConfig, estimator: Any) -> Any:
-    """The calibrated regions of ``controller.belief=region`` (None under ``distribution``).
-
-    The estimator's calibration is loaded, or made first (with ``estimator``) if missing.
-    """
-    if getattr(cfg.controller, "belief", "distribution") != "region":
-        return None
-    from sabench.conformal.calibration import obtain
-    from sabench.conformal.regions import RegionBeliefs
-
-    hs = cfg.horizon_study
-    calibration = obtain(
-        cfg.estimator,
-        cfg.conformal,
-        cfg.size,
-        hs.length or 4 * cfg.size,
-        hs.min_history,
-        estimator=estimator,
-    )
-    c = cfg.conformal
-    return RegionBeliefs(calibration, c.alpha, c.method, c.gamma)
 
 
 def _provenance(
