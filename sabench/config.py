@@ -351,11 +351,10 @@ def resolve_trust_horizon(cfg: RunConfig) -> tuple[int, dict[str, Any]]:
     elif cfg.estimator.name == "none":
         out = (0, {"source": "auto", "rule": "estimator=none: nothing to trust"})
     else:
-        from sabench.conformal.calibration import obtain
+        from sabench.conformal.calibration import obtain_for
 
         est = cfg.estimator
-        hs = cfg.horizon_study
-        cal = obtain(est, cfg.conformal, cfg.size, hs.length or 4 * cfg.size, hs.min_history)
+        cal = obtain_for(cfg)
         belief = getattr(cfg.controller, "belief", "distribution")
         if belief == "region":
             value = cal.trust_region(cfg.conformal.alpha)

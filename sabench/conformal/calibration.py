@@ -347,6 +347,20 @@ def obtain(
     return calibration
 
 
+def obtain_for(cfg: Any, estimator: Estimator | None = None) -> Calibration:
+    """:func:`obtain` for a run config (its estimator, ``conformal`` block, size and the horizon
+    study's trajectory length and ``min_history``): what every run that needs one calls."""
+    hs = cfg.horizon_study
+    return obtain(
+        cfg.estimator,
+        cfg.conformal,
+        cfg.size,
+        hs.length or 4 * cfg.size,
+        hs.min_history,
+        estimator=estimator,
+    )
+
+
 def _version() -> str:
     from sabench import __version__
 

@@ -209,3 +209,36 @@ class WindowPropagator:
             (self.neighbour[lo:hi] - out_lo).ravel(), share.ravel(), minlength=out_hi - out_lo
         )
         return GridDist(r0, 0, out[lo - out_lo : hi - out_lo].reshape(rows, size))
+
+
+class SquareWindow:
+    """The square of radius ``H`` around a flat ``origin``, clipped to the grid: where a joint
+    (cell, goal) propagation of ``H`` steps lives (no mass leaves it), with a sink index ``K``
+    for moves out of it.
+
+    Attributes:
+        rlo, clo: The top-left cell.
+        rows, width: Its shape.
+        flat: The window's flat cells in row-major order, ``(K,)``.
+        K: Its number of cells (and the sink's index).
+    """
+
+    __slots__ = ("K", "chi", "clo", "flat", "rhi", "rlo", "rows", "size", "width")
+
+    def __init__(self, origin: int, H: int, size: int) -> None:
+        r0, c0 = divmod(origin, size)
+        self.rlo, self.rhi = max(r0 - H, 0), min(r0 + H, size - 1)
+        self.clo, self.chi = max(c0 - H, 0), min(c0 + H, size - 1)
+        self.rows, self.width = self.rhi - self.rlo + 1, self.chi - self.clo + 1
+        self.size = size
+        wr, wc = np.divmod(np.arange(self.rows * self.width), self.width)
+        self.flat = (wr + self.rlo) * size + (wc + self.clo)
+        self.K = int(self.flat.shape[0])
+
+    def local(self, cells: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """The window index of each flat cell, ``K`` for cells outside it (or negative)."""
+        rr, cc = np.divmod(cells, self.size)
+        inside = (
+            (cells >= 0) & (rr >= self.rlo) & (rr <= self.rhi) & (cc >= self.clo) & (cc <= self.chi)
+        )
+        return np.where(inside, (rr - self.rlo) * self.width + (cc - self.clo), self.K)

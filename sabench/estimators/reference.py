@@ -18,6 +18,7 @@ import numpy.typing as npt
 
 from sabench.controllers.base import Briefing
 from sabench.estimators.base import CellDist, Estimator, Rollout, Track
+from sabench.estimators.propagation import SquareWindow
 from sabench.estimators.settings import EstimatorSettings
 from sabench.types import MOVES, Cell
 
@@ -155,18 +156,11 @@ class OracleEstimator(Estimator):
         """
         H, world = self.horizon, self.world
         size, eps = world.size, float(policy.epsilon)
+        window = SquareWindow(origin, H, size)
         r0, c0 = divmod(origin, size)
-        rlo, rhi = max(r0 - H, 0), min(r0 + H, size - 1)
-        clo, chi = max(c0 - H, 0), min(c0 + H, size - 1)
-        width = chi - clo + 1
-        wr, wc = np.divmod(np.arange((rhi - rlo + 1) * width), width)
-        flat = (wr + rlo) * size + (wc + clo)  # the window's flat cells, (K,)
-        K = flat.shape[0]
-
-        def local(cells: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
-            rr, cc = np.divmod(cells, size)
-            inside = (cells >= 0) & (rr >= rlo) & (rr <= rhi) & (cc >= clo) & (cc <= chi)
-            return np.where(inside, (rr - rlo) * width + (cc - clo), K)
+        flat, K, local = window.flat, window.K, window.local
+        rlo, clo, width = window.rlo, window.clo, window.width
+        wr, wc = np.divmod(np.arange(K), width)
 
         # Legal moves of each window cell, in action order (the sink K where blocked).
         free = ~world.obstacles.ravel()

@@ -18,17 +18,9 @@ def sensing_policy(cfg: RunConfig, estimator: Any, radius: int) -> Any:
         return None
     context: dict[str, Any] = {"flag_prob": cfg.risk.flag_prob, "r_risk": cfg.risk.threshold}
     if cfg.sensing.name == "risk" and cfg.estimator.name != "none":
-        from sabench.conformal.calibration import obtain
+        from sabench.conformal.calibration import obtain_for
 
-        hs = cfg.horizon_study
-        calibration = obtain(
-            cfg.estimator,
-            cfg.conformal,
-            cfg.size,
-            hs.length or 4 * cfg.size,
-            hs.min_history,
-            estimator=estimator,
-        )
+        calibration = obtain_for(cfg, estimator)
         context["risk_by_age"] = calibration.risk(cfg.risk.model())
     return cfg.sensing.build(radius, **context)
 
@@ -40,17 +32,9 @@ def region_beliefs(cfg: RunConfig, estimator: Any) -> Any:
     """
     if getattr(cfg.controller, "belief", "distribution") != "region":
         return None
-    from sabench.conformal.calibration import obtain
+    from sabench.conformal.calibration import obtain_for
     from sabench.conformal.regions import RegionBeliefs
 
-    hs = cfg.horizon_study
-    calibration = obtain(
-        cfg.estimator,
-        cfg.conformal,
-        cfg.size,
-        hs.length or 4 * cfg.size,
-        hs.min_history,
-        estimator=estimator,
-    )
+    calibration = obtain_for(cfg, estimator)
     c = cfg.conformal
     return RegionBeliefs(calibration, c.alpha, c.method, c.gamma)

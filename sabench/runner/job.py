@@ -310,17 +310,9 @@ def _run_horizon(
     threads = set_torch_threads(cfg.torch_threads)
     estimator_cfg = estimator_config(cfg)
     estimator = estimator_cfg.build()
-    hs = cfg.horizon_study
-    from sabench.conformal.calibration import obtain  # the model store imports the runner
+    from sabench.conformal.calibration import obtain_for  # the model store imports the runner
 
-    calibration = obtain(
-        estimator_cfg,
-        cfg.conformal,
-        cfg.size,
-        hs.length or 4 * cfg.size,
-        hs.min_history,
-        estimator=estimator,
-    )
+    calibration = obtain_for(cfg, estimator)
     scorer = CoverageScorer(calibration, cfg.conformal.alpha, cfg.conformal.gamma, cfg.seed)
     job_monitor = ProcessMonitor()
     job_monitor.start()

@@ -11,7 +11,7 @@ import numpy.typing as npt
 
 from sabench.estimators.base import CellDist
 from sabench.estimators.goal.state import _Belief
-from sabench.estimators.propagation import GridDist
+from sabench.estimators.propagation import GridDist, SquareWindow
 from sabench.types import Cell
 
 if TYPE_CHECKING:
@@ -69,19 +69,9 @@ class _JointSteps:
         self.origin = origin_cell
         eps = est.epsilon_estimate
         origin = int(world.free[held.cell])
-        r0, c0 = divmod(origin, size)
-        rlo, rhi = max(r0 - H, 0), min(r0 + H, size - 1)
-        clo, chi = max(c0 - H, 0), min(c0 + H, size - 1)
-        width = chi - clo + 1
-        wr, wc = np.divmod(np.arange((rhi - rlo + 1) * width), width)
-        flat = (wr + rlo) * size + (wc + clo)  # the window's flat cells, (K,)
-        K = int(flat.shape[0])
-        self.window = (rlo, clo, rhi - rlo + 1, width)
-
-        def local(cells: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
-            rr, cc = np.divmod(cells, size)
-            inside = (rr >= rlo) & (rr <= rhi) & (cc >= clo) & (cc <= chi)
-            return np.where(inside, (rr - rlo) * width + (cc - clo), K)
+        square = SquareWindow(origin, H, size)
+        flat, K, local = square.flat, square.K, square.local
+        self.window = (square.rlo, square.clo, square.rows, square.width)
 
         # Each window cell's neighbour per move (the sink K where blocked), from the map's.
         moves = est._flat_nbr[flat]
