@@ -16,6 +16,11 @@ LAUNCHER ?= hydra/launcher=joblib
 # The paper's figures (conf/experiment/) and where `make paper` puts them.
 PAPER    := paper_fig4 paper_fig5 paper_fig6
 PAPER_OUT = $(foreach e,$(PAPER),outputs/paper/$(e))
+# What `make frontier` and `make baseline` add to each frontier preset (one sweep per quoted
+# group, same sizes and episodes): periodic every 4 steps, and the square-window ablations of
+# the risk and heading policies.
+FRONTIER_EXTRA := "sensing=periodic sensing.k=4 radius=3,7" \
+  "sensing=risk,heading sensing.shape=choice(square) radius=range(0,8)"
 # Where `make baseline-check` re-runs the smoke presets (a new folder each time).
 ifndef CHECK_DIR
 CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
@@ -62,12 +67,15 @@ trust: $(STAMP) ## Run issue 11's evidence (trust horizon x belief x estimator, 
 	$(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/trust/alpha
 	$(PY) -m sabench.report outputs/trust/trust outputs/trust/alpha --out outputs/trust/report
-frontier: $(STAMP) ## Run the safety-versus-sensing frontier (every sensing policy, sizes 15-60), then its report
-	$(PY) -m sabench.run experiment=frontier $(LAUNCHER) progress=false \
-	  hydra.sweep.dir=outputs/frontier/frontier
-	$(PY) -m sabench.run -m sensing=periodic sensing.k=4 radius=3,7 size=15,30,60 episodes=500 \
-	  $(LAUNCHER) progress=false hydra.sweep.dir=outputs/frontier/frontier
-	$(PY) -m sabench.report outputs/frontier/frontier --out outputs/frontier/report
+frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and noisy (sizes 15-60), then its report
+	for e in frontier frontier_noise; do \
+	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) progress=false \
+	    hydra.sweep.dir=outputs/frontier/$$e || exit 1; \
+	  for extra in $(FRONTIER_EXTRA); do \
+	    $(PY) -m sabench.run experiment=$$e -m $$extra $(LAUNCHER) progress=false \
+	      hydra.sweep.dir=outputs/frontier/$$e || exit 1; done; done
+	$(PY) -m sabench.report outputs/frontier/frontier outputs/frontier/frontier_noise \
+	  --out outputs/frontier/report
 train: $(STAMP) ## Retrain the default GRU, the DQN of radius 0..7 (GRU live) and the calibrations into baselines/models
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
 	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).
@@ -99,12 +107,12 @@ bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tabl
 
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)
 	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) baselines/trust/trust \
-	  baselines/trust/alpha --out reports
+	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
-baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers, trust)
+baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers, trust, frontier)
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
-	  baselines/trust
+	  baselines/trust baselines/frontier baselines/frontier_noise
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status
@@ -120,6 +128,13 @@ baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, 
 	    hydra.sweep.dir=baselines/trust/$$d || exit 1; \
 	  $(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	    compress=true progress=false hydra.sweep.dir=baselines/trust/$$d || exit 1; done
+	@# Issue 12's frontier, noiseless and noisy, with the same extras as `make frontier`.
+	for e in frontier frontier_noise; do \
+	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
+	    hydra.sweep.dir=baselines/$$e || exit 1; \
+	  for extra in $(FRONTIER_EXTRA); do \
+	    $(PY) -m sabench.run experiment=$$e -m $$extra $(LAUNCHER) compress=true progress=false \
+	      hydra.sweep.dir=baselines/$$e || exit 1; done; done
 	# Hydra's own record of its settings and the empty logs are not needed to report.
 	find baselines -name run.log -delete -o -name hydra.yaml -path '*/.hydra/*' -delete
 	$(MAKE) report

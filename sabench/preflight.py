@@ -154,6 +154,40 @@ def _check_keys(point: list[Override], groups: dict[str, list[str]], config_name
 _ABSENT = object()
 
 
+def _check_swept_group_keys(
+    parsed: list[Override], params: list[str], groups: dict[str, list[str]], head: DictConfig
+) -> None:
+    """Refuse a plain override of a key that only the swept options of its group have.
+
+    Hydra composes a sweep's command line once, with the groups' defaults, before it sweeps; a
+    plain ``sensing.shape=square`` beside ``sensing=risk,heading`` then meets ``sensing=fixed``,
+    which has no ``shape``, and Hydra stops after the plan. A one-value sweep
+    (``sensing.shape=choice(square)``) is applied per job instead.
+    """
+    swept = {o.get_key_element() for o in parsed if o.is_sweep_override()}
+    swept |= {line.split("=", 1)[0] for line in params}
+    for override in parsed:
+        key = override.get_key_element()
+        group = key.split(".", 1)[0]
+        if (
+            override.is_sweep_override()
+            or group not in groups
+            or group not in swept
+            or key == group
+            or override.is_add()
+            or override.is_force_add()
+            or override.is_delete()
+        ):
+            continue
+        if OmegaConf.select(head, key, default=_ABSENT) is _ABSENT:
+            value = override.get_value_element_as_str()
+            raise ConfigError(
+                f"'{override.input_line}': {group}={head[group].name} (the default, which Hydra "
+                f"composes before sweeping {group}) has no '{key}'; write it as a sweep of one "
+                f"value, '{key}=choice({value})', so that each job sets it"
+            )
+
+
 def _describe(err: BaseException, line: str) -> str:
     cause: BaseException | None = err
     while cause is not None:
@@ -407,6 +441,8 @@ def plan(argv: Sequence[str]) -> Plan | None:
         if sweeps and not multirun:
             raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
         points = expand([*params, *overrides], multirun) if multirun else expand(overrides, False)
+        if multirun:
+            _check_swept_group_keys(parsed, params, groups, head)
         for line in hydra_lines:
             if line.split("=", 1)[0] == "hydra.sweep.subdir":
                 raise ConfigError(

@@ -85,6 +85,10 @@ def test_defaults_are_the_spec_defaults() -> None:
         (["-m", "radius=0,3,-1"], "'radius' must be >= 0 (got -1) (job radius=-1)"),
         (["radius=0,3"], "add -m"),
         (["env.epsilon=2"], "'env.epsilon' must be in [0, 1] (got 2.0)"),
+        (
+            ["-m", "sensing=risk,heading", "sensing.shape=square"],
+            "write it as a sweep of one value, 'sensing.shape=choice(square)'",
+        ),
     ],
 )
 def test_bad_input_is_one_clear_line(argv: list[str], needle: str) -> None:
@@ -98,6 +102,7 @@ def test_bad_input_is_one_clear_line(argv: list[str], needle: str) -> None:
 def test_preflight_counts_every_sweep_point() -> None:
     assert preflight(["-m", "radius=0,3,7", "size=8,10"]) == 6
     assert preflight(["size=8"]) == 1
+    assert preflight(["-m", "sensing=risk,heading", "sensing.shape=choice(square)"]) == 2
 
 
 def test_help_and_cfg_are_not_runs() -> None:

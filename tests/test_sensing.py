@@ -13,6 +13,7 @@ from sabench.controllers import DQNConfig, GameConfig, XAgentBelief
 from sabench.errors import ConfigError
 from sabench.estimators import GRUConfig
 from sabench.sensing import (
+    DiamondSensingConfig,
     FixedSensingConfig,
     HeadingSensingConfig,
     PeriodicSensingConfig,
@@ -20,6 +21,7 @@ from sabench.sensing import (
     RiskSensingConfig,
     Window,
 )
+from sabench.types import MOVES
 from tests.helpers import run_tiny, tiny_config, without_timing
 
 UP, LEFT, DOWN, RIGHT = range(4)
@@ -35,6 +37,42 @@ def test_windows_of_the_square_and_the_blind_step() -> None:
     assert w.contains(-2, 2) and not w.contains(3, 0)
     blind = Window.square(0)
     assert blind.blind and blind.cells == 0 and not blind.contains(0, 0)
+
+
+def _brute_cells(w: Window) -> int:
+    span = range(-8, 9)
+    return sum(w.contains(dr, dc) for dr in span for dc in span)
+
+
+def test_the_diamond_and_cut_windows_count_what_they_contain() -> None:
+    for r in range(6):
+        d = Window.diamond(r)
+        assert d.cells == _brute_cells(d) == (2 * r * (r + 1) + 1 if r else 0)
+        assert d.reach == r
+    assert Window.diamond(2).contains(0, -2) and not Window.diamond(2).contains(1, -2)
+    for box in (Window(4, 1, 2, 2), Window(0, 3, 5, 1), Window(2, 2, 2, 2)):
+        for m in range(6):
+            cut = box.cut("diamond", m)
+            assert cut.cells == _brute_cells(cut), (box, m)
+        assert box.cut("square", 1) == box
+
+
+def test_the_diamond_of_radius_two_is_the_next_step_s_danger_set() -> None:
+    # Every relative cell from which an x-agent can meet the o-agent at the next step (same cell,
+    # a swap, or walking into a blocked o-agent), whatever either does: exactly diamond(2).
+    danger = set()
+    for dr in range(-4, 5):
+        for dc in range(-4, 5):
+            for xr, xc in MOVES:
+                for o in (*MOVES, (0, 0)):  # (0, 0): the o-agent blocked in place
+                    meet = (dr + xr, dc + xc) == o
+                    swap = (dr, dc) == o and (dr + xr, dc + xc) == (0, 0)
+                    if meet or swap:
+                        danger.add((dr, dc))
+    window = Window.diamond(2)
+    square = {(dr, dc) for dr in range(-4, 5) for dc in range(-4, 5) if window.contains(dr, dc)}
+    assert danger == square
+    assert not danger <= {c for c in square if Window.square(1).contains(*c)}
 
 
 def test_fixed_and_periodic() -> None:
@@ -81,7 +119,7 @@ def test_risk_widens_on_danger_and_narrows_when_nothing_is_tracked() -> None:
 
 
 def test_heading_looks_ahead_of_the_planned_move() -> None:
-    heading = HeadingSensingConfig(back=1, side=2).build(4)
+    heading = HeadingSensingConfig(back=1, side=2, shape="square").build(4)
     up = heading.window(0, (5, 5), UP, [], None)
     assert up == Window(4, 1, 2, 2) and up.cells == 6 * 5
     assert up.contains(-4, 2) and not up.contains(2, 0) and not up.contains(0, 3)
@@ -89,6 +127,20 @@ def test_heading_looks_ahead_of_the_planned_move() -> None:
     assert heading.window(0, (5, 5), DOWN, [], None) == Window(1, 4, 2, 2)
     assert heading.window(0, (5, 5), LEFT, [], None) == Window(2, 2, 4, 1)
     assert up.cells < Window.square(4).cells
+    # The default diamond shape cuts the rectangle to Manhattan distance r_max.
+    cut = HeadingSensingConfig(back=1, side=2).build(4).window(0, (5, 5), UP, [], None)
+    assert cut == Window(4, 1, 2, 2, manhattan=4)
+    assert cut.contains(-2, 2) and not cut.contains(-4, 1) and cut.cells == 24
+
+
+def test_diamond_policy_and_the_risk_policy_s_shape() -> None:
+    diamond = DiamondSensingConfig().build(3)
+    assert all(diamond.window(t, (5, 5), UP, [], None) == Window.diamond(3) for t in range(3))
+    # Nothing tracked yet: the default r_min is 2, in the default diamond shape.
+    assert RiskSensingConfig().build(5).window(0, (5, 5), UP, [], None) == Window.diamond(2)
+    square = RiskSensingConfig(shape="square", grow_every=0).build(5)
+    assert square.window(0, (5, 5), UP, [], None) == Window.square(2)
+    assert RiskSensingConfig().build(1).window(0, (5, 5), UP, [], None) == Window.diamond(1)
 
 
 def test_fixed_sensing_gives_today_s_episodes_and_costs_its_square(tmp_path: Path) -> None:
@@ -117,14 +169,17 @@ def test_sensing_changes_no_world(tmp_path: Path) -> None:
             controller=GameConfig(),
             estimator=GRUConfig(),
             episodes=8,
-            env={"n_xagents": 2},
+            env={"n_xagents": 2, **noise},
             sensing=cfg,
         )
-        for name, cfg in (
-            ("fixed", FixedSensingConfig()),
-            ("periodic", PeriodicSensingConfig(k=4)),
-            ("risk", RiskSensingConfig(r_min=0)),
-            ("heading", HeadingSensingConfig(back=0, side=0)),
+        for name, cfg, noise in (
+            ("fixed", FixedSensingConfig(), {}),
+            ("periodic", PeriodicSensingConfig(k=4), {}),
+            ("risk", RiskSensingConfig(r_min=0), {}),
+            ("heading", HeadingSensingConfig(back=0, side=0), {}),
+            ("diamond", DiamondSensingConfig(), {}),
+            ("noisy", FixedSensingConfig(), {"detect_prob": 0.8, "position_noise": 0.1}),
+            ("noisy risk", RiskSensingConfig(), {"detect_prob": 0.8, "position_noise": 0.1}),
         )
     }
     ref = rows["fixed"]
@@ -132,8 +187,10 @@ def test_sensing_changes_no_world(tmp_path: Path) -> None:
         assert table["map_id"].tolist() == ref["map_id"].tolist(), name
         assert table["shortest_path"].tolist() == ref["shortest_path"].tolist(), name
     assert rows["periodic"]["sensing_blind_steps"].sum() > 0
+    assert rows["noisy"]["detect_prob"].eq(0.8).all()
     per_step = {n: t["sensing_cells"].sum() / t["steps"].sum() for n, t in rows.items()}
     assert per_step["periodic"] < per_step["fixed"] and per_step["heading"] < per_step["fixed"]
+    assert per_step["diamond"] < per_step["fixed"]
 
 
 @pytest.mark.parametrize(
@@ -143,6 +200,7 @@ def test_sensing_changes_no_world(tmp_path: Path) -> None:
         (RiskSensingConfig(r_min=1, r_track=0), "'sensing.r_track' must be in"),
         (PeriodicSensingConfig(k=0), "'sensing.k' must be >= 1"),
         (HeadingSensingConfig(side=-1), "'sensing.side' must be >= 0"),
+        (RiskSensingConfig(shape="circle"), "'sensing.shape' must be one of square, diamond"),
         (FixedSensingConfig(r_max=-1), "'sensing.r_max' must be >= 0"),
     ],
 )
@@ -178,6 +236,8 @@ def test_frontier_finds_r_star_the_front_and_the_iso_safety_ratio() -> None:
             row.update(dict.fromkeys(frontier.PARAM_COLUMNS))
             if sensing == "periodic":
                 row["sensing_k"] = 2
+            if sensing == "heading":
+                row["sensing_shape"] = "diamond"
             row["sensing_cells"] = cells * 10
             rows.append(row)
     episodes = pd.DataFrame(rows)
@@ -185,7 +245,7 @@ def test_frontier_finds_r_star_the_front_and_the_iso_safety_ratio() -> None:
     table = frontier.frontier_table(episodes, seed=0, n_boot=300).set_index("policy")
     assert (table["r_star"] == "fixed r=2").all()
     assert table.loc["periodic r=3 k=2", "iso_safety_ratio"] == pytest.approx(24.5 / 25)
-    assert pd.isna(table.loc["heading r=3", "iso_safety_ratio"])  # not as safe as r*
+    assert pd.isna(table.loc["heading r=3 shape=diamond", "iso_safety_ratio"])  # not as safe as r*
     assert not table.loc["fixed r=3", "pareto"] and table.loc["periodic r=3 k=2", "pareto"]
     assert table.loc["fixed r=1", "pareto"]  # the cheapest point is on the front
 
@@ -210,8 +270,8 @@ def test_the_frontier_smoke_preset_runs_and_reports(tmp_path: Path) -> None:
     rep = run("sabench.report", str(sweep), "--out", str(tmp_path / "rep"), "--boot", "200")
     assert rep.returncode == 0, rep.stderr
     table = pd.read_csv(tmp_path / "rep" / "frontier.csv")
-    assert len(table) == 2 * 3 * 4  # sizes x radii x policies
-    assert set(table["sensing"]) == {"fixed", "periodic", "risk", "heading"}
+    assert len(table) == 2 * 3 * 5  # sizes x radii x policies
+    assert set(table["sensing"]) == {"fixed", "periodic", "risk", "heading", "diamond"}
     assert table["pareto"].any() and (tmp_path / "rep" / "frontier.png").exists()
     fixed = table[table["sensing"] == "fixed"]
     assert (fixed.sort_values("radius").groupby("size")["cells_per_step"].diff().dropna() > 0).all()

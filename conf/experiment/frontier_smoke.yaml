@@ -9,4 +9,4 @@ hydra:
     params:
       size: 8,12
       radius: 0,2,4
-      sensing: fixed,periodic,risk,heading
+      sensing: fixed,periodic,risk,heading,diamond

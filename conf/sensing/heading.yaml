@@ -1,5 +1,6 @@
 # A rectangle ahead of the o-agent's planned move: r_max cells ahead, `back` behind, `side` to
-# either side (cheaper than the square of the same reach). Schema: sabench.sensing.HeadingSensingConfig.
+# either side, cut to Manhattan distance r_max with shape diamond (cheaper than the square of the
+# same reach). Schema: sabench.sensing.HeadingSensingConfig.
 defaults:
   - base_heading
 
@@ -11,3 +12,5 @@ r_max: null
 back: 1
 # Cells scanned to either side.
 side: 2
+# Window shape: diamond (the rectangle cut to Manhattan distance r_max), or square.
+shape: diamond

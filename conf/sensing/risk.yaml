@@ -1,4 +1,4 @@
-# A square whose radius follows the risk of what is tracked: r_max when a belief flags a cell
+# A window (diamond or square) whose radius follows the risk of what is tracked: r_max when a belief flags a cell
 # within `reach` of the o-agent or its prediction risk exceeds R_max (risk.threshold, from the
 # estimator's calibration), r_track while something is tracked, else r_min widened with the time
 # since anything was sensed. Schema: sabench.sensing.RiskSensingConfig.
@@ -9,7 +9,8 @@ defaults:
 name: risk
 # Largest radius the policy may use; null means the top-level radius.
 r_max: null
-# Radius with nothing tracked; null means 1 (or r_max where that is smaller).
+# Radius with nothing tracked; null means 2 (or r_max where that is smaller): the smallest window
+# holding every cell a collision can come from at the next step (Manhattan distance <= 2).
 r_min: null
 # Radius while something is tracked but nothing is dangerous; null means r_max.
 r_track: null
@@ -19,3 +20,5 @@ reach: 2
 hold: 3
 # Widen by one every this many steps since anything was sensed (0: never).
 grow_every: 4
+# Window shape: diamond (the Manhattan ball of the radius), or square.
+shape: diamond

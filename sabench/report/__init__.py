@@ -187,13 +187,16 @@ def _compile_source(
             "they would be averaged together. Report each setting as its own sweep; every cell "
             f"is in `{prefix}summary.md`.\n\n"
         )
-    if not episodes.empty and frontier.is_frontier(episodes):
+    is_frontier = not episodes.empty and frontier.is_frontier(episodes)
+    if is_frontier:
         readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
     if not summary.empty and not paper.is_fig4(episodes) and not paper.is_fig5(episodes):
-        # A sweep of no figure's shape (or a single run): its table, and each swept key.
+        # A sweep of no figure's shape (or a single run): its table, and each swept key (a
+        # frontier's keys are the policies' own parameters: its frontier section shows them).
         readme.append(results_markdown(summary, prefix))
-        text, _ = sweep.sweep_section(episodes, summary, out_dir, prefix, seed, n_boot)
-        readme.append(text)
+        if not is_frontier:
+            text, _ = sweep.sweep_section(episodes, summary, out_dir, prefix, seed, n_boot)
+            readme.append(text)
     baseline = paired_baseline(episodes) if not episodes.empty else None
     if baseline is not None:
         pairs = paired_differences(episodes, baseline=baseline, seed=seed, n_boot=n_boot)

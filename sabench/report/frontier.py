@@ -41,9 +41,16 @@ def is_frontier(episodes: pd.DataFrame) -> bool:
     return episodes["sensing"].nunique() > 1
 
 
+def _value(v: object) -> object:
+    """A parameter as a label shows it: whole numbers without a decimal point."""
+    if isinstance(v, str):
+        return v
+    return int(v) if float(v).is_integer() else v  # type: ignore[arg-type]
+
+
 def _label(row: pd.Series) -> str:
     params = [
-        f"{c.removeprefix('sensing_')}={int(row[c]) if float(row[c]).is_integer() else row[c]}"
+        f"{c.removeprefix('sensing_')}={_value(row[c])}"
         for c in PARAM_COLUMNS
         if c in row and pd.notna(row[c])
     ]
@@ -60,7 +67,12 @@ def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) ->
     """One row per (size, policy): collisions with CI, cells and CPU per step, Pareto flag,
     whether it is as safe as ``r*`` and its iso-safety cost ratio."""
     eps = episodes.copy()
-    eps["policy"] = [_label(r) for _, r in eps.iterrows()]
+    keys = ["sensing", "radius", *(c for c in PARAM_COLUMNS if c in eps)]
+    # One label per setting (not per episode); NaN parameters stay NaN in the group keys.
+    codes = eps.groupby(keys, dropna=False, sort=False).ngroup()
+    firsts = eps.loc[~codes.duplicated()]
+    labels = dict(zip(codes[firsts.index], (_label(r) for _, r in firsts.iterrows()), strict=True))
+    eps["policy"] = codes.map(labels)
     rng = np.random.default_rng(seed)
     rows = []
     for size, by_size in eps.groupby("size", sort=True):
@@ -88,6 +100,7 @@ def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) ->
                     "size": size,
                     "policy": policy,
                     "sensing": g["sensing"].iloc[0],
+                    "family": _family(g.iloc[0]),
                     "radius": int(g["radius"].iloc[0]),
                     "episodes": len(g),
                     "collisions_agent": coll.mean(),
@@ -133,36 +146,68 @@ def _as_safe(a: pd.DataFrame, b: pd.DataFrame, rng: np.random.Generator, n_boot:
     return _boot(d, rng, n_boot)[1] <= SAFE_MARGIN
 
 
+def _family(row: pd.Series) -> str:
+    shape = row.get("sensing_shape")
+    return f"{row['sensing']} ({shape})" if isinstance(shape, str) else str(row["sensing"])
+
+
 def frontier_figure(table: pd.DataFrame, out_dir: Path) -> str:
-    """``frontier.png``: collisions against sensing cells per step, one panel per size."""
+    """``frontier.png``: collisions against sensing cells per step (top row) and against
+    decision CPU per step (bottom row), one column per size, one colour per policy family."""
     sizes = sorted(table["size"].unique())
-    fig, axes = plt.subplots(1, len(sizes), figsize=(5 * len(sizes), 4.2), squeeze=False)
-    for ax, size in zip(axes[0], sizes, strict=True):
+    fig, axes = plt.subplots(
+        2, len(sizes), figsize=(5 * len(sizes), 8), squeeze=False, layout="constrained"
+    )
+    families = sorted(table["family"].unique())
+    colours = {f: f"C{i % 10}" for i, f in enumerate(families)}
+    for col, size in enumerate(sizes):
         g = table[table["size"] == size]
-        for sensing, h in g.groupby("sensing"):
-            ax.errorbar(
-                h["cells_per_step"],
-                h["collisions_agent"],
-                yerr=[
-                    h["collisions_agent"] - h["collisions_agent_lo"],
-                    h["collisions_agent_hi"] - h["collisions_agent"],
-                ],
-                fmt="o",
-                capsize=3,
-                label=str(sensing),
+        for row, (x, xlabel) in enumerate(
+            (
+                ("cells_per_step", "sensing cells per step (mean, symlog)"),
+                ("decision_cpu_us_per_step", "decision CPU per step (µs, thread time)"),
             )
-        front = g[g["pareto"]].sort_values("cells_per_step")
-        ax.plot(front["cells_per_step"], front["collisions_agent"], "k--", lw=1, label="Pareto")
-        ax.set_title(f"size {size}")
-        ax.set_xlabel("sensing cells per step (mean)")
-        ax.set_ylabel("agent collisions per episode")
-        ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=8)
+        ):
+            ax = axes[row][col]
+            for family, h in g.groupby("family"):
+                ax.errorbar(
+                    h[x],
+                    h["collisions_agent"],
+                    yerr=[
+                        h["collisions_agent"] - h["collisions_agent_lo"],
+                        h["collisions_agent_hi"] - h["collisions_agent"],
+                    ],
+                    fmt="D" if "diamond" in str(family) else "o",
+                    ms=4,
+                    capsize=2,
+                    elinewidth=0.8,
+                    color=colours[str(family)],
+                    label=str(family),
+                )
+            if row == 0:
+                front = g[g["pareto"]].sort_values(x)
+                ax.plot(front[x], front["collisions_agent"], "k--", lw=1, label="Pareto")
+                ax.set_xscale("symlog", linthresh=10)
+                ax.set_title(f"size {size}")
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel("agent collisions per episode")
+            ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=7, loc="upper right")
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
     plt.close(fig)
     atomic_write_bytes(out_dir / "frontier.png", buf.getvalue())
     return "frontier.png"
+
+
+def best_ratios(table: pd.DataFrame) -> pd.DataFrame:
+    """Per size and policy family, the cheapest setting as safe as ``r*`` (its ratio)."""
+    safe = table[table["iso_safety_ratio"].notna()]
+    if safe.empty:
+        return pd.DataFrame(columns=["size", "family", "policy", "iso_safety_ratio"])
+    best = safe.loc[safe.groupby(["size", "family"])["iso_safety_ratio"].idxmin()]
+    cols = ["size", "family", "policy", "collisions_agent", "cells_per_step", "iso_safety_ratio"]
+    return best[cols].sort_values(["size", "iso_safety_ratio"]).reset_index(drop=True)
 
 
 def frontier_section(
@@ -215,6 +260,28 @@ def frontier_section(
             rows,
         )
     )
+    best = best_ratios(table)
+    if not best.empty:
+        out.write(
+            "\nThe cheapest setting of each policy family that is as safe as `r*`, per size "
+            "(the iso-safety cost ratio; a family absent at a size is never as safe there):\n\n"
+        )
+        out.write(
+            markdown_table(
+                ["size", "family", "setting", "collisions", "cells/step", "ratio"],
+                [
+                    [
+                        int(r["size"]),
+                        r.family,
+                        r.policy,
+                        f"{r.collisions_agent:.3f}",
+                        f"{r.cells_per_step:.1f}",
+                        f"{r.iso_safety_ratio:.2f}",
+                    ]
+                    for _, r in best.iterrows()
+                ],
+            )
+        )
     stars = table.groupby("size")["r_star"].first()
     out.write(
         "\n`r*` per size: "

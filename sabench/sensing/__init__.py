@@ -6,6 +6,7 @@
 from sabench.sensing.config import (
     PARAM_COLUMNS,
     SENSING,
+    DiamondSensingConfig,
     FixedSensingConfig,
     HeadingSensingConfig,
     PeriodicSensingConfig,
@@ -13,6 +14,8 @@ from sabench.sensing.config import (
     param_columns,
 )
 from sabench.sensing.policies import (
+    SHAPES,
+    DiamondSensing,
     FixedSensing,
     HeadingSensing,
     PeriodicSensing,
@@ -24,6 +27,9 @@ from sabench.sensing.policies import (
 __all__ = [
     "PARAM_COLUMNS",
     "SENSING",
+    "SHAPES",
+    "DiamondSensing",
+    "DiamondSensingConfig",
     "FixedSensing",
     "FixedSensingConfig",
     "HeadingSensing",

@@ -8,6 +8,8 @@ from typing import Any
 from sabench.errors import ConfigError
 from sabench.estimators.settings import check_int
 from sabench.sensing.policies import (
+    SHAPES,
+    DiamondSensing,
     FixedSensing,
     HeadingSensing,
     PeriodicSensing,
@@ -47,6 +49,22 @@ class FixedSensingConfig:
         return FixedSensing(self.radius(radius))
 
 
+def check_shape(shape: str) -> None:
+    """Raise :class:`ConfigError` unless ``sensing.shape`` is one of :data:`SHAPES`."""
+    if shape not in SHAPES:
+        raise ConfigError(f"'sensing.shape' must be one of {', '.join(SHAPES)} (got {shape!r})")
+
+
+@dataclass
+class DiamondSensingConfig(FixedSensingConfig):
+    """Schema of ``conf/sensing/diamond.yaml``: the Manhattan ball of radius ``r_max``."""
+
+    name: str = "diamond"
+
+    def build(self, radius: int, **context: Any) -> SensingPolicy:
+        return DiamondSensing(self.radius(radius))
+
+
 @dataclass
 class PeriodicSensingConfig(FixedSensingConfig):
     """Schema of ``conf/sensing/periodic.yaml``: radius ``r_max`` every ``k`` steps."""
@@ -68,7 +86,8 @@ class RiskSensingConfig(FixedSensingConfig):
     """Schema of ``conf/sensing/risk.yaml`` (rule in :class:`~sabench.sensing.RiskSensing`)."""
 
     name: str = "risk"
-    #: Radius with nothing tracked; null means 1 (or r_max where that is smaller).
+    #: Radius with nothing tracked; null means 2 (or r_max where that is smaller): the
+    #: smallest window that holds every cell a collision can come from at the next step.
     r_min: int | None = None
     #: Radius while something is tracked but nothing is dangerous; null: r_max.
     r_track: int | None = None
@@ -78,9 +97,12 @@ class RiskSensingConfig(FixedSensingConfig):
     hold: int = 3
     #: Widen by one every this many steps since anything was sensed (0: never).
     grow_every: int = 4
+    #: Window shape: diamond (the Manhattan ball of the radius), or square.
+    shape: str = "diamond"
 
     def validate(self, radius: int) -> None:
         super().validate(radius)
+        check_shape(self.shape)
         r_max = self.radius(radius)
         if self.r_min is not None:
             check_int("sensing.r_min", self.r_min, 0)
@@ -101,8 +123,8 @@ class RiskSensingConfig(FixedSensingConfig):
         check_int("sensing.grow_every", self.grow_every, 0)
 
     def low(self, r_max: int) -> int:
-        """``r_min``, with null read as 1 (or ``r_max`` where that is smaller)."""
-        return min(1, r_max) if self.r_min is None else self.r_min
+        """``r_min``, with null read as 2 (or ``r_max`` where that is smaller)."""
+        return min(2, r_max) if self.r_min is None else self.r_min
 
     def build(self, radius: int, **context: Any) -> SensingPolicy:
         r_max = self.radius(radius)
@@ -116,6 +138,7 @@ class RiskSensingConfig(FixedSensingConfig):
             self.grow_every,
             context.get("risk_by_age"),
             float(context.get("r_risk", 0.3)),
+            self.shape,
         )
 
 
@@ -128,14 +151,17 @@ class HeadingSensingConfig(FixedSensingConfig):
     back: int = 1
     #: Cells scanned to either side.
     side: int = 2
+    #: Window shape: diamond (the rectangle cut to Manhattan distance r_max), or square.
+    shape: str = "diamond"
 
     def validate(self, radius: int) -> None:
         super().validate(radius)
         check_int("sensing.back", self.back, 0)
         check_int("sensing.side", self.side, 0)
+        check_shape(self.shape)
 
     def build(self, radius: int, **context: Any) -> SensingPolicy:
-        return HeadingSensing(self.radius(radius), self.back, self.side)
+        return HeadingSensing(self.radius(radius), self.back, self.side, self.shape)
 
 
 #: Option name -> schema.
@@ -144,6 +170,7 @@ SENSING: dict[str, type] = {
     "periodic": PeriodicSensingConfig,
     "risk": RiskSensingConfig,
     "heading": HeadingSensingConfig,
+    "diamond": DiamondSensingConfig,
 }
 #: Every policy's parameter columns of episodes.csv (empty where a policy has no such key), so
 #: the episodes of every policy share one schema and two settings never share a row label.

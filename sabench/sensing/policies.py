@@ -13,17 +13,23 @@ such; the cost is counted by the runner from the true x-agents, never shown to t
 
 - ``fixed``: the square of radius ``r_max`` every step (today's runs, exactly).
 - ``periodic``: that square every ``k`` steps (steps ``0, k, 2k, ...``), blind in between.
-- ``risk``: a square whose radius is chosen each step in ``[r_min, r_max]`` (rule in
+- ``risk``: a window whose radius is chosen each step in ``[r_min, r_max]`` (rule in
   :class:`RiskSensing`).
 - ``heading``: a rectangle ahead of the o-agent's planned move: ``r_max`` cells ahead, ``back``
-  behind, ``side`` to either side.
+  behind, ``side`` to either side (with ``shape`` diamond: cut to Manhattan distance ``r_max``).
+- ``diamond``: the cells within Manhattan distance ``r_max`` every step (:class:`DiamondSensing`).
+
+``risk`` and ``heading`` take a ``shape`` (default ``diamond``): windows cut to the Manhattan
+ball of their radius (a diamond of radius ``r`` has ``2r(r + 1) + 1`` cells), or ``square``
+ones.
 """
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -31,38 +37,77 @@ import numpy.typing as npt
 from sabench.controllers.base import XAgentBelief
 from sabench.types import MOVES, Cell
 
+#: Window shapes: the box itself, or the box cut to a Manhattan ball (``Window.manhattan``).
+SHAPES: tuple[str, ...] = ("square", "diamond")
+
+
+@functools.lru_cache(maxsize=4096)
+def _cells(up: int, down: int, left: int, right: int, manhattan: int | None) -> int:
+    if manhattan is None:
+        return (up + down + 1) * (left + right + 1)
+    total = 0
+    for dr in range(-up, down + 1):
+        half = manhattan - abs(dr)
+        if half >= 0:
+            total += max(0, min(right, half) + min(left, half) + 1)
+    return total
+
 
 @dataclass(frozen=True)
 class Window:
     """A scanned window relative to the o-agent: rows ``[-up, down]``, columns ``[-left,
-    right]`` (all >= 0), or nothing (``blind``)."""
+    right]`` (all >= 0), cut to the cells within Manhattan distance ``manhattan`` where that is
+    set, or nothing (``blind``)."""
 
     up: int = 0
     down: int = 0
     left: int = 0
     right: int = 0
     blind: bool = False
+    manhattan: int | None = None
 
     @classmethod
     def square(cls, r: int) -> Window:
         """The ``(2r + 1)``-square; blind at ``r = 0`` (the env's ``r = 0`` observes nothing)."""
         return cls(r, r, r, r, blind=r <= 0)
 
+    @classmethod
+    def diamond(cls, r: int) -> Window:
+        """The cells within Manhattan distance ``r`` (``2r(r + 1) + 1`` of them); blind at 0."""
+        return cls(r, r, r, r, blind=r <= 0, manhattan=r)
+
+    @classmethod
+    def of_shape(cls, shape: str, r: int) -> Window:
+        """``square(r)`` or ``diamond(r)`` by name (:data:`SHAPES`)."""
+        return cls.diamond(r) if shape == "diamond" else cls.square(r)
+
+    def cut(self, shape: str, r: int) -> Window:
+        """This window, cut to the Manhattan ball of radius ``r`` when ``shape`` is diamond."""
+        return replace(self, manhattan=r) if shape == "diamond" else self
+
     @property
     def cells(self) -> int:
         """Cells scanned (0 when blind)."""
         if self.blind:
             return 0
-        return (self.up + self.down + 1) * (self.left + self.right + 1)
+        return _cells(self.up, self.down, self.left, self.right, self.manhattan)
 
     @property
     def reach(self) -> int:
         """The largest Chebyshev distance the window reaches."""
-        return 0 if self.blind else max(self.up, self.down, self.left, self.right)
+        if self.blind:
+            return 0
+        box = max(self.up, self.down, self.left, self.right)
+        return box if self.manhattan is None else min(box, self.manhattan)
 
     def contains(self, dr: int, dc: int) -> bool:
         """Whether the relative cell ``(dr, dc)`` is scanned."""
-        return not self.blind and -self.up <= dr <= self.down and -self.left <= dc <= self.right
+        return (
+            not self.blind
+            and -self.up <= dr <= self.down
+            and -self.left <= dc <= self.right
+            and (self.manhattan is None or abs(dr) + abs(dc) <= self.manhattan)
+        )
 
 
 class SensingPolicy(ABC):
@@ -109,6 +154,22 @@ class FixedSensing(SensingPolicy):
         return Window.square(self.r_max)
 
 
+class DiamondSensing(SensingPolicy):
+    """The cells within Manhattan distance ``r_max`` every step.
+
+    Agents move one cell a step along the grid's four directions, so an x-agent can meet the
+    o-agent (same cell or a swap) at its next step only from within Manhattan distance 2, and
+    within ``n`` steps only from within ``2n``: the diamond holds exactly the cells from which a
+    collision can come within ``r_max / 2`` steps; the square's corners add only cells from which
+    none can come that soon.
+    """
+
+    name = "diamond"
+
+    def window(self, t, pos, planned, beliefs, since_seen):  # type: ignore[no-untyped-def]
+        return Window.diamond(self.r_max)
+
+
 class PeriodicSensing(SensingPolicy):
     """The square of radius ``r_max`` at steps ``0, k, 2k, ...``, blind in between."""
 
@@ -123,7 +184,7 @@ class PeriodicSensing(SensingPolicy):
 
 
 class RiskSensing(SensingPolicy):
-    """A square whose radius follows the risk of what is tracked.
+    """A window (diamond or square, ``shape``) whose radius follows the risk of what is tracked.
 
     Each step, in order:
 
@@ -146,6 +207,7 @@ class RiskSensing(SensingPolicy):
         grow_every: Steps since the last sighting per unit of widening (0: no widening).
         risk_by_age: ``R(a + 1)`` per age ``a``, or None.
         r_risk: ``R_max``.
+        shape: ``square`` or ``diamond`` (:class:`DiamondSensing`): the windows' shape.
     """
 
     name = "risk"
@@ -161,8 +223,10 @@ class RiskSensing(SensingPolicy):
         grow_every: int,
         risk_by_age: npt.NDArray[np.float64] | None = None,
         r_risk: float = 0.3,
+        shape: str = "diamond",
     ) -> None:
         super().__init__(r_max)
+        self.shape = shape
         self.r_min = r_min
         self.r_track = r_track
         self.reach = reach
@@ -189,26 +253,28 @@ class RiskSensing(SensingPolicy):
     def window(self, t, pos, planned, beliefs, since_seen):  # type: ignore[no-untyped-def]
         for b in beliefs:
             if self._near(b, pos) or self._risky(b, pos):
-                return Window.square(self.r_max)
+                return Window.of_shape(self.shape, self.r_max)
         if since_seen is not None and since_seen <= self.hold:
-            return Window.square(self.r_track)
+            return Window.of_shape(self.shape, self.r_track)
         # Nothing tracked: widen with the time since the last sighting (since the start if none).
         waited = t if since_seen is None else since_seen - self.hold - 1
         r = self.r_min
         if self.grow_every > 0:
             r += waited // self.grow_every
-        return Window.square(min(r, self.r_max))
+        return Window.of_shape(self.shape, min(r, self.r_max))
 
 
 class HeadingSensing(SensingPolicy):
-    """A rectangle ahead of the planned move: ``r_max`` ahead, ``back`` behind, ``side`` wide."""
+    """A rectangle ahead of the planned move: ``r_max`` ahead, ``back`` behind, ``side`` wide;
+    with ``shape`` diamond, cut to the cells within Manhattan distance ``r_max``."""
 
     name = "heading"
 
-    def __init__(self, r_max: int, back: int, side: int) -> None:
+    def __init__(self, r_max: int, back: int, side: int, shape: str = "diamond") -> None:
         super().__init__(r_max)
         self.back = back
         self.side = side
+        self.shape = shape
 
     def window(self, t, pos, planned, beliefs, since_seen):  # type: ignore[no-untyped-def]
         if self.r_max <= 0:
@@ -216,9 +282,11 @@ class HeadingSensing(SensingPolicy):
         ahead, back, side = self.r_max, self.back, self.side
         dr, dc = MOVES[planned]
         if dr < 0:  # up
-            return Window(ahead, back, side, side)
-        if dr > 0:  # down
-            return Window(back, ahead, side, side)
-        if dc < 0:  # left
-            return Window(side, side, ahead, back)
-        return Window(side, side, back, ahead)  # right
+            box = Window(ahead, back, side, side)
+        elif dr > 0:  # down
+            box = Window(back, ahead, side, side)
+        elif dc < 0:  # left
+            box = Window(side, side, ahead, back)
+        else:
+            box = Window(side, side, back, ahead)  # right
+        return box.cut(self.shape, ahead)
