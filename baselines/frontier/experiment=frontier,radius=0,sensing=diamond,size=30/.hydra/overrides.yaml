@@ -1,0 +1,6 @@
+- size=30
+- radius=0
+- sensing=diamond
+- experiment=frontier
+- compress=True
+- progress=False

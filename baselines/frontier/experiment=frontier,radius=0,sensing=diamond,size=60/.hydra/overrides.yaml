@@ -1,0 +1,6 @@
+- size=60
+- radius=0
+- sensing=diamond
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=60
+- radius=1
+- sensing=periodic
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=30
+- radius=1
+- sensing=risk
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=60
+- radius=2
+- sensing=heading
+- experiment=frontier
+- compress=True
+- progress=False

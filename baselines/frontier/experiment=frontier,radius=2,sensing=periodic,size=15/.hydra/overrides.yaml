@@ -1,0 +1,6 @@
+- size=15
+- radius=2
+- sensing=periodic
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=15
+- radius=2
+- sensing=risk
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=30
+- radius=3
+- sensing=fixed
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=30
+- radius=3
+- sensing=periodic
+- experiment=frontier
+- compress=True
+- progress=False

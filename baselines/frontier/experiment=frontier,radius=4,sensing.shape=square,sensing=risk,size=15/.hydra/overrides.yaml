@@ -1,0 +1,7 @@
+- size=15
+- radius=4
+- sensing=risk
+- experiment=frontier
+- sensing.shape=square
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=30
+- radius=4
+- sensing=heading
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=15
+- radius=5
+- sensing=diamond
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=15
+- radius=5
+- sensing=fixed
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=15
+- radius=5
+- sensing=heading
+- experiment=frontier
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=60
+- radius=5
+- sensing=periodic
+- experiment=frontier
+- compress=True
+- progress=False

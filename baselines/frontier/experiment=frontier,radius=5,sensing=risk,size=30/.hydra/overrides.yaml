@@ -1,0 +1,6 @@
+- size=30
+- radius=5
+- sensing=risk
+- experiment=frontier
+- compress=True
+- progress=False

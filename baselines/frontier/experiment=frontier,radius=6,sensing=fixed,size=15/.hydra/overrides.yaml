@@ -1,0 +1,6 @@
+- size=15
+- radius=6
+- sensing=fixed
+- experiment=frontier
+- compress=True
+- progress=False

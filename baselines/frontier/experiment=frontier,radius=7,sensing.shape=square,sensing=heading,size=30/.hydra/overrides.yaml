@@ -1,0 +1,7 @@
+- size=30
+- radius=7
+- sensing=heading
+- experiment=frontier
+- sensing.shape=square
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=15
+- radius=7
+- sensing=diamond
+- experiment=frontier
+- compress=True
+- progress=False

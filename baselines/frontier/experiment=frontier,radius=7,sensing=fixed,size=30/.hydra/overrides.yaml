@@ -1,0 +1,6 @@
+- size=30
+- radius=7
+- sensing=fixed
+- experiment=frontier
+- compress=True
+- progress=False

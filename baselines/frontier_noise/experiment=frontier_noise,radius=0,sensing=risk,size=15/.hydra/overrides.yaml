@@ -1,0 +1,6 @@
+- size=15
+- radius=0
+- sensing=risk
+- experiment=frontier_noise
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=60
+- radius=1
+- sensing=fixed
+- experiment=frontier_noise
+- compress=True
+- progress=False

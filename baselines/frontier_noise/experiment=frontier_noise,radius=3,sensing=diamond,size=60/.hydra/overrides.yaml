@@ -1,0 +1,6 @@
+- size=60
+- radius=3
+- sensing=diamond
+- experiment=frontier_noise
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- size=60
+- radius=4
+- sensing=periodic
+- experiment=frontier_noise
+- compress=True
+- progress=False
