@@ -248,6 +248,9 @@ def test_frontier_finds_r_star_the_front_and_the_iso_safety_ratio() -> None:
     assert pd.isna(table.loc["heading r=3 shape=diamond", "iso_safety_ratio"])  # not as safe as r*
     assert not table.loc["fixed r=3", "pareto"] and table.loc["periodic r=3 k=2", "pareto"]
     assert table.loc["fixed r=1", "pareto"]  # the cheapest point is on the front
+    best = frontier.best_ratios(table.reset_index())
+    assert best["family"].tolist() == ["periodic"]  # heading is never as safe as r*
+    assert best["iso_safety_ratio"].iloc[0] == pytest.approx(24.5 / 25)
 
 
 def test_the_frontier_smoke_preset_runs_and_reports(tmp_path: Path) -> None:
