@@ -143,7 +143,7 @@ baseline-check: $(STAMP) ## Re-run the smoke presets and compare their outcomes 
 	$(PY) -m sabench.run experiment=smoke progress=false hydra.sweep.dir=$(CHECK_DIR)/smoke
 	$(PY) -m sabench.run experiment=smoke_horizon progress=false \
 	  hydra.sweep.dir=$(CHECK_DIR)/smoke_horizon
-	$(PY) -m sabench.compare baselines/smoke $(CHECK_DIR)
+	$(PY) -m sabench.compare --check baselines/smoke $(CHECK_DIR)
 
 clean: ## Remove outputs/ and caches (keeps .venv)
 	rm -rf outputs .pytest_cache .ruff_cache

@@ -1,25 +1,55 @@
-"""``python -m sabench.compare BASELINE NEW``: do two result folders hold the same outcomes?
+"""``python -m sabench.compare A B``: how do the results of B differ from A's, on the same worlds?
 
-``make baseline-check`` re-runs the smoke presets and compares them with ``baselines/smoke``.
-Jobs are matched by their folder path below each root (``smoke/controller=dqn,...``). For every
-job both sides must be complete and hold the same outcomes: every column of ``episodes.csv`` (or
-``.xz``) and of ``horizons.csv`` / ``horizon_episodes.csv`` except the ones that measure time or
-memory, which differ from run to run by nature (and those named by ``--ignore``). A table that
-differs is listed with its first difference, how many rows differ, and which. Exit status 0:
-the same; 1: differences (listed); 2: a folder cannot be read.
+**Paired differences (the default).** Cells are matched by the config keys that vary within
+the sweeps (``radius``, ``size``, ``controller.chi``...); keys that are constant on each side
+but differ between them (the controller or estimator being compared) are what differs, and are
+named, not matched. Episodes are matched by ``(seed, episode)`` and must be the same world on
+both sides (``map_id``): a pair whose worlds differ is refused. For each matched cell the
+headline metrics' paired differences (B minus A) are printed and written to ``--out`` as
+``mean [lo, hi]`` (95% percentile bootstrap over the pairs). Exit status 0: compared; 2: the
+folders cannot be read or paired.
+
+**Regression check (``--check``).** Do two result folders hold the same outcomes? ``make
+baseline-check`` re-runs the smoke presets and checks them against ``baselines/smoke``. Jobs are
+matched by their folder path below each root (``smoke/controller=dqn,...``). For every job both
+sides must be complete and hold the same outcomes: every column of ``episodes.csv`` (or ``.xz``)
+and of ``horizons.csv`` / ``horizon_episodes.csv`` except the ones that measure time or memory,
+which differ from run to run by nature (and those named by ``--ignore``). A table that differs
+is listed with its first difference, how many rows differ, and which. Exit status 0: the same;
+1: differences (listed); 2: a folder cannot be read.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from sabench.errors import ResultsError
-from sabench.report.collect import episodes_file, find_jobs
+from sabench.report.aggregate import _rng, bootstrap_ci
+from sabench.report.collect import NEUTRAL_KEYS, episodes_file, find_jobs, job_config
+from sabench.report.render import markdown_table
 from sabench.runner import TIMING_COLUMNS
+from sabench.runner.io import atomic_write_text
+
+#: Headline metrics of the paired comparison, in the order shown (those the episodes have).
+HEADLINE: tuple[str, ...] = (
+    "success",
+    "steps",
+    "collisions_agent",
+    "collisions",
+    "detour",
+    "decision_cpu_us_per_step",
+    "sensing_cells",
+)
+#: Config keys that set the world an episode is played in: sides that differ in one of them
+#: cannot be paired.
+WORLD_PREFIXES: tuple[str, ...] = ("env.", "size", "seed")
 
 #: Columns of the horizon tables that measure cost rather than outcome.
 HORIZON_COST_COLUMNS: tuple[str, ...] = ("observe_cpu_us", "rollout_cpu_us", "memory_kb")
@@ -113,11 +143,166 @@ def compare(baseline: Path, new: Path, ignore: tuple[str, ...] = ()) -> list[str
     return problems
 
 
+def _navigation_jobs(root: Path) -> dict[str, dict[str, str]]:
+    """Complete navigation jobs under ``root`` -> their flat config."""
+    jobs = find_jobs(root)  # raises ResultsError for a folder that does not exist
+    out: dict[str, dict[str, str]] = {}
+    for job in jobs:
+        if job.status == "complete" and job.path and episodes_file(job.path) is not None:
+            out[str(job.path)] = job_config(job)
+    if not out:
+        raise ResultsError(f"{root}: no complete navigation job (episodes.csv) to compare")
+    return out
+
+
+def _varying(configs: dict[str, dict[str, str]]) -> set[str]:
+    keys = {k for c in configs.values() for k in c}
+    return {
+        k
+        for k in keys
+        if k not in NEUTRAL_KEYS
+        and not k.startswith("hydra")
+        and len({c.get(k, "-") for c in configs.values()}) > 1
+    }
+
+
+def _constant(configs: dict[str, dict[str, str]], key: str) -> str:
+    return next(iter(configs.values())).get(key, "-")
+
+
+def _show(value: str) -> object:
+    try:
+        return json.loads(value)
+    except (TypeError, ValueError):
+        return value
+
+
+def differences(a: dict[str, dict[str, str]], b: dict[str, dict[str, str]]) -> dict[str, tuple]:
+    """Keys constant on each side whose values differ between the sides: what is compared."""
+    varying = _varying(a) | _varying(b)
+    keys = sorted({k for c in [*a.values(), *b.values()] for k in c} - varying)
+    out = {}
+    for key in keys:
+        if key in NEUTRAL_KEYS or key.startswith("hydra"):
+            continue
+        va, vb = _constant(a, key), _constant(b, key)
+        if va != vb:
+            out[key] = (_show(va), _show(vb))
+    return out
+
+
+def _cells(configs: dict[str, dict[str, str]], keys: list[str]) -> dict[tuple, str]:
+    cells: dict[tuple, str] = {}
+    for path, config in configs.items():
+        cell = tuple(config.get(k, "-") for k in keys)
+        if cell in cells:
+            raise ResultsError(
+                f"{cells[cell]} and {path} are the same cell: nothing tells them apart"
+            )
+        cells[cell] = path
+    return cells
+
+
+def paired(a_root: Path, b_root: Path, seed: int = 0, n_boot: int = 2000) -> pd.DataFrame:
+    """B minus A per matched cell: pairs and, per headline metric, both means and the paired
+    difference with its 95% bootstrap CI (``<metric>_a``, ``_b``, ``_diff``, ``_lo``, ``_hi``).
+
+    Raises:
+        ResultsError: a folder holds no complete navigation job, no cell is in both, a cell is
+            ambiguous, or a pair's worlds differ.
+    """
+    a, b = _navigation_jobs(a_root), _navigation_jobs(b_root)
+    keys = sorted(_varying(a) | _varying(b))
+    ca, cb = _cells(a, keys), _cells(b, keys)
+    common = [c for c in ca if c in cb]
+    if not common:
+        raise ResultsError(
+            f"no cell of {a_root} is in {b_root}: they vary in {', '.join(keys) or 'nothing'} "
+            "with no value in common"
+        )
+    world = [k for k in differences(a, b) if k.startswith(WORLD_PREFIXES)]
+    rows = []
+    for cell in common:
+        ea = pd.read_csv(episodes_file(Path(ca[cell])))  # type: ignore[arg-type]
+        eb = pd.read_csv(episodes_file(Path(cb[cell])))  # type: ignore[arg-type]
+        both = ea.merge(eb, on=["seed", "episode"], suffixes=("_a", "_b"))
+        label = ", ".join(f"{k}={_show(v)}" for k, v in zip(keys, cell, strict=True)) or "all"
+        if both.empty:
+            raise ResultsError(f"cell {label}: no episode (seed, episode) is on both sides")
+        other = both[both["map_id_a"].astype(str) != both["map_id_b"].astype(str)]
+        if not other.empty:
+            r = other.iloc[0]
+            why = f"; the sides differ in {', '.join(world)}" if world else ""
+            raise ResultsError(
+                f"cell {label}: episode {int(r['episode'])} of seed {int(r['seed'])} is map "
+                f"{r['map_id_a']} in {a_root} and {r['map_id_b']} in {b_root}: not the same "
+                f"world, so not a pair{why}"
+            )
+        row: dict[str, object] = {k: _show(v) for k, v in zip(keys, cell, strict=True)}
+        row["pairs"] = len(both)
+        for metric in HEADLINE:
+            if f"{metric}_a" not in both or f"{metric}_b" not in both:
+                continue
+            xa = both[f"{metric}_a"].to_numpy(float)
+            xb = both[f"{metric}_b"].to_numpy(float)
+            d = xb - xa
+            lo, hi = bootstrap_ci(d, _rng(seed, cell, metric), n_boot)
+            row[f"{metric}_a"], row[f"{metric}_b"] = np.nanmean(xa), np.nanmean(xb)
+            row[f"{metric}_diff"] = float(np.nanmean(d)) if np.isfinite(d).any() else np.nan
+            row[f"{metric}_lo"], row[f"{metric}_hi"] = lo, hi
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _cell_text(value: object) -> str:
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value)
+
+
+def paired_markdown(table: pd.DataFrame, diff: dict[str, tuple], a: Path, b: Path) -> str:
+    """The comparison as Markdown: what differs, then one row per cell."""
+    out = io.StringIO()
+    out.write(f"# {b} minus {a}, on the same episodes\n\n")
+    if diff:
+        shown = [f"`{k}`: {va!r} -> {vb!r}" for k, (va, vb) in diff.items()]
+        out.write("What differs (constant on each side): " + "; ".join(shown) + ".\n\n")
+    else:
+        out.write("The sides share every constant setting.\n\n")
+    metrics = [m for m in HEADLINE if f"{m}_diff" in table]
+    keys = [c for c in table.columns if c != "pairs" and not c.startswith(tuple(HEADLINE))]
+    rows = []
+    for _, r in table.iterrows():
+        cells = [_cell_text(r[k]) for k in keys] + [str(int(r["pairs"]))]
+        for m in metrics:
+            d, lo, hi = r[f"{m}_diff"], r[f"{m}_lo"], r[f"{m}_hi"]
+            cells.append("–" if pd.isna(d) else f"{d:+.3g} [{lo:+.3g}, {hi:+.3g}]")
+        rows.append(cells)
+    out.write(markdown_table([*keys, "pairs", *metrics], rows))
+    out.write(
+        "\nEach entry: mean of B minus A over the paired episodes [95% bootstrap CI]; "
+        "decision CPU is thread time of the o-agent.\n"
+    )
+    return out.getvalue()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m sabench.compare", description=__doc__)
-    parser.add_argument("baseline", type=Path, help="the reference results (baselines/smoke)")
-    parser.add_argument("new", type=Path, help="the results to check")
+    parser.add_argument("baseline", type=Path, help="A: the reference results")
+    parser.add_argument("new", type=Path, help="B: the results compared with A")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="regression check instead: exit 1 unless every job holds the same outcomes",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="folder of paired.csv and paired.md (default outputs/compare/<A>-vs-<B>)",
+    )
+    parser.add_argument("--boot", type=int, default=2000, help="bootstrap resamples (2000)")
     parser.add_argument(
         "--ignore",
         default="",
@@ -126,6 +311,8 @@ def main(argv: list[str] | None = None) -> int:
         "components' state changed shape on purpose)",
     )
     args = parser.parse_args(argv)
+    if not args.check:
+        return _main_paired(args)
     ignore = tuple(c.strip() for c in args.ignore.split(",") if c.strip())
     try:
         problems = compare(args.baseline, args.new, ignore)
@@ -138,6 +325,28 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {line}")
         return 1
     print(f"same outcomes: {args.new} matches {args.baseline} ({len(_jobs(args.new))} jobs)")
+    return 0
+
+
+def _main_paired(args: argparse.Namespace) -> int:
+    a, b = args.baseline, args.new
+    if args.boot < 1:
+        print(f"sabench.compare: error: '--boot' must be >= 1 (got {args.boot})", file=sys.stderr)
+        return 2
+    try:
+        table = paired(a, b, n_boot=args.boot)
+        diff = differences(_navigation_jobs(a), _navigation_jobs(b))
+    except ResultsError as err:
+        print(f"sabench.compare: error: {err}", file=sys.stderr)
+        return 2
+    text = paired_markdown(table, diff, a, b)
+    out = args.out or Path("outputs") / "compare" / f"{a.name or 'A'}-vs-{b.name or 'B'}"
+    buf = io.StringIO()
+    table.to_csv(buf, index=False, float_format="%.6g")
+    atomic_write_text(out / "paired.csv", buf.getvalue())
+    atomic_write_text(out / "paired.md", text)
+    print(text)
+    print(f"wrote {out / 'paired.csv'} and {out / 'paired.md'}")
     return 0
 
 

@@ -29,3 +29,45 @@ def test_every_differing_column_is_listed() -> None:
     # Left out (what --ignore does before comparing), only the outcome column counts.
     a, b = table().drop(columns="decision_mem_kb"), table(decision_mem_kb=[2.0] * 5)
     assert _differ(a, b.drop(columns="decision_mem_kb")) == ""
+
+
+def _sides(tmp_path, **b_changes):
+    from sabench.controllers import DijkstraConfig, GameConfig
+    from tests.helpers import run_tiny
+
+    for radius in (0, 2):
+        run_tiny(tmp_path / "A" / f"radius={radius}", controller=DijkstraConfig(), radius=radius)
+        changes = {"controller": GameConfig(), "radius": radius, **b_changes}
+        run_tiny(tmp_path / "B" / f"radius={radius}", **changes)
+    return tmp_path / "A", tmp_path / "B"
+
+
+def test_paired_compare_matches_cells_and_episodes(tmp_path) -> None:
+    from sabench.compare import differences, main, paired
+
+    a, b = _sides(tmp_path)
+    table = paired(a, b, n_boot=200)
+    assert sorted(table["radius"]) == [0, 2]
+    assert (table["pairs"] > 0).all()
+    # Radius 0: the game controller sees nothing, so it walks the shortest path as dijkstra does.
+    blind = table[table["radius"] == 0].iloc[0]
+    assert blind["steps_diff"] == 0 and blind["collisions_diff"] == 0
+    from sabench.compare import _navigation_jobs
+
+    diff = differences(_navigation_jobs(a), _navigation_jobs(b))
+    assert diff["controller.name"] == ("dijkstra", "game")
+    out = tmp_path / "cmp"
+    assert main([str(a), str(b), "--out", str(out), "--boot", "100"]) == 0
+    text = (out / "paired.md").read_text()
+    assert "`controller.name`: 'dijkstra' -> 'game'" in text and "| radius | pairs |" in text
+    assert len(pd.read_csv(out / "paired.csv")) == 2
+
+
+def test_paired_compare_refuses_other_worlds(tmp_path, capsys) -> None:
+    from sabench.compare import main
+
+    a, b = _sides(tmp_path, env={"obstacle_density": 0.25})
+    assert main([str(a), str(b), "--out", str(tmp_path / "cmp")]) == 2
+    err = capsys.readouterr().err
+    assert "not the same world" in err and "env.obstacle_density" in err and "\n" not in err[:-1]
+    assert not (tmp_path / "cmp").exists()

@@ -155,7 +155,14 @@ def test_the_smoke_presets_end_to_end_match_the_baseline(tmp_path: Path) -> None
         done = _run(f"experiment={preset}", f"hydra.sweep.dir={out / preset}", cwd=tmp_path)
         assert done.returncode == 0, done.stderr
     compare = subprocess.run(
-        [sys.executable, "-m", "sabench.compare", str(ROOT / "baselines" / "smoke"), str(out)],
+        [
+            sys.executable,
+            "-m",
+            "sabench.compare",
+            "--check",
+            str(ROOT / "baselines" / "smoke"),
+            str(out),
+        ],
         cwd=tmp_path,
         capture_output=True,
         text=True,
