@@ -170,10 +170,16 @@ def to_run_config(cfg: DictConfig) -> RunConfig:
     Raises:
         ConfigError: on any out-of-range value.
     """
+    from sabench.adopt import adopt_models, check_adopted
+
+    # estimator.model / controller.model: the saved model's settings, written into cfg itself
+    # so that the job records them.
+    adopt_models(cfg, {"estimator": ESTIMATORS, "controller": CONTROLLERS})
     plain = OmegaConf.to_object(cfg)
     if not isinstance(plain, RunConfig):
         raise ConfigError(f"the config is not a RunConfig (got {type(plain).__name__})")
     validate(plain)
+    check_adopted(plain)
     return plain
 
 

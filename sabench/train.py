@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
+import time
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
@@ -42,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
             cfgs = [to_run_config(compose("config", overrides=p)) for p in points]
         for point, cfg in zip(points, cfgs, strict=True):
+            started = time.time()
             # Fixed threads: float sums in torch depend on them, and training must repeat exactly.
             set_torch_threads(cfg.torch_threads)
             paths = []
@@ -66,11 +69,40 @@ def main(argv: list[str] | None = None) -> int:
                     "nothing to train; choose controller=dqn or an estimator"
                 )
             for path in paths:
-                print(f"{','.join(point) or 'defaults'}: {path}")
+                print(f"{','.join(point) or 'defaults'}: {describe(Path(path), started)}")
     except (ConfigError, ModelError) as err:
         print(f"sabench.train: error: {err}", file=sys.stderr)
         return 2
     return 0
+
+
+def describe(path: Path, started: float) -> str:
+    """``trained|kept <kind> <path> (<final figure>)``: what the command did with one file."""
+    sidecar = path.with_suffix(".json")
+    try:
+        data = json.loads(sidecar.read_text())
+    except (OSError, ValueError):
+        return str(path)
+    verb = "trained" if sidecar.stat().st_mtime >= started - 1e-3 else "kept"
+    kind = data.get("kind", "model")
+    training = data.get("training") or {}
+    if "best_val_loss" in training:
+        curve = training.get("curve") or [{}]
+        best = next((c for c in curve if c.get("epoch") == training.get("best_epoch")), curve[-1])
+        acc = best.get("val_accuracy")
+        figure = (
+            f"validation loss {training['best_val_loss']:.4f} at epoch {training['best_epoch']}"
+        )
+        figure += f", accuracy {acc:.3f}" if acc is not None else ""
+    elif training.get("eval_curve"):
+        last = training["eval_curve"][-1]
+        figure = f"evaluation reward {last['mean_reward']:.2f} after {last['timesteps']} steps"
+    elif kind == "calib":
+        spec = data.get("spec") or {}
+        figure = f"{spec.get('episodes', '?')} calibration trajectories, made {data.get('made')}"
+    else:
+        figure = ""
+    return f"{verb} {kind} {path}" + (f" ({figure})" if figure else "")
 
 
 def _calibrate(cfg: RunConfig, out: Path, force: bool) -> Path:

@@ -18,3 +18,7 @@ IntArray = npt.NDArray[np.int64]
 ACTION_NAMES: tuple[str, ...] = ("up", "left", "down", "right")
 #: ``(d_row, d_col)`` per action id.
 MOVES: tuple[Cell, ...] = ((-1, 0), (0, -1), (1, 0), (0, 1))
+
+#: Settings of an option that say where its model is, not what it is: left out of every key
+#: built from the option's settings (a decision flow's, a calibration's).
+MODEL_LOCATION_KEYS: tuple[str, ...] = ("model_dir", "train_if_missing", "model")

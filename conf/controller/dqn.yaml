@@ -1,6 +1,6 @@
 # stable-baselines3 DQN (MlpPolicy, two hidden layers of 128; paper Sec. IV-A) inside the flow.
 # Schema: sabench.controllers.dqn.DQNConfig. One model per radius, found by a hash of the keys
-# below (all but model_dir and train_if_missing) and the radius, in baselines/models, then
+# below (all but model_dir, train_if_missing, model and belief) and the radius, in baselines/models, then
 # outputs/models; a missing one is trained on demand.
 defaults:
   - base_dqn
@@ -62,6 +62,9 @@ train:
 model_dir: null
 # Train the model when no file has its key (false: refuse instead).
 train_if_missing: true
+# A saved model's path (a .pt with its .json sidecar, as `python -m sabench.train` saves them):
+# its settings win over this file's defaults and are recorded; null: found by the config's key.
+model: null
 # What is marked in the window for x-agents: distribution (each hidden one's most likely cell)
 # or region (every cell of its calibrated region, and each x-agent's next-move region). Not
 # part of the model's key.

@@ -51,3 +51,6 @@ data:
 model_dir: null
 # Train the model when no file has its key (false: refuse instead).
 train_if_missing: true
+# A saved model's path (a .pt with its .json sidecar, as `python -m sabench.train` saves them):
+# its settings win over this file's defaults and are recorded; null: found by the config's key.
+model: null

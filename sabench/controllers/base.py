@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 from sabench.envs.maps import GridMap, NextHopField
-from sabench.types import Cell, ObsArray
+from sabench.types import MODEL_LOCATION_KEYS, Cell, ObsArray
 
 
 @dataclass(frozen=True)
@@ -145,11 +145,7 @@ class FlowSettings:
         """
         if not self.active:
             return None
-        est = {
-            k: v
-            for k, v in asdict(self.estimator).items()
-            if k not in ("model_dir", "train_if_missing")
-        }
+        est = {k: v for k, v in asdict(self.estimator).items() if k not in MODEL_LOCATION_KEYS}
         return {"estimator": est, "trust_horizon": self.trust_horizon}
 
 

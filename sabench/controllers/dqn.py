@@ -327,6 +327,8 @@ class DQNConfig:
     model_dir: str | None = None
     #: Train the model when no file has its key (false: refuse instead).
     train_if_missing: bool = True
+    #: A saved model's path (``.pt``): its settings win over these defaults (sabench.adopt).
+    model: str | None = None
     #: What is marked in the window: the mode of each hidden x-agent's distribution, or every
     #: cell of its calibrated region (and of each x-agent's next-move region). Not part of the
     #: model's key: the model trained on the flow's marked modes is used either way.

@@ -289,6 +289,8 @@ class GRUConfig(EstimatorSettings):
     model_dir: str | None = None
     #: Train the model when no file has its key (False: refuse instead).
     train_if_missing: bool = True
+    #: A saved model's path (``.pt``): its settings win over these defaults (sabench.adopt).
+    model: str | None = None
 
     def validate(self) -> None:
         """Check ranges."""
