@@ -31,11 +31,11 @@ import numpy as np
 import pandas as pd
 
 from sabench.errors import ResultsError
+from sabench.io import atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci
 from sabench.report.collect import NEUTRAL_KEYS, episodes_file, find_jobs, job_config
 from sabench.report.render import markdown_table
 from sabench.runner import TIMING_COLUMNS
-from sabench.runner.io import atomic_write_text
 
 #: Headline metrics of the paired comparison, in the order shown (those the episodes have).
 HEADLINE: tuple[str, ...] = (

@@ -21,8 +21,8 @@ from typing import Any
 
 from sabench import __version__
 from sabench.errors import ModelError
-from sabench.runner.io import atomic_write_bytes, atomic_write_json, sha256
-from sabench.runner.provenance import git_info
+from sabench.io import atomic_write_bytes, atomic_write_json, sha256
+from sabench.provenance import git_info
 
 #: The committed pretrained models.
 BASELINE_MODELS = Path(__file__).resolve().parents[1] / "baselines" / "models"

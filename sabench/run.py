@@ -29,9 +29,9 @@ from omegaconf import DictConfig, OmegaConf
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
 from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
+from sabench.provenance import git_info
 from sabench.runner import run_job, summary_line
 from sabench.runner.job import INTERRUPT
-from sabench.runner.provenance import git_info
 from sabench.runner.status import job_state, mark_failed
 
 OmegaConf.register_new_resolver("sabench_job_dir", job_dir_name, replace=True)

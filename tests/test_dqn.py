@@ -13,10 +13,10 @@ import torch
 
 from sabench import models
 from sabench.controllers import Branch, DQNConfig, FlowSettings
-from sabench.controllers.base import XAgentBelief
 from sabench.controllers.dqn import FlowTrainingEnv, load_qnet, mark_beliefs, train_dqn
 from sabench.errors import ModelError
 from sabench.estimators import GRUConfig, KalmanConfig, LastActionConfig, NoneConfig
+from sabench.percept import XAgentBelief
 from sabench.runner import run_job
 from tests.helpers import tiny_config, without_timing
 

@@ -13,7 +13,6 @@ import pytest
 
 from sabench import models
 from sabench.config import HorizonSettings
-from sabench.controllers.base import Briefing
 from sabench.envs.grid import GridWorldEnv
 from sabench.envs.maps import GridMap
 from sabench.errors import ModelError
@@ -30,8 +29,9 @@ from sabench.estimators.base import Estimator, Rollout, propagate
 from sabench.estimators.data import XAgentSim, simulate
 from sabench.estimators.gru import GRUData, GRUNet, load_gru
 from sabench.estimators.training import train_gru
+from sabench.io import sha256
+from sabench.percept import Briefing
 from sabench.runner.horizon import evaluate
-from sabench.runner.io import sha256
 from sabench.train import main as train_main
 from sabench.types import MOVES, Cell
 from tests.conftest import grid

@@ -23,11 +23,11 @@ from scipy.special import betainc
 
 from sabench import models
 from sabench.config import register_configs, to_run_config
-from sabench.controllers.base import Briefing
 from sabench.envs.maps import GridMap
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, GoalConfig, GoalEstimator
 from sabench.estimators.data import XAgentSim, simulate
+from sabench.percept import Briefing
 from sabench.preflight import CONF_DIR, preflight
 from sabench.runner import run_job
 from sabench.types import MOVES, Cell

@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sabench.controllers.base import Briefing
 from sabench.envs.xagents import XAgentPolicy
 from sabench.estimators.data import XAgentSim
 from sabench.estimators.reference import OracleEstimator
+from sabench.percept import Briefing
 
 SIZE = 7
 H = 6

@@ -14,7 +14,6 @@ import pytest
 import torch
 from filterpy.kalman import KalmanFilter
 
-from sabench.controllers.base import Briefing
 from sabench.envs.grid import GridWorldEnv
 from sabench.envs.maps import GridMap
 from sabench.estimators import ESTIMATORS, GRUEstimator, KalmanEstimator
@@ -22,6 +21,7 @@ from sabench.estimators.base import Rollout, propagate
 from sabench.estimators.data import legal_mask, occupancy8, simulate, state_features
 from sabench.estimators.gru import occupancy_patterns
 from sabench.estimators.propagation import GridDist, WindowPropagator, dist_mode
+from sabench.percept import Briefing
 from sabench.types import MOVES, Cell
 
 #: Horizon of every rollout checked.

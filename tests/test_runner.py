@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from sabench.errors import ResultsError
+from sabench.io import sha256
 from sabench.runner import RESULT_FILES, episode_seed, run_job
-from sabench.runner.io import sha256
 from sabench.runner.status import job_state
 from tests.helpers import run_tiny, tiny_config, without_timing
 
@@ -160,7 +160,7 @@ def test_a_failing_job_is_marked_failed(tmp_path: Path, monkeypatch: pytest.Monk
 
 
 def test_result_folders_do_not_make_the_checkout_dirty() -> None:
-    from sabench.runner.provenance import _is_output
+    from sabench.provenance import _is_output
 
     assert _is_output("reports/README.md")
     assert _is_output("baselines/paper_fig4/controller=dqn,radius=0/metadata.json")

@@ -40,12 +40,12 @@ import numpy.typing as npt
 from sabench import models
 from sabench.conformal.scores import Ranking, conformal_quantile
 from sabench.conformal.settings import ConformalConfig
-from sabench.controllers.base import Briefing
 from sabench.errors import ModelError
 from sabench.estimators.base import Estimator
 from sabench.estimators.data import XAgentSim, split_seed
+from sabench.io import atomic_write_bytes, atomic_write_json, sha256
+from sabench.percept import Briefing
 from sabench.risk import RiskModel, classify, risk, trust_horizon
-from sabench.runner.io import atomic_write_bytes, atomic_write_json, sha256
 from sabench.types import MODEL_LOCATION_KEYS
 
 #: Thresholds at which each horizon's mean region size is kept (scores lie in [0, 2]).
@@ -367,6 +367,6 @@ def _version() -> str:
 
 
 def _git() -> dict[str, Any]:
-    from sabench.runner.provenance import git_info
+    from sabench.provenance import git_info
 
     return git_info()

@@ -1,84 +1,26 @@
-"""The controller interface and what the o-agent knows when it decides."""
+"""The controller interface (what the o-agent knows when it decides: :mod:`sabench.percept`)."""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, ClassVar, NamedTuple, Protocol
+from typing import Any, ClassVar, Protocol
 
-from sabench.envs.maps import GridMap, NextHopField
-from sabench.types import MODEL_LOCATION_KEYS, Cell, ObsArray
+from sabench.envs.maps import NextHopField
+from sabench.percept import Briefing, Percept, XAgentBelief
+from sabench.types import MODEL_LOCATION_KEYS
 
-
-@dataclass(frozen=True)
-class Briefing:
-    """What the o-agent is told before an episode: the static map, its start and its goal.
-
-    The static map is known a priori (the paper's Dijkstra plans on it); x-agents are not.
-
-    Attributes:
-        map: The static map.
-        start: The o-agent's start cell.
-        goal: The o-agent's goal cell.
-        radius: The observation radius ``r``.
-    """
-
-    map: GridMap
-    start: Cell
-    goal: Cell
-    radius: int
-
-    @property
-    def size(self) -> int:
-        """Grid side ``L``."""
-        return self.map.size
-
-
-class Percept(NamedTuple):
-    """What the o-agent perceives at one step (immutable; a named tuple, cheap to make per step).
-
-    Attributes:
-        t: Steps taken so far in the episode.
-        obs: The observation vector ``((2r+1)**2 + 2,)`` of the env.
-        pos: The o-agent's own cell.
-        visible: The x-agents observed now: index -> cell.
-    """
-
-    t: int
-    obs: ObsArray
-    pos: Cell
-    visible: Mapping[int, Cell]
-
-
-class XAgentBelief(NamedTuple):
-    """The o-agent's belief about one x-agent, handed to a controller (immutable; made per step).
-
-    Attributes:
-        index: The x-agent's index.
-        cell: Its cell if observed this step, else None (estimated).
-        steps_since_seen: 0 when observed now.
-        cells: Distribution of its cell now (a point mass when observed; empty: unknown).
-        next_cells: Predicted distribution of its next cell (empty: the estimator knows nothing).
-    """
-
-    index: int
-    cell: Cell | None
-    steps_since_seen: int
-    cells: Mapping[Cell, float]
-    next_cells: Mapping[Cell, float]
-
-    def mode(self) -> Cell | None:
-        """The most likely current cell (ties: the smallest), None if nothing is known."""
-        if self.cell is not None:
-            return self.cell
-        if not self.cells:
-            return None
-        mode = getattr(self.cells, "mode", None)  # a GridDist finds it in its array
-        if mode is not None:
-            return mode()  # type: ignore[no-any-return]
-        best = max(self.cells.values())
-        return min(c for c, p in self.cells.items() if p >= best - 1e-12)
+__all__ = [
+    "BELIEFS",
+    "Briefing",
+    "Controller",
+    "ControllerConfig",
+    "FlowSettings",
+    "Percept",
+    "XAgentBelief",
+    "check_belief",
+]
 
 
 #: Values of ``controller.belief``: what the controller weighs for an x-agent's cells.

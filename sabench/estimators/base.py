@@ -26,9 +26,9 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from sabench.controllers.base import Briefing
 from sabench.envs.maps import GridMap
 from sabench.estimators.propagation import GridDist, dist_mode
+from sabench.percept import Briefing
 from sabench.types import MOVES, Cell
 
 if TYPE_CHECKING:

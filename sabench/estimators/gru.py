@@ -30,13 +30,13 @@ import torch
 from scipy.special import expit
 from torch import nn
 
-from sabench.controllers.base import Briefing
 from sabench.envs.maps import GridMap
 from sabench.errors import ConfigError, ModelError
 from sabench.estimators.base import Estimator, Rollout, Track, attr_dict_bytes
 from sabench.estimators.data import N_FEATURES
 from sabench.estimators.propagation import PATTERN_LEGAL, GridDist, WindowPropagator
 from sabench.estimators.settings import EstimatorSettings, check_int, check_positive
+from sabench.percept import Briefing
 from sabench.types import MOVES
 
 if TYPE_CHECKING:

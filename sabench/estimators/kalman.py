@@ -24,10 +24,10 @@ import numpy.typing as npt
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from sabench.controllers.base import Briefing
 from sabench.estimators.base import CellDist, Estimator, Rollout, Track, attr_dict_bytes
 from sabench.estimators.propagation import GridDist
 from sabench.estimators.settings import EstimatorSettings, check_positive
+from sabench.percept import Briefing
 from sabench.types import MOVES
 
 if TYPE_CHECKING:

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from sabench.controllers.base import Briefing
 from sabench.estimators.base import CellDist, Estimator, Rollout, Track
 from sabench.estimators.propagation import SquareWindow
 from sabench.estimators.settings import EstimatorSettings
+from sabench.percept import Briefing
 from sabench.types import MOVES, Cell
 
 if TYPE_CHECKING:

@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from sabench.errors import ResultsError
+from sabench.io import atomic_write_text
 from sabench.report import coverage, frontier, horizons, manifest, paper, scorecard, sweep
 from sabench.report import trust as trust_evidence
 from sabench.report.aggregate import (
@@ -29,7 +30,6 @@ from sabench.report.render import (
     results_markdown,
     write_summary,
 )
-from sabench.runner.io import atomic_write_text
 
 
 def _cell_of(job: Job) -> dict[str, object]:

@@ -18,11 +18,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report import scorecard
 from sabench.report.collect import Job
 from sabench.report.horizons import load_with_settings
 from sabench.report.render import markdown_table
-from sabench.runner.io import atomic_write_bytes, atomic_write_text
 
 #: Keys of a navigation job that tell danger tables apart.
 DANGER_KEYS: tuple[str, ...] = ("estimator", "controller", "size", "radius", "trust_horizon")

@@ -24,8 +24,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report.render import markdown_table
-from sabench.runner.io import atomic_write_bytes, atomic_write_text
 from sabench.sensing import PARAM_COLUMNS
 
 #: "As safe as": the upper 95% bound of the paired excess of agent collisions per episode.

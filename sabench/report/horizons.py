@@ -17,10 +17,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from sabench.io import atomic_write_bytes
 from sabench.report.collect import Job, add_settings, varying_settings
 from sabench.report.render import markdown_table
 from sabench.risk import trust_horizon
-from sabench.runner.io import atomic_write_bytes
 
 #: Columns that tell horizon jobs apart besides the estimator, when they vary.
 SPLIT_KEYS: tuple[str, ...] = (

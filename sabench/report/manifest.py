@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from sabench.errors import ResultsError
-from sabench.runner.io import atomic_write_text
+from sabench.io import atomic_write_text
 
 #: The manifest's file name, in every report folder.
 MANIFEST = "manifest.json"

@@ -21,10 +21,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
 from sabench.report.collect import Job
 from sabench.report.render import markdown_table
-from sabench.runner.io import atomic_write_bytes, atomic_write_text
 
 #: Figures of a Fig. 4 cell: (column, label, how it is aggregated).
 FIG4_FIGURES: tuple[tuple[str, str, str], ...] = (

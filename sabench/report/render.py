@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from sabench.io import atomic_write_text
 from sabench.report.aggregate import METRICS, cell_keys
 from sabench.report.collect import Job
-from sabench.runner.io import atomic_write_text
 
 
 def _num(x: object, digits: int = 3) -> str:

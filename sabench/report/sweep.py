@@ -25,9 +25,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
 from sabench.report.render import _num, markdown_table
-from sabench.runner.io import atomic_write_bytes, atomic_write_text
 
 #: The headline metrics of a sweep: (column of the summary and the episodes, label).
 HEADLINE: tuple[tuple[str, str], ...] = (

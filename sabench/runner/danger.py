@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from sabench.controllers import XAgentBelief
+from sabench.percept import XAgentBelief
 from sabench.types import Cell
 
 if TYPE_CHECKING:

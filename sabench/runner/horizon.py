@@ -47,9 +47,9 @@ from sabench.config import HorizonSettings
 from sabench.conformal.settings import METHODS
 from sabench.conformal.study import COLUMNS as COVERAGE_COLUMNS
 from sabench.conformal.study import CoverageScorer
-from sabench.controllers.base import Briefing
 from sabench.estimators.base import Estimator, Rollout
 from sabench.estimators.data import XAgentSim, split_seed
+from sabench.percept import Briefing
 from sabench.risk import RiskModel, cluster_bootstrap, horizon_risk
 from sabench.types import MOVES
 

@@ -40,13 +40,13 @@ from sabench.config import (
 )
 from sabench.conformal.study import CoverageScorer
 from sabench.controllers import SituationalAgent
+from sabench.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.monitor import EpisodeMonitor, ProcessMonitor
+from sabench.provenance import git_info, machine_info, package_versions
 from sabench.runner.calibrated import region_beliefs, sensing_policy
 from sabench.runner.danger import DangerTally
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, joint_table, per_episode
-from sabench.runner.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
-from sabench.runner.provenance import git_info, machine_info, package_versions
 from sabench.runner.status import check_folder, clear_job, mark_failed, owner
 
 #: Version of the result files' layout per task; the report refuses to mix versions.

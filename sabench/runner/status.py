@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from sabench.errors import ResultsError
-from sabench.runner.io import atomic_write_json, sha256
+from sabench.io import atomic_write_json, sha256
 
 #: Files a job may write besides Hydra's ``.hydra/`` folder; removed before a job is re-run.
 JOB_FILES: tuple[str, ...] = (

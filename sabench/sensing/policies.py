@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
-from sabench.controllers.base import XAgentBelief
+from sabench.percept import XAgentBelief
 from sabench.types import MOVES, Cell
 
 #: Window shapes: the box itself, or the box cut to a Manhattan ball (``Window.manhattan``).

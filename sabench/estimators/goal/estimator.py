@@ -13,7 +13,6 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.special import betainc
 
-from sabench.controllers.base import Briefing
 from sabench.estimators.base import Estimator, Rollout, Track, attr_dict_bytes
 from sabench.estimators.goal.relaxed import relaxed_towards
 from sabench.estimators.goal.rollout import _JointSteps
@@ -28,6 +27,7 @@ from sabench.estimators.goal.state import (
     _Belief,
     _hop_actions,
 )
+from sabench.percept import Briefing
 from sabench.types import MOVES, Cell
 
 if TYPE_CHECKING:
