@@ -20,6 +20,7 @@ from sabench.controllers import CONTROLLERS, ControllerConfig, FlowSettings
 from sabench.envs import GridWorldEnv, check_env_args, check_sensor_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
+from sabench.plugins import PluginConfig, plugins_of
 from sabench.risk import RiskModel
 from sabench.sensing import SENSING
 
@@ -178,6 +179,7 @@ def to_run_config(cfg: DictConfig) -> RunConfig:
     plain = OmegaConf.to_object(cfg)
     if not isinstance(plain, RunConfig):
         raise ConfigError(f"the config is not a RunConfig (got {type(plain).__name__})")
+    plugins_of(plain)  # a YAML with _target_: the user's own class (sabench.plugins)
     validate(plain)
     check_adopted(plain)
     return plain
@@ -253,6 +255,14 @@ def validate(cfg: RunConfig) -> None:
         ("sensing", SENSING, cfg.sensing),
     ):
         name = getattr(choice, "name", None)
+        if isinstance(choice, PluginConfig):
+            if name in registry:
+                raise ConfigError(
+                    f"'{group}.name' {name!r} of the plugin {choice.target} is a built-in "
+                    f"option's name; name it otherwise (built-ins: {sorted(registry)})"
+                )
+            choice.validate()
+            continue
         if name not in registry:
             raise ConfigError(f"'{group}' must be one of {sorted(registry)} (got {name!r})")
         if not isinstance(choice, registry[name]):

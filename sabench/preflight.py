@@ -111,17 +111,39 @@ def _leaf_keys(node: DictConfig, prefix: str = "") -> Iterator[str]:
             yield path
 
 
-def _groups() -> dict[str, list[str]]:
+def _search_dirs(lines: list[str]) -> list[Path]:
+    """The folders of ``hydra.searchpath=[file://...]`` overrides (plugins' config folders)."""
+    dirs = []
+    for override in OverridesParser.create().parse_overrides(lines):
+        value = override.value()
+        for entry in value if isinstance(value, list) else [value]:
+            entry = str(entry)
+            if entry.startswith("file://"):
+                dirs.append(Path(entry.removeprefix("file://")))
+            elif "://" not in entry:
+                dirs.append(Path(entry))
+    return dirs
+
+
+def _groups(search: list[str] | None = None) -> dict[str, list[str]]:
+    """Each config group's options: the package's, and those of the search path's folders."""
     loader = GlobalHydra.instance().config_loader()
-    return {
+    groups = {
         group: sorted(o for o in loader.get_group_options(group) if not o.startswith("base_"))
         for group in ("env", "controller", "estimator", "sensing", "experiment")
     }
+    for folder in _search_dirs(search or []):
+        for group, options in groups.items():
+            extra = [p.stem for p in (folder / group).glob("*.yaml")]
+            options[:] = sorted(set(options) | set(extra))
+    return groups
 
 
-def _check_keys(point: list[Override], groups: dict[str, list[str]], config_name: str) -> None:
+def _check_keys(
+    point: list[Override], groups: dict[str, list[str]], config_name: str, search: list[str]
+) -> None:
     """Unknown keys and group options, with a suggestion, before Hydra's own messages."""
-    choices = [o.input_line for o in point if o.get_key_element() in groups]
+    choices = [*search, *(o.input_line for o in point if o.get_key_element() in groups)]
     for override in point:
         key = override.get_key_element()
         if key.lstrip("+~").startswith("hydra"):
@@ -320,6 +342,7 @@ def _compose_point(
     user: list[str],
     groups: dict[str, list[str]],
     bases: dict[tuple[str, ...], DictConfig],
+    search: Sequence[str] = (),
 ) -> DictConfig:
     """Hydra's composition of one job, composing once per combination of group choices.
 
@@ -332,9 +355,9 @@ def _compose_point(
     choices = tuple(o.input_line for o in parsed if o.get_key_element() in groups)
     values = [o for o in parsed if o.get_key_element() not in groups]
     if any(o.is_delete() or o.is_add() or o.is_force_add() for o in values):
-        return compose(config_name, overrides=user)
+        return compose(config_name, overrides=[*search, *user])
     if choices not in bases:
-        bases[choices] = compose(config_name, overrides=list(choices) or None)
+        bases[choices] = compose(config_name, overrides=[*search, *choices] or None)
     cfg = bases[choices].copy()
     for override in values:
         OmegaConf.update(cfg, override.get_key_element(), override.value(), merge=True)
@@ -404,8 +427,13 @@ def plan(argv: Sequence[str]) -> Plan | None:
         parsed = parser.parse_overrides(overrides)
     except HydraException as err:
         raise ConfigError(str(err).splitlines()[0]) from None
+    search = [
+        o.input_line
+        for o in parsed
+        if o.get_key_element() == "hydra.searchpath" and not o.is_sweep_override()
+    ]
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        groups = _groups()
+        groups = _groups(search)
         for override in parsed:
             if override.get_key_element() == "experiment" and override.is_sweep_override():
                 raise ConfigError(
@@ -468,11 +496,11 @@ def plan(argv: Sequence[str]) -> Plan | None:
             point_parsed = parser.parse_overrides(point)
             key_choices = tuple(o.input_line for o in point_parsed if o.get_key_element() in groups)
             if key_choices not in checked:  # keys depend only on the group choices
-                _check_keys(point_parsed, groups, config_name)
+                _check_keys(point_parsed, groups, config_name, search)
                 checked.add(key_choices)
             user = [o for o in point if not o.lstrip("+~").startswith("hydra")]
             try:
-                cfg = _compose_point(config_name, user, groups, bases)
+                cfg = _compose_point(config_name, user, groups, bases, search)
             except MissingConfigException as err:
                 raise ConfigError(str(err).splitlines()[0]) from None
             except (HydraException, OmegaConfBaseException) as err:
