@@ -38,7 +38,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	# torch first, pinned to the CPU build (an unpinned torch pulls a CUDA build of several GB)
 	$(PY) -m pip install --quiet -c constraints.txt torch==2.13.0
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev,tune]'
 	@touch $(STAMP)
 
 install: $(STAMP) ## Create .venv and install sabench with its pinned dependencies

@@ -35,6 +35,9 @@ torch_threads: 1
 progress: true
 # Write episodes.csv.xz instead of episodes.csv: xz, timings to 4 significant digits (baselines use it).
 compress: false
+# What a navigation job returns for Hydra's sweepers (hydra/sweeper=optuna) to minimise: an
+# episodes.csv column averaged over the job, or a weighted sum such as collisions_agent+0.01*steps.
+objective: null
 
 # The horizon study (task=horizon), on held-out x-agent trajectories of the test split.
 horizon_study:
@@ -93,7 +96,7 @@ hydra:
         kv_sep: "="
         item_sep: ","
         # Keys that do not change results stay out of the folder names.
-        exclude_keys: [progress, compress]
+        exclude_keys: [progress, compress, objective]
   run:
     # A single run.
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}

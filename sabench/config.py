@@ -143,6 +143,9 @@ class RunConfig:
     progress: bool = True
     #: Write episodes.csv.xz instead of episodes.csv (the committed baselines use it).
     compress: bool = False
+    #: What a navigation job returns for Hydra's sweepers to minimise: an episodes.csv column
+    #: averaged over the job, or a weighted sum (``collisions_agent+0.01*steps``); null: none.
+    objective: str | None = None
     env: EnvConfig = field(default_factory=EnvConfig)
     horizon_study: HorizonSettings = field(default_factory=HorizonSettings)
     risk: RiskConfig = field(default_factory=RiskConfig)
@@ -279,6 +282,14 @@ def validate(cfg: RunConfig) -> None:
             f"'sensing={cfg.sensing.name}' needs a controller that reads beliefs, not the window "
             "(the DQN's input is its fixed radius's window); use controller=game or sensing=fixed"
         )
+    if cfg.objective is not None:
+        from sabench.objective import parse
+
+        if cfg.task != "navigate":
+            raise ConfigError(
+                f"'objective' is a navigation job's return value (got task={cfg.task})"
+            )
+        parse(str(cfg.objective))
     fp = cfg.risk.flag_prob
     if isinstance(fp, bool) or not (isinstance(fp, int | float) and 0 < fp <= 1):
         raise ConfigError(f"'risk.flag_prob' must be a number in (0, 1] (got {fp!r})")

@@ -21,7 +21,7 @@ from hydra import compose, initialize_config_dir
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import Override
+from hydra.core.override_parser.types import IntervalSweep, Override
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
@@ -221,6 +221,37 @@ def _describe(err: BaseException, line: str) -> str:
     return f"'{line}': {str(err).splitlines()[0]}"
 
 
+def sampled_points(overrides: list[str]) -> list[list[str]]:
+    """The points that check a sweep another sweeper will choose from: the fixed overrides with
+    every value of each choice or range, and both ends of each interval, of one swept key at a
+    time (the others at their first value)."""
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    fixed = [o.input_line for o in parsed if not o.is_sweep_override()]
+    swept: list[tuple[str, list[str]]] = []
+    for o in parsed:
+        if not o.is_sweep_override():
+            continue
+        value = o.value()
+        if isinstance(value, IntervalSweep):
+            values = [_number(value.start), _number(value.end)]
+        else:
+            try:
+                values = list(o.sweep_string_iterator())
+            except Exception:  # a sweep type only its sweeper reads: leave it to the sweeper
+                continue
+        swept.append((o.get_key_element(), values))
+    points = []
+    for i, (key, values) in enumerate(swept):
+        others = [f"{k}={v[0]}" for j, (k, v) in enumerate(swept) if j != i]
+        points += [[*fixed, *others, f"{key}={v}"] for v in values]
+    unique = list(dict.fromkeys(tuple(p) for p in points)) or [tuple(fixed)]
+    return [list(p) for p in unique]
+
+
+def _number(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
 def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
     """The override list of every job of a command line (one list without ``-m``)."""
     if not multirun:
@@ -292,6 +323,9 @@ class Plan:
     states: list[str] = field(default_factory=list)
     kept_commits: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: The sweeper's class name when it is not Hydra's basic one (it chooses the points: then
+    #: ``points`` are only the values checked, and ``job_dirs`` stays empty).
+    sweeper: str | None = None
 
     @property
     def to_run(self) -> int:
@@ -468,7 +502,16 @@ def plan(argv: Sequence[str]) -> Plan | None:
         sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
         if sweeps and not multirun:
             raise ConfigError(f"'{sweeps[0]}' is a sweep; add -m to run one job per value")
-        points = expand([*params, *overrides], multirun) if multirun else expand(overrides, False)
+        sweeper = str(head.hydra.sweeper.get("_target_", ""))
+        own_choice = multirun and not sweeper.endswith("BasicSweeper")
+        if own_choice:
+            # Another sweeper (optuna...) chooses its points: check the fixed values and the
+            # ends or values of every swept key; its jobs' folders are known only as it runs.
+            points = sampled_points([*params, *overrides])
+        else:
+            points = (
+                expand([*params, *overrides], multirun) if multirun else expand(overrides, False)
+            )
         if multirun:
             _check_swept_group_keys(parsed, params, groups, head)
         for line in hydra_lines:
@@ -488,6 +531,8 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 raise ConfigError(_describe(err, f"{dir_key}={given}")) from None
         folder = given or (Path("outputs/multirun") / sweep_name(overrides) if multirun else None)
         result = Plan(multirun, points, folder, given is not None)
+        if own_choice:
+            result.sweeper = sweeper.rsplit(".", 1)[-1]
         dirname = head.hydra.job.config.override_dirname
         seps = (str(dirname.item_sep), str(dirname.kv_sep))
         checked: set[tuple[str, ...]] = set()
@@ -514,7 +559,7 @@ def plan(argv: Sequence[str]) -> Plan | None:
             for note in _no_effect(run_cfg, point):
                 if note not in result.notes:
                     result.notes.append(note)
-            if folder is None:
+            if folder is None or own_choice:
                 continue
             job_dir = folder / job_subdir(point, exclude, *seps) if multirun else folder
             result.job_dirs.append(job_dir)

@@ -16,6 +16,7 @@ command then exits with status 1. Each job writes its folder through :func:`sabe
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -28,6 +29,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
+from sabench.objective import evaluate
 from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
 from sabench.provenance import git_info
 from sabench.runner import run_job, summary_line
@@ -43,7 +45,7 @@ def _say(message: str) -> None:
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
-def _job(cfg: DictConfig) -> None:
+def _job(cfg: DictConfig) -> float | None:
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
     name = ",".join(hc.overrides.task) or out_dir.name
@@ -67,18 +69,28 @@ def _job(cfg: DictConfig) -> None:
             raise
         # One failing job never stops the sweep: it is recorded and the others go on.
         _say(f"job {name} failed: {err} (traceback in {out_dir / 'status.json'})")
-        return
+        # A sweeper that minimises reads a failed trial as NaN (optuna: a failed trial).
+        return math.nan if cfg.get("objective") else None
     if kept:
         _say(f"job {name} is complete already: kept")
     elif multirun:
         _say(f"job {name}: {summary_line(run_cfg, table)}")
     else:
         _say(f"wrote {out_dir}: {summary_line(run_cfg, table)}")
+    if run_cfg.objective is None:
+        return None
+    value = evaluate(run_cfg.objective, table)
+    _say(f"job {name}: objective {run_cfg.objective} = {value:.6g}")
+    return value
 
 
 def _finish(result: Plan) -> int:
     """Exit status of a sweep: 1 if any job failed, naming them; 0 otherwise."""
-    bad = [(d, job_state(d)) for d in result.job_dirs]
+    dirs = result.job_dirs
+    if result.sweeper and result.folder is not None and result.folder.exists():
+        # The sweeper chose the jobs: they are the folders it made.
+        dirs = sorted(d for d in result.folder.iterdir() if (d / ".hydra").is_dir())
+    bad = [(d, job_state(d)) for d in dirs]
     bad = [(d, s) for d, s in bad if s.state != "complete"]
     for folder, state in bad:
         why = state.reason.splitlines()[0] if state.reason else ""
@@ -87,7 +99,7 @@ def _finish(result: Plan) -> int:
         os.utime(result.folder)  # the newest sweep for `python -m sabench.report`, even if kept
     if bad:
         _say(
-            f"{len(bad)} of {len(result.job_dirs)} jobs are not complete in {result.folder}; "
+            f"{len(bad)} of {len(dirs)} jobs are not complete in {result.folder}; "
             "fix the cause and run the same command again: complete jobs are kept"
         )
         return 1
@@ -141,7 +153,12 @@ def main() -> None:
         argv = [a for a in argv if a.split("=", 1)[0] != key]
         folder = str(result.folder).replace("\\", "\\\\").replace("'", "\\'")
         argv.append(f"{key}='{folder}'")
-    if result is not None and result.multirun:
+    if result is not None and result.sweeper:
+        _say(
+            f"a sweep by {result.sweeper} in {result.folder}: it chooses the points "
+            f"({len(result.points)} settings checked before it starts)"
+        )
+    elif result is not None and result.multirun:
         kept = len(result.points) - result.to_run
         _say(
             f"{len(result.points)} jobs in {result.folder}: {result.to_run} to run"

@@ -138,7 +138,7 @@ def find_jobs(root: Path) -> list[Job]:
 #: Config keys that never split cells: they change no result (or, for ``seed`` in navigation
 #: runs, index the paired episodes themselves).
 NEUTRAL_KEYS: frozenset[str] = frozenset(
-    {"progress", "record_steps", "torch_threads", "episodes", "task"}
+    {"progress", "record_steps", "torch_threads", "episodes", "task", "objective"}
 )
 #: Config keys that the result tables already carry as columns.
 COLUMN_KEYS: frozenset[str] = frozenset(

@@ -52,7 +52,7 @@ JOB_FILES: tuple[str, ...] = (
 )
 
 #: Config keys that change no result and may differ when a sweep is resumed.
-RESUME_NEUTRAL: frozenset[str] = frozenset({"progress", "compress"})
+RESUME_NEUTRAL: frozenset[str] = frozenset({"progress", "compress", "objective"})
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,10 @@ def config_changes(old: dict[str, Any], new: dict[str, Any], limit: int = 3) -> 
     for key in sorted(set(a) | set(b)):
         if key.split(".", 1)[0] in RESUME_NEUTRAL:
             continue
-        if a.get(key, "<absent>") != b.get(key, "<absent>"):
+        old_value, new_value = a.get(key, "<absent>"), b.get(key, "<absent>")
+        if (old_value, new_value) in (("<absent>", None), (None, "<absent>")):
+            continue  # a key added since (or dropped), left null: the same job
+        if old_value != new_value:
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")
     return (
         changes if len(changes) <= limit else [*changes[:limit], f"... {len(changes) - limit} more"]
