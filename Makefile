@@ -31,7 +31,11 @@ endif
 	report baseline baseline-check clean
 
 help: ## List the targets
-	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | grep -v '## MAINTAINERS' | \
+	  awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	@echo "For maintainers (they overwrite committed files in baselines/ and reports/):"
+	@grep -E '^[a-zA-Z_-]+:.*## MAINTAINERS' $(MAKEFILE_LIST) | \
+	  awk -F':.*## MAINTAINERS: ' '{printf "  make %-10s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "$(PYTHON) not found: set PYTHON=/path/to/python3.11"; exit 1; }
@@ -76,7 +80,7 @@ frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and nois
 	      hydra.sweep.dir=outputs/frontier/$$e || exit 1; done; done
 	$(PY) -m sabench.report outputs/frontier/frontier outputs/frontier/frontier_noise \
 	  --out outputs/frontier/report
-train: $(STAMP) ## Retrain the default GRU, the DQN of radius 0..7 (GRU live) and the calibrations into baselines/models
+train: $(STAMP) ## MAINTAINERS: retrain the models into baselines/models, replacing the committed ones (--force)
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
 	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).
 	$(PY) -m sabench.train controller=dqn estimator=gru -m radius=0,1,2,3,4,5,6,7 \
@@ -110,7 +114,7 @@ report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (n
 	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 
-baseline: $(STAMP) ## Re-run the reference runs into baselines/ (paper presets, smoke, controllers, trust, frontier)
+baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference runs in baselines/, then reports/
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
 	  baselines/trust baselines/frontier baselines/frontier_noise
 	status=0; for e in $(PAPER); do \

@@ -9,26 +9,44 @@ validates it with :func:`sabench.config.to_run_config`.
 from __future__ import annotations
 
 import difflib
-import hashlib
 import os
-import re
 import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
-from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import IntervalSweep, Override
+from hydra.core.override_parser.types import Override
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
-from sabench.runner.status import RESUME_NEUTRAL, check_folder, recorded_git
+from sabench.runner.status import check_folder, recorded_git
+from sabench.sweeps import (
+    check_swept_group_keys,
+    expand,
+    group_options,
+    job_dir_name,
+    job_subdir,
+    other_sweep_note,
+    sampled_points,
+    sweep_name,
+)
+
+__all__ = [
+    "CONF_DIR",
+    "Plan",
+    "check_folder_can_be_made",
+    "expand",
+    "flags_first",
+    "job_dir_name",
+    "plan",
+    "preflight",
+    "split_argv",
+]
 
 #: The folder of the YAML configs (``conf/`` at the top of the checkout).
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -111,34 +129,6 @@ def _leaf_keys(node: DictConfig, prefix: str = "") -> Iterator[str]:
             yield path
 
 
-def _search_dirs(lines: list[str]) -> list[Path]:
-    """The folders of ``hydra.searchpath=[file://...]`` overrides (plugins' config folders)."""
-    dirs = []
-    for override in OverridesParser.create().parse_overrides(lines):
-        value = override.value()
-        for entry in value if isinstance(value, list) else [value]:
-            entry = str(entry)
-            if entry.startswith("file://"):
-                dirs.append(Path(entry.removeprefix("file://")))
-            elif "://" not in entry:
-                dirs.append(Path(entry))
-    return dirs
-
-
-def _groups(search: list[str] | None = None) -> dict[str, list[str]]:
-    """Each config group's options: the package's, and those of the search path's folders."""
-    loader = GlobalHydra.instance().config_loader()
-    groups = {
-        group: sorted(o for o in loader.get_group_options(group) if not o.startswith("base_"))
-        for group in ("env", "controller", "estimator", "sensing", "experiment")
-    }
-    for folder in _search_dirs(search or []):
-        for group, options in groups.items():
-            extra = [p.stem for p in (folder / group).glob("*.yaml")]
-            options[:] = sorted(set(options) | set(extra))
-    return groups
-
-
 def _check_keys(
     point: list[Override], groups: dict[str, list[str]], config_name: str, search: list[str]
 ) -> None:
@@ -166,6 +156,15 @@ def _check_keys(
         if key.startswith("hydra") or key in groups or override.is_add() or override.is_force_add():
             continue
         if OmegaConf.select(base, key, default=_ABSENT) is _ABSENT:
+            owners = _options_with(key, groups, config_name, search)
+            if owners:
+                group = key.split(".", 1)[0]
+                raise ConfigError(
+                    f"'{key}' (in '{override.input_line}') is a key of "
+                    f"{' and '.join(f'{group}={o}' for o in owners)}, not of "
+                    f"{group}={base[group].name}; choose that option ({group}={owners[0]} "
+                    f"{override.input_line})"
+                )
             near = [k for k in keys if k.endswith(f".{key}")] or difflib.get_close_matches(
                 key, keys, n=3, cutoff=0.6
             )
@@ -173,41 +172,25 @@ def _check_keys(
             raise ConfigError(f"unknown key '{key}' (in '{override.input_line}'){hint}")
 
 
-_ABSENT = object()
-
-
-def _check_swept_group_keys(
-    parsed: list[Override], params: list[str], groups: dict[str, list[str]], head: DictConfig
-) -> None:
-    """Refuse a plain override of a key that only the swept options of its group have.
-
-    Hydra composes a sweep's command line once, with the groups' defaults, before it sweeps; a
-    plain ``sensing.shape=square`` beside ``sensing=risk,heading`` then meets ``sensing=fixed``,
-    which has no ``shape``, and Hydra stops after the plan. A one-value sweep
-    (``sensing.shape=choice(square)``) is applied per job instead.
-    """
-    swept = {o.get_key_element() for o in parsed if o.is_sweep_override()}
-    swept |= {line.split("=", 1)[0] for line in params}
-    for override in parsed:
-        key = override.get_key_element()
-        group = key.split(".", 1)[0]
-        if (
-            override.is_sweep_override()
-            or group not in groups
-            or group not in swept
-            or key == group
-            or override.is_add()
-            or override.is_force_add()
-            or override.is_delete()
-        ):
+def _options_with(
+    key: str, groups: dict[str, list[str]], config_name: str, search: list[str]
+) -> list[str]:
+    """The options of ``key``'s group that have ``key`` (``controller.chi``: game)."""
+    group = key.split(".", 1)[0]
+    if group not in groups or group in ("experiment", "env"):
+        return []
+    owners = []
+    for option in groups[group]:
+        try:
+            cfg = compose(config_name, overrides=[*search, f"{group}={option}"])
+        except (HydraException, OmegaConfBaseException):
             continue
-        if OmegaConf.select(head, key, default=_ABSENT) is _ABSENT:
-            value = override.get_value_element_as_str()
-            raise ConfigError(
-                f"'{override.input_line}': {group}={head[group].name} (the default, which Hydra "
-                f"composes before sweeping {group}) has no '{key}'; write it as a sweep of one "
-                f"value, '{key}=choice({value})', so that each job sets it"
-            )
+        if OmegaConf.select(cfg, key, default=_ABSENT) is not _ABSENT:
+            owners.append(option)
+    return owners
+
+
+_ABSENT = object()
 
 
 def _describe(err: BaseException, line: str) -> str:
@@ -219,85 +202,6 @@ def _describe(err: BaseException, line: str) -> str:
             return f"bad value for '{key}' in '{line}': {msg}"
         cause = cause.__cause__
     return f"'{line}': {str(err).splitlines()[0]}"
-
-
-def sampled_points(overrides: list[str]) -> list[list[str]]:
-    """The points that check a sweep another sweeper will choose from: the fixed overrides with
-    every value of each choice or range, and both ends of each interval, of one swept key at a
-    time (the others at their first value)."""
-    parsed = OverridesParser.create().parse_overrides(overrides)
-    fixed = [o.input_line for o in parsed if not o.is_sweep_override()]
-    swept: list[tuple[str, list[str]]] = []
-    for o in parsed:
-        if not o.is_sweep_override():
-            continue
-        value = o.value()
-        if isinstance(value, IntervalSweep):
-            values = [_number(value.start), _number(value.end)]
-        else:
-            try:
-                values = list(o.sweep_string_iterator())
-            except Exception:  # a sweep type only its sweeper reads: leave it to the sweeper
-                continue
-        swept.append((o.get_key_element(), values))
-    points = []
-    for i, (key, values) in enumerate(swept):
-        others = [f"{k}={v[0]}" for j, (k, v) in enumerate(swept) if j != i]
-        points += [[*fixed, *others, f"{key}={v}"] for v in values]
-    unique = list(dict.fromkeys(tuple(p) for p in points)) or [tuple(fixed)]
-    return [list(p) for p in unique]
-
-
-def _number(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() else repr(float(x))
-
-
-def expand(overrides: list[str], multirun: bool) -> list[list[str]]:
-    """The override list of every job of a command line (one list without ``-m``)."""
-    if not multirun:
-        return [list(overrides)]
-    parsed = OverridesParser.create().parse_overrides(overrides)
-    return [list(p) for p in BasicSweeper.split_arguments(parsed, None)[0]]
-
-
-#: Characters kept in a sweep folder's name (the rest become ``_``).
-_SAFE = re.compile(r"[^A-Za-z0-9_.,=+-]")
-
-
-def sweep_name(overrides: list[str]) -> str:
-    """The folder name of a sweep under ``outputs/multirun/``: its command line, made safe.
-
-    The same command line always names the same folder, so running it again resumes the sweep.
-    Keys that change no result (``progress``, ``compress``) and Hydra's own keys stay out.
-    """
-    kept = sorted(
-        o
-        for o in overrides
-        if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in RESUME_NEUTRAL
-    )
-    name = _SAFE.sub("_", ",".join(kept)) or "default"
-    if len(name) > 120:
-        digest = hashlib.sha256(name.encode()).hexdigest()[:10]
-        name = f"{name[:100]}...{digest}"
-    return name
-
-
-def job_dir_name(dirname: str) -> str:
-    """``hydra.sweep.subdir`` of a job from Hydra's ``override_dirname`` (the resolver
-    ``sabench_job_dir``): ``default`` for none, and a ``/`` in a value (a path) becomes ``_``
-    instead of nesting folders."""
-    return dirname.replace("/", "_") or "default"
-
-
-def job_subdir(point: list[str], exclude: list[str], item_sep: str = ",", kv_sep: str = "=") -> str:
-    """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``: its
-    ``override_dirname`` through :func:`job_dir_name`)."""
-    lines = sorted(
-        o
-        for o in point
-        if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in exclude
-    )
-    return job_dir_name(item_sep.join(lines).replace("=", kv_sep))
 
 
 @dataclass
@@ -467,7 +371,7 @@ def plan(argv: Sequence[str]) -> Plan | None:
         if o.get_key_element() == "hydra.searchpath" and not o.is_sweep_override()
     ]
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        groups = _groups(search)
+        groups = group_options(search)
         for override in parsed:
             if override.get_key_element() == "experiment" and override.is_sweep_override():
                 raise ConfigError(
@@ -513,7 +417,7 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 expand([*params, *overrides], multirun) if multirun else expand(overrides, False)
             )
         if multirun:
-            _check_swept_group_keys(parsed, params, groups, head)
+            check_swept_group_keys(parsed, params, groups, head)
         for line in hydra_lines:
             if line.split("=", 1)[0] == "hydra.sweep.subdir":
                 raise ConfigError(
@@ -531,6 +435,10 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 raise ConfigError(_describe(err, f"{dir_key}={given}")) from None
         folder = given or (Path("outputs/multirun") / sweep_name(overrides) if multirun else None)
         result = Plan(multirun, points, folder, given is not None)
+        if multirun and folder is not None:
+            note = other_sweep_note(folder, overrides)
+            if note:
+                result.notes.append(note)
         if own_choice:
             result.sweeper = sweeper.rsplit(".", 1)[-1]
         dirname = head.hydra.job.config.override_dirname

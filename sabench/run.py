@@ -132,6 +132,11 @@ def _skip_hydra_batch_check() -> None:
 def main() -> None:
     """Validate the whole command line, then hand it to Hydra."""
     signal.signal(signal.SIGINT, _interrupt)
+    if "--help" in sys.argv[1:] or "-h" in sys.argv[1:]:
+        from sabench.usage import help_text
+
+        print(help_text(sys.argv[1:]))
+        return
     argv = flags_first(sys.argv[1:])
     try:
         result = plan(argv)

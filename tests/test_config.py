@@ -86,6 +86,11 @@ def test_defaults_are_the_spec_defaults() -> None:
         (["radius=0,3"], "add -m"),
         (["env.epsilon=2"], "'env.epsilon' must be in [0, 1] (got 2.0)"),
         (
+            ["controller=dijkstra", "controller.chi=5"],
+            "'controller.chi' (in 'controller.chi=5') is a key of controller=game, not of "
+            "controller=dijkstra; choose that option (controller=game controller.chi=5)",
+        ),
+        (
             ["-m", "sensing=risk,heading", "sensing.shape=square"],
             "write it as a sweep of one value, 'sensing.shape=choice(square)'",
         ),
@@ -169,3 +174,22 @@ def test_presets_are_sweeps_named_after_the_command() -> None:
 def test_bad_presets_are_refused(argv: list[str], needle: str) -> None:
     with pytest.raises(ConfigError, match=needle):
         preflight(argv)
+
+
+def test_help_lists_the_options_a_user_picks() -> None:
+    from sabench.usage import help_text
+
+    text = help_text(["controller=dqn"])
+    assert "base_" not in text
+    assert "controller: dijkstra, dqn, game" in text and "sensing: diamond, fixed" in text
+    assert "name: dqn" in text  # the config this command line composes
+
+
+def test_a_reused_sweep_folder_is_noted(tmp_path: Path) -> None:
+    from sabench.sweeps import other_sweep_note
+
+    (tmp_path / "multirun.yaml").write_text("hydra:\n  overrides:\n    task: [radius=0,3]\n")
+    assert other_sweep_note(tmp_path, ["radius=0,3"]) is None
+    note = other_sweep_note(tmp_path, ["radius=0,3", "size=20"])
+    assert note is not None and "holds the sweep of another command line (radius=0,3)" in note
+    assert other_sweep_note(tmp_path / "new", ["radius=1"]) is None

@@ -257,10 +257,18 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     dup = episodes.duplicated(subset=key, keep=False)
     if dup.any():
         first = episodes[dup].sort_values(key).head(2)
-        where = " and ".join(sorted(set(first["job"])))
+        names = sorted(set(first["job"]))
+        where = " and ".join(names)
+        why = (
+            "two job folders with the same settings, as when two command lines share one "
+            "hydra.sweep.dir (each keeps its job folders; multirun.yaml names only the last); "
+            "move one sweep's jobs to a folder of its own or report them apart"
+            if len(names) > 1
+            else "report each run separately or give the runs different seeds"
+        )
         raise ResultsError(
             f"{int(dup.sum())} duplicate episodes (same {', '.join(key)}), e.g. episode "
-            f"{int(first['episode'].iloc[0])} of seed {int(first['seed'].iloc[0])} in {where}; "
-            "report each run separately or give the runs different seeds"
+            f"{int(first['episode'].iloc[0])} of seed {int(first['seed'].iloc[0])} in {where}: "
+            f"{why}"
         )
     return episodes
