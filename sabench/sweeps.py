@@ -142,7 +142,7 @@ def other_sweep_note(folder: Path, overrides: list[str]) -> str | None:
     """A note when ``folder`` holds the sweep of another command line (its multirun.yaml)."""
     try:
         old = OmegaConf.load(folder / "multirun.yaml")
-        before = list(OmegaConf.select(old, "hydra.overrides.task", default=[]) or [])
+        before = [str(o) for o in OmegaConf.select(old, "hydra.overrides.task", default=[]) or []]
     except (OSError, OmegaConfBaseException):
         return None
     now = [o for o in overrides if not o.startswith("hydra.sweep.dir")]

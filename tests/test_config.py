@@ -188,7 +188,7 @@ def test_help_lists_the_options_a_user_picks() -> None:
 def test_a_reused_sweep_folder_is_noted(tmp_path: Path) -> None:
     from sabench.sweeps import other_sweep_note
 
-    (tmp_path / "multirun.yaml").write_text("hydra:\n  overrides:\n    task: [radius=0,3]\n")
+    (tmp_path / "multirun.yaml").write_text("hydra:\n  overrides:\n    task:\n    - radius=0,3\n")
     assert other_sweep_note(tmp_path, ["radius=0,3"]) is None
     note = other_sweep_note(tmp_path, ["radius=0,3", "size=20"])
     assert note is not None and "holds the sweep of another command line (radius=0,3)" in note
