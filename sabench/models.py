@@ -22,10 +22,9 @@ from typing import Any
 from sabench import __version__
 from sabench.errors import ModelError
 from sabench.io import atomic_write_bytes, atomic_write_json, sha256
+from sabench.paths import BASELINE_MODELS
 from sabench.provenance import git_info
 
-#: The committed pretrained models.
-BASELINE_MODELS = Path(__file__).resolve().parents[1] / "baselines" / "models"
 #: Where models trained on demand go (relative to the working directory).
 TRAINED_MODELS = Path("outputs") / "models"
 

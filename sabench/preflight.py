@@ -24,6 +24,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
+from sabench.paths import CONF_DIR
 from sabench.runner.status import check_folder, recorded_git
 from sabench.sweeps import (
     check_swept_group_keys,
@@ -49,7 +50,6 @@ __all__ = [
 ]
 
 #: The folder of the YAML configs (``conf/`` at the top of the checkout).
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 #: Hydra flags after which the command is not a run (help, config printing, completion).
 _NOT_A_RUN = {
     "-h",

@@ -30,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
 from sabench.objective import evaluate
+from sabench.paths import CONF_DIR
 from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
 from sabench.provenance import git_info
 from sabench.runner import run_job, summary_line
@@ -44,7 +45,7 @@ def _say(message: str) -> None:
     print(f"sabench: {message}", file=sys.stderr, flush=True)
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def _job(cfg: DictConfig) -> float | None:
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
