@@ -139,6 +139,8 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	  for extra in $(FRONTIER_EXTRA); do \
 	    $(PY) -m sabench.run experiment=$$e -m $$extra $(LAUNCHER) compress=true progress=false \
 	      hydra.sweep.dir=baselines/$$e || exit 1; done; done
+	@# GIFs of episodes chosen by rule from the controllers' sweep (make report keeps them).
+	$(PY) -m sabench.watch.gallery baselines/controllers --out reports/watch
 	# Hydra's own record of its settings and the empty logs are not needed to report.
 	find baselines -name run.log -delete -o -name hydra.yaml -path '*/.hydra/*' -delete
 	$(MAKE) report

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sabench
+from sabench.envs import render
 from sabench.envs.grid import GridWorldEnv
 from sabench.errors import ConfigError
 
@@ -86,8 +87,10 @@ def test_ansi_marks_every_cell(place, grid):
     assert lines[:-1] == ANSI_ROWS
     legend = lines[-1]
     assert legend.startswith("step 0")
-    for mark in ("O", "G", "X/x", "#"):
-        assert mark in legend
+    drawn = {mark for row in ANSI_ROWS for mark in row}
+    assert drawn == {mark for mark, _, _ in render.LEGEND}  # every mark drawn has a name
+    for mark, _, name in render.LEGEND:
+        assert f"  {mark} {name}" in legend
 
 
 def test_ansi_on_a_drawn_map():
@@ -108,10 +111,14 @@ def test_ansi_on_a_drawn_map():
 
 def test_rgb_array_colours_match_the_ansi_marks(place, grid):
     env = hand_built(place, grid, "rgb_array")
-    image = env.render()
-    assert isinstance(image, np.ndarray)
-    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    shown = env.render()
+    image = render.rgb(env, legend=False)
+    # the env's picture is the grid with the legend strip under it
+    assert isinstance(shown, np.ndarray) and shown.dtype == np.uint8 and shown.shape[2] == 3
     h, w, _ = image.shape
+    assert shown.shape == (h + render.legend_height(w), w, 3)
+    assert (shown[:h] == image).all()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
     assert h == w and h % env.size == 0 and h >= env.size
     px = h // env.size
     centres = image[px // 2 :: px, px // 2 :: px]
@@ -124,6 +131,11 @@ def test_rgb_array_colours_match_the_ansi_marks(place, grid):
     # eight kinds of cell (O G X x # * : .), eight different colours
     assert len(colour_of) == 8
     assert len(set(colour_of.values())) == 8
+    # the legend's swatches are those colours, one for each mark
+    assert {mark: colour for mark, colour, _ in render.LEGEND} == colour_of
+    strip = shown[h:]
+    for _, colour, _ in render.LEGEND:
+        assert (strip == np.array(colour, dtype=np.uint8)).all(axis=2).sum() >= 36, colour
 
 
 def test_render_none_without_mode():

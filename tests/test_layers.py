@@ -39,8 +39,9 @@ def test_the_ground_floor_imports_nothing_above_it() -> None:
         ("sensing", ("sabench.controllers", "sabench.runner", "sabench.report")),
         ("conformal", ("sabench.controllers", "sabench.runner", "sabench.report")),
         ("envs", ("sabench.controllers", "sabench.estimators", "sabench.runner")),
-        ("report", ("sabench.runner.io",)),
-        ("models", ("sabench.runner.io",)),
+        # The report reads job folders' status (runner.status) but runs nothing.
+        ("report", ("sabench.runner.job", "sabench.runner.episode", "sabench.controllers")),
+        ("models", ("sabench.runner", "sabench.report", "sabench.controllers")),
     ],
 )
 def test_no_import_runs_up_a_floor(floor: str, above: tuple[str, ...]) -> None:

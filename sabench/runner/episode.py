@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs import COLLISION_KINDS, GridWorldEnv
-from sabench.envs.sight import sight_offsets
+from sabench.envs.sight import bresenham_between, sight_offsets
 from sabench.monitor import Monitor
+from sabench.percept import XAgentBelief
 from sabench.runner.danger import DangerTally
 from sabench.runner.seeding import episode_seed
 from sabench.sensing import SensingPolicy, Window, param_columns
+from sabench.types import Cell
 
 #: Columns of episodes.csv that measure time or memory: they vary between identical runs and
 #: are left out when two runs are compared for reproducibility.
@@ -59,6 +62,56 @@ class EpisodeLabels:
         return out
 
 
+@dataclass(frozen=True)
+class StepView:
+    """What one step of an episode looked like, handed to ``run_episode``'s ``on_step`` hook.
+
+    The decision of step ``t`` is made at the cells *before* the move (``pos``, ``x_before``);
+    ``pos_after`` and ``x_after`` are where the env's step put everyone.
+
+    Attributes:
+        t: The step (0-based; the episode has ``t + 1`` steps once this one is done).
+        pos: The o-agent's cell when it decided.
+        pos_after: Its cell after the step.
+        goal: Its goal.
+        window: The window scanned at this step, relative to ``pos``
+            (:class:`~sabench.sensing.Window`; blind at radius 0 or on a periodic off-step).
+        sight: The line-of-sight cells the scan checked: for every x-agent inside the window,
+            the Bresenham cells from ``pos`` towards it, each line up to and including its first
+            obstacle (what ``sensing_los_cells`` counts).
+        x_before: Every x-agent's true cell when the o-agent decided, in index order.
+        x_after: Every x-agent's true cell after the step.
+        in_window: The x-agents whose true cell is inside the window.
+        seen: The x-agents handed to the o-agent at this step: index -> the cell it was given
+            (the true cell with perfect sensors; a detection, possibly displaced or late, else).
+        beliefs: ``agent.last_beliefs`` of this step (empty in the shortest branch).
+        branch: The branch that decided (:data:`~sabench.controllers.BRANCH_NAMES`).
+        action: The action taken (0 up, 1 left, 2 down, 3 right).
+        collisions: The collisions of this step, by kind (``wall``, ``obstacle``, ``agent``).
+        collisions_total: Collisions of the episode so far, this step's included.
+        terminated: The o-agent reached its goal at this step.
+        truncated: The step limit was reached at this step.
+    """
+
+    t: int
+    pos: Cell
+    pos_after: Cell
+    goal: Cell
+    window: Window
+    sight: frozenset[Cell]
+    x_before: tuple[Cell, ...]
+    x_after: tuple[Cell, ...]
+    in_window: frozenset[int]
+    seen: Mapping[int, Cell]
+    beliefs: tuple[XAgentBelief, ...]
+    branch: str
+    action: int
+    collisions: tuple[str, ...]
+    collisions_total: int
+    terminated: bool
+    truncated: bool
+
+
 def run_episode(
     env: GridWorldEnv,
     agent: SituationalAgent,
@@ -70,6 +123,7 @@ def run_episode(
     inloop: dict[int, list[int]] | None = None,
     danger: DangerTally | None = None,
     sensing: SensingPolicy | None = None,
+    on_step: Callable[[StepView], None] | None = None,
 ) -> dict[str, Any]:
     """Run episode ``episode`` of master seed ``seed`` and return its row of episodes.csv.
 
@@ -83,9 +137,13 @@ def run_episode(
         episode: Episode index.
         labels: Config columns of the row.
         monitor: Process monitor measuring the episode.
-        steps_log: If given, one dict per step is appended (branch, action, collisions, and in
-            estimating steps the steps since the x-agent was seen and whether the predicted
-            cell was right).
+        steps_log: If given, one dict per step is appended (branch, action, the o-agent's cell
+            after the step, collisions, the x-agents observed, in estimating steps the steps
+            since the x-agent was seen and whether the predicted cell was right; then every
+            x-agent's true cell after the step ``x_cells`` as ``"r,c;r,c"``, the reach of the
+            scanned window ``radius_used`` (0: blind) and ``beliefs``: per belief handed to the
+            controller, ``"i:r,c:p:a"`` joined by ``;`` - x-agent ``i``, its believed (mode)
+            cell at the decision, that cell's probability and the steps since it was seen).
         inloop: If given, in-loop accuracy of the estimating branch is added up in it: steps
             since last seen -> ``[checks, hits, sum of Manhattan errors]``.
         danger: If given, each step's beliefs are checked against where the x-agents went
@@ -93,6 +151,9 @@ def run_episode(
         sensing: The policy choosing each step's scanned window (:mod:`sabench.sensing`);
             None scans the env's whole window every step (``fixed``). The choice is timed as
             decision; its cost (``sensing_cells``) is counted here from the true x-agents.
+        on_step: If given, called once per step after the env's step with a :class:`StepView`
+            (outside the decision timer; its time lands in the episode's CPU and wall figures).
+            None (the default) computes nothing of it.
     """
     clock = time.thread_time
     monitor.start()
@@ -160,6 +221,8 @@ def run_episode(
                     slot[1] += hit
                     slot[2] += err
         x_before = env.xagent_pos if danger is not None and agent.last_beliefs else None
+        if on_step is not None:
+            x_then, pos_then = tuple(env.xagent_pos), pos
         obs, _reward, terminated, truncated, info = step(action)
         if x_before is not None:
             danger.add(episode, agent.last_beliefs, pos, env.agent_pos, x_before, env.xagent_pos)  # type: ignore[union-attr]
@@ -185,7 +248,33 @@ def run_episode(
                     "observed": len(info["observed"]),
                     "since_seen": since,
                     "pred_hit": hit,
+                    "x_cells": ";".join(f"{r},{c}" for r, c in env.xagent_pos),
+                    "radius_used": window.reach,
+                    "beliefs": belief_text(agent.last_beliefs),
                 }
+            )
+        if on_step is not None:
+            inside, sight = window_sight(env, window, pos_then, x_then)
+            on_step(
+                StepView(
+                    t=t,
+                    pos=pos_then,
+                    pos_after=pos,
+                    goal=briefing.goal,
+                    window=window,
+                    sight=sight,
+                    x_before=x_then,
+                    x_after=tuple(env.xagent_pos),
+                    in_window=inside,
+                    seen=dict(visible),
+                    beliefs=tuple(agent.last_beliefs),
+                    branch=BRANCH_NAMES[branch],
+                    action=action,
+                    collisions=tuple(collided),
+                    collisions_total=sum(counts.values()),
+                    terminated=bool(terminated),
+                    truncated=bool(truncated),
+                )
             )
         t += 1
     sample = monitor.stop()
@@ -224,6 +313,50 @@ def run_episode(
         "wall_s": sample.wall_s,
     }
     return row
+
+
+def belief_text(beliefs: list[XAgentBelief]) -> str:
+    """``steps.csv``'s ``beliefs``: ``"i:r,c:p:a"`` per belief, joined by ``;`` (empty: none).
+
+    ``r,c`` is the belief's mode (:meth:`~sabench.percept.XAgentBelief.mode`: the
+    observed cell when seen now), ``p`` its probability to 4 significant digits, ``a`` the steps
+    since the x-agent was seen (0: seen now). Under ``controller.belief=region`` every cell of a
+    hidden x-agent's region has probability 1, so ``p`` is 1 and the mode its smallest cell. A
+    belief with nothing predicted reads ``"i:::a"``.
+    """
+    parts = []
+    for belief in beliefs:
+        mode = belief.mode()
+        if mode is None:
+            parts.append(f"{belief.index}:::{belief.steps_since_seen}")
+            continue
+        p = 1.0 if belief.cell is not None else float(belief.cells.get(mode, 0.0))
+        parts.append(f"{belief.index}:{mode[0]},{mode[1]}:{p:.4g}:{belief.steps_since_seen}")
+    return ";".join(parts)
+
+
+def window_sight(
+    env: GridWorldEnv, window: Window, pos: Cell, xcells: tuple[Cell, ...]
+) -> tuple[frozenset[int], frozenset[Cell]]:
+    """The x-agents inside ``window`` around ``pos`` and the line-of-sight cells checked for them
+    (each Bresenham line up to and including its first obstacle, as :class:`SensingCost` counts).
+    """
+    inside: set[int] = set()
+    sight: set[Cell] = set()
+    if window.blind:
+        return frozenset(), frozenset()
+    obstacles = env.obstacles
+    for i, (xr, xc) in enumerate(xcells):
+        dr, dc = xr - pos[0], xc - pos[1]
+        if not window.contains(dr, dc):
+            continue
+        inside.add(i)
+        for or_, oc in bresenham_between(dr, dc):
+            cell = (pos[0] + or_, pos[1] + oc)
+            sight.add(cell)
+            if obstacles[cell]:
+                break
+    return frozenset(inside), frozenset(sight)
 
 
 class SensingCost:

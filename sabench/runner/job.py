@@ -24,6 +24,7 @@ import lzma
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -154,14 +155,30 @@ def run_job(
     return table
 
 
-def _run(
-    cfg: RunConfig,
-    out_dir: Path,
-    resolved: dict[str, Any],
-    overrides: list[str],
-    started: str,
-) -> pd.DataFrame:
-    threads = set_torch_threads(cfg.torch_threads)
+@dataclass
+class EpisodeParts:
+    """What every episode of a navigation job runs with (:func:`episode_parts`).
+
+    Attributes:
+        env: The environment.
+        agent: The o-agent (its controller, estimator, trust horizon and calibrated regions).
+        labels: The config columns of each episodes.csv row.
+        sensing: The sensing policy (None: the whole window every step).
+        trust: The trust horizon in steps.
+        trust_source: Where it came from (``trust_horizon=auto``: the calibration).
+    """
+
+    env: Any
+    agent: SituationalAgent
+    labels: EpisodeLabels
+    sensing: Any
+    trust: int
+    trust_source: dict[str, Any]
+
+
+def episode_parts(cfg: RunConfig) -> EpisodeParts:
+    """Build what a navigation job's episodes run with; ``python -m sabench.watch`` replays an
+    episode with the very same parts."""
     radius = run_radius(cfg)
     env = cfg.env.build(cfg.size, radius)
     controller_cfg = controller_config(cfg)
@@ -191,6 +208,20 @@ def _run(
         sensing_params=tuple(cfg.sensing.params().items()),
     )
     sensing = sensing_policy(cfg, estimator, radius)
+    return EpisodeParts(env, agent, labels, sensing, trust, trust_source)
+
+
+def _run(
+    cfg: RunConfig,
+    out_dir: Path,
+    resolved: dict[str, Any],
+    overrides: list[str],
+    started: str,
+) -> pd.DataFrame:
+    threads = set_torch_threads(cfg.torch_threads)
+    parts = episode_parts(cfg)
+    env, agent, labels, sensing = parts.env, parts.agent, parts.labels, parts.sensing
+    trust, trust_source = parts.trust, parts.trust_source
     monitor = EpisodeMonitor()
     job_monitor = ProcessMonitor()
     job_monitor.start()
@@ -233,7 +264,7 @@ def _run(
         **_provenance(RESULT_SCHEMA, resolved, overrides, threads, started),
         "models": models_used(cfg),
         "trust_horizon": {"value": trust, **trust_source},
-        "belief": getattr(controller_cfg, "belief", "distribution"),
+        "belief": getattr(controller_config(cfg), "belief", "distribution"),
         "episodes": len(rows),
         "columns": list(table.columns),
         "job": {

@@ -1,0 +1,5 @@
+"""``python -m sabench.watch``."""
+
+from sabench.watch.cli import main
+
+main()
