@@ -153,3 +153,42 @@ def plugins_of(cfg: Any) -> None:
         node = getattr(cfg, group, None)
         if isinstance(node, dict) and "_target_" in node:
             setattr(cfg, group, PluginConfig.from_node(group, node))
+
+
+@dataclass
+class ObjectConfig(PluginConfig):
+    """A plugin given as an object, not a YAML: :func:`sabench.runner.run_agent`'s controller or
+    estimator. ``build`` returns that very object (reset by the decision flow each episode)."""
+
+    @classmethod
+    def of(cls, group: str, obj: Any, name: str | None = None) -> ObjectConfig:
+        """The config of ``obj``; its option name is ``name``, its ``name`` or its class's."""
+        kind = type(obj)
+        label = name or getattr(obj, "name", None) or kind.__name__.lower()
+        made = cls(
+            group=group,
+            name=str(label),
+            target=f"{kind.__module__}.{kind.__qualname__}",
+            horizon=int(getattr(obj, "horizon", 10)),
+            update_every=int(getattr(obj, "update_every", 1)),
+        )
+        made.__dict__["_object"] = obj  # not a field: the job records the config, not the object
+        return made
+
+    def load_class(self) -> type:
+        return type(self.__dict__["_object"])
+
+    def validate(self) -> None:
+        base_module, base_name = INTERFACES[self.group]
+        base = getattr(importlib.import_module(base_module), base_name)
+        if not isinstance(self.__dict__["_object"], base):
+            raise ConfigError(
+                f"the {self.group} object {self.target} is not a "
+                f"{base_module.rsplit('.', 1)[0]}.{base_name}"
+            )
+
+    def build(self, radius: int | None = None, flow: Any = None) -> Any:
+        obj = self.__dict__["_object"]
+        if getattr(obj, "name", None) in (None, ""):
+            obj.name = self.name
+        return obj

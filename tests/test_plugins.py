@@ -116,3 +116,27 @@ def test_bad_plugins_are_one_line_errors(in_tmp: Path, group, yaml, needle) -> N
     with pytest.raises(ConfigError) as err:
         preflight(argv)
     assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_run_agent_runs_an_object_into_a_job_folder(tmp_path: Path) -> None:
+    from sabench.api import run_agent
+    from sabench.controllers import Controller
+
+    class Shortest(Controller):
+        def reset(self, briefing, path):
+            self.path, self.size = path, briefing.size
+
+        def act(self, percept, beliefs):
+            r, c = percept.pos
+            return self.path.next_action(r * self.size + c)
+
+    keys = ["size=8", "radius=2", "episodes=6", "progress=false"]
+    mine = run_agent(Shortest(), tmp_path / "mine", keys, name="shortest")
+    theirs = run_agent(None, tmp_path / "dijkstra", [*keys, "controller=dijkstra"])
+    assert set(mine["controller"]) == {"shortest"}
+    outcome = ["map_id", "steps", "collisions", "success"]
+    assert mine[outcome].equals(theirs[outcome])  # the same worlds, the same moves
+    assert (tmp_path / "mine" / "metadata.json").exists()
+    with pytest.raises(ConfigError, match="is not a sabench.controllers.Controller"):
+        run_agent(object(), tmp_path / "bad", keys)
+    assert not (tmp_path / "bad").exists()
