@@ -1,5 +1,5 @@
-"""Episodes, seeding, provenance and result writing (no Hydra in here: tests and notebooks use it
-directly)."""
+"""Episodes, seeding and job folders (no Hydra in here: tests and notebooks use it directly;
+atomic writing and provenance sit lower, in :mod:`sabench.io` and :mod:`sabench.provenance`)."""
 
 from __future__ import annotations
 
