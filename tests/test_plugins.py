@@ -137,6 +137,6 @@ def test_run_agent_runs_an_object_into_a_job_folder(tmp_path: Path) -> None:
     outcome = ["map_id", "steps", "collisions", "success"]
     assert mine[outcome].equals(theirs[outcome])  # the same worlds, the same moves
     assert (tmp_path / "mine" / "metadata.json").exists()
-    with pytest.raises(ConfigError, match="is not a sabench.controllers.Controller"):
+    with pytest.raises(ConfigError, match=r"is not a sabench\.controllers\.Controller"):
         run_agent(object(), tmp_path / "bad", keys)
     assert not (tmp_path / "bad").exists()
