@@ -10,6 +10,8 @@ defaults:
   - estimator: gru
   # Which window the o-agent scans at each step (conf/sensing/); fixed: the whole radius.
   - sensing: fixed
+  # With several o-agents (env.n_oagents): whether they pool their detections (conf/perception/).
+  - perception: independent
   - _self_
   # A preset sweep that reproduces one of the paper's figures (conf/experiment/); none by default.
   - experiment: null

@@ -18,8 +18,10 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from sabench.conformal.settings import ConformalConfig
 from sabench.controllers import CONTROLLERS, ControllerConfig, FlowSettings
 from sabench.envs import GridWorldEnv, check_env_args, check_sensor_args
+from sabench.envs.team import TeamGridWorld, check_team_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
+from sabench.perception import PERCEPTION
 from sabench.plugins import PluginConfig, plugins_of
 from sabench.risk import RiskModel
 from sabench.sensing import SENSING
@@ -53,6 +55,25 @@ class EnvConfig:
     position_noise: float = 0.0
     #: Steps by which detections arrive late.
     sensing_delay: int = 0
+    #: Number of o-agents (1: the paper's single o-agent; more: sabench.envs.team).
+    n_oagents: int = 1
+
+    def build_team(self, size: int, radius: int) -> TeamGridWorld:
+        """The world of ``n_oagents`` o-agents (:class:`~sabench.envs.team.TeamGridWorld`)."""
+        return TeamGridWorld(
+            size=size,
+            radius=radius,
+            obstacle_density=self.obstacle_density,
+            n_xagents=self.n_xagents,
+            n_oagents=self.n_oagents,
+            epsilon=self.epsilon,
+            max_steps=self.max_steps,
+            xagent_policy=self.xagent_policy,
+            reward_progress=self.reward_progress,
+            reward_step=self.reward_step,
+            reward_collision=self.reward_collision,
+            reward_goal=self.reward_goal,
+        )
 
     def build(self, size: int, radius: int) -> GridWorldEnv:
         """The environment for grid side ``size`` and observation radius ``radius``."""
@@ -153,6 +174,7 @@ class RunConfig:
     controller: Any = MISSING
     estimator: Any = MISSING
     sensing: Any = MISSING
+    perception: Any = MISSING
 
 
 def register_configs() -> None:
@@ -166,6 +188,8 @@ def register_configs() -> None:
         cs.store(group="estimator", name=f"base_{name}", node=schema)
     for name, schema in SENSING.items():
         cs.store(group="sensing", name=f"base_{name}", node=schema)
+    for name, schema in PERCEPTION.items():
+        cs.store(group="perception", name=f"base_{name}", node=schema)
 
 
 def to_run_config(cfg: DictConfig) -> RunConfig:
@@ -239,6 +263,11 @@ def validate(cfg: RunConfig) -> None:
         for key in ("detect_prob", "position_noise", "sensing_delay"):
             message = message.replace(f"'{key}'", f"'env.{key}'")
         raise ConfigError(message) from None
+    try:
+        check_team_args(cfg.env.n_oagents, cfg.size, cfg.env.obstacle_density, cfg.env.n_xagents)
+    except ConfigError as err:
+        raise ConfigError(str(err).replace("'n_oagents'", "'env.n_oagents'", 1)) from None
+    validate_team(cfg)
     hs = cfg.horizon_study
     _int("horizon_study.episodes", hs.episodes, 1)
     _int("horizon_study.anchor_every", hs.anchor_every, 1)
@@ -334,6 +363,40 @@ def validate(cfg: RunConfig) -> None:
                 f"({cfg.estimator.update_every}) share a factor, so anchors would line up with the "
                 "rollout refresh; choose an anchor_every coprime with update_every (1 always is)"
             )
+
+
+def validate_team(cfg: RunConfig) -> None:
+    """The keys of many o-agents: ``perception`` and what does not work with ``n_oagents > 1``.
+
+    Raises:
+        ConfigError: naming the key, the value and what is allowed.
+    """
+    perception = cfg.perception
+    name = getattr(perception, "name", None)
+    if name not in PERCEPTION or not isinstance(perception, PERCEPTION[name]):
+        raise ConfigError(f"'perception' must be one of {sorted(PERCEPTION)} (got {name!r})")
+    perception.validate()
+    m = cfg.env.n_oagents
+    if m == 1:
+        return
+    sensors = {"detect_prob": 1.0, "position_noise": 0.0, "sensing_delay": 0}
+    for key, perfect in sensors.items():
+        if getattr(cfg.env, key) != perfect:
+            raise ConfigError(
+                f"'env.{key}'={getattr(cfg.env, key)} with env.n_oagents={m}: imperfect sensors "
+                f"are built for one o-agent; set env.{key}={perfect} or env.n_oagents=1"
+            )
+    if cfg.task != "navigate":
+        raise ConfigError(
+            f"'env.n_oagents'={m} is a navigation setting (got task={cfg.task}); the horizon "
+            "study follows single x-agents"
+        )
+    est = cfg.estimator
+    if getattr(est, "name", None) == "oracle" and getattr(est, "track_oagents", True):
+        raise ConfigError(
+            f"'estimator=oracle' with env.n_oagents={m} knows the x-agents' policies, not the "
+            "other o-agents'; set estimator.track_oagents=false"
+        )
 
 
 def run_radius(cfg: RunConfig) -> int:

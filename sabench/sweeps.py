@@ -175,7 +175,7 @@ def group_options(search: list[str] | None = None) -> dict[str, list[str]]:
     loader = GlobalHydra.instance().config_loader()
     groups = {
         group: sorted(o for o in loader.get_group_options(group) if not o.startswith("base_"))
-        for group in ("env", "controller", "estimator", "sensing", "experiment")
+        for group in ("env", "controller", "estimator", "sensing", "perception", "experiment")
     }
     for folder in search_dirs(search or []):
         for group, options in groups.items():

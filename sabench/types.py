@@ -22,3 +22,6 @@ MOVES: tuple[Cell, ...] = ((-1, 0), (0, -1), (1, 0), (0, 1))
 #: Settings of an option that say where its model is, not what it is: left out of every key
 #: built from the option's settings (a decision flow's, a calibration's).
 MODEL_LOCATION_KEYS: tuple[str, ...] = ("model_dir", "train_if_missing", "model")
+#: Settings left out of every key built from an option's settings: where its model is, and
+#: ``track_oagents`` (which agents an estimator is handed, not what it is).
+KEY_NEUTRAL_KEYS: tuple[str, ...] = (*MODEL_LOCATION_KEYS, "track_oagents")

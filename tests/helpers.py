@@ -10,6 +10,7 @@ import pandas as pd
 from sabench.config import EnvConfig, RunConfig, validate
 from sabench.controllers import DijkstraConfig
 from sabench.estimators import NoneConfig
+from sabench.perception import IndependentPerceptionConfig
 from sabench.runner import TIMING_COLUMNS, run_job
 from sabench.sensing import FixedSensingConfig
 
@@ -26,6 +27,7 @@ def tiny_config(**changes: object) -> RunConfig:
         controller=DijkstraConfig(),
         estimator=NoneConfig(),
         sensing=FixedSensingConfig(),
+        perception=IndependentPerceptionConfig(),
     )
     cfg = replace(cfg, **changes)  # type: ignore[arg-type]
     validate(cfg)
@@ -34,7 +36,7 @@ def tiny_config(**changes: object) -> RunConfig:
 
 def run_tiny(out: Path, **changes: object) -> pd.DataFrame:
     """Run a tiny job into ``out`` and return the episodes.csv it wrote."""
-    overrides = [f"{k}={v}" for k, v in changes.items() if k not in ("env", "sensing")]
+    overrides = [f"{k}={v}" for k, v in changes.items() if k not in ("env", "sensing", "perception")]
     run_job(tiny_config(**changes), out, overrides=overrides)
     return pd.read_csv(out / "episodes.csv")
 

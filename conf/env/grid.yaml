@@ -27,3 +27,5 @@ detect_prob: 1.0
 position_noise: 0.0
 # Detections arrive this many steps late.
 sensing_delay: 0
+# Number of o-agents, each with its own start, goal, controller and estimator (1: the paper's).
+n_oagents: 1

@@ -46,7 +46,7 @@ from sabench.estimators.data import XAgentSim, split_seed
 from sabench.io import atomic_write_bytes, atomic_write_json, sha256
 from sabench.percept import Briefing
 from sabench.risk import RiskModel, classify, risk, trust_horizon
-from sabench.types import MODEL_LOCATION_KEYS
+from sabench.types import KEY_NEUTRAL_KEYS
 
 #: Thresholds at which each horizon's mean region size is kept (scores lie in [0, 2]).
 Q_GRID = np.linspace(0.0, 2.0, 201)
@@ -123,7 +123,7 @@ def calibration_spec(
     estimator_cfg: Any, conformal: ConformalConfig, size: int, length: int, min_history: int
 ) -> dict[str, Any]:
     """Everything that changes a calibration (its key is a hash of this)."""
-    est = {k: v for k, v in asdict(estimator_cfg).items() if k not in MODEL_LOCATION_KEYS}
+    est = {k: v for k, v in asdict(estimator_cfg).items() if k not in KEY_NEUTRAL_KEYS}
     model = None
     if hasattr(estimator_cfg, "model_path"):
         model = Path(estimator_cfg.model_path()).stem

@@ -9,7 +9,7 @@ from typing import Any, ClassVar, Protocol
 
 from sabench.envs.maps import NextHopField
 from sabench.percept import Briefing, Percept, XAgentBelief
-from sabench.types import MODEL_LOCATION_KEYS
+from sabench.types import KEY_NEUTRAL_KEYS
 
 __all__ = [
     "BELIEFS",
@@ -87,7 +87,7 @@ class FlowSettings:
         """
         if not self.active:
             return None
-        est = {k: v for k, v in asdict(self.estimator).items() if k not in MODEL_LOCATION_KEYS}
+        est = {k: v for k, v in asdict(self.estimator).items() if k not in KEY_NEUTRAL_KEYS}
         return {"estimator": est, "trust_horizon": self.trust_horizon}
 
 

@@ -69,6 +69,9 @@ class SituationalAgent:
         self.estimator = estimator
         self.trust_horizon = trust_horizon
         self.regions = regions
+        #: Percept indices the estimator is not handed (other o-agents under
+        #: ``estimator.track_oagents=false``): seen when in sight, forgotten when hidden.
+        self.untracked: frozenset[int] = frozenset()
         self._path: NextHopField | None = None
         self._size = 0
         self._last_seen: dict[int, int] = {}
@@ -122,19 +125,22 @@ class SituationalAgent:
         r, c = percept.pos
         planned = path.next_action(r * self._size + c)
         visible = percept.visible
+        tracked = visible
+        if self.untracked and visible:
+            tracked = {i: c for i, c in visible.items() if i not in self.untracked}
         t = percept.t
         estimator = self.estimator
         active = estimator.active
         clock = time.thread_time
         if active:
             t0 = clock()
-            estimator.observe(t, visible)
+            estimator.observe(t, tracked)
             self.estimator_cpu_s += clock() - t0
         if visible:
-            for index in visible:
+            for index in tracked:
                 self._last_seen[index] = t
             if self.regions is not None:
-                for index, cell in visible.items():
+                for index, cell in tracked.items():
                     self.regions.seen(index, t, cell)
         elif not active or not self._last_seen:
             return Branch.SHORTEST, [], planned  # nothing in sight, nothing to estimate

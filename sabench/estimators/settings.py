@@ -33,8 +33,16 @@ class EstimatorSettings:
     horizon: int = 10
     #: Steps between two rollouts of one x-agent (paper Sec. III-A: predict n, update every n).
     update_every: int = 1
+    #: With several o-agents (env.n_oagents > 1): whether the estimator tracks the other
+    #: o-agents too (false: they are seen when in sight, and forgotten when hidden). It changes
+    #: no model: it stays out of every model's and calibration's key.
+    track_oagents: bool = True
 
     def validate(self) -> None:
         """Check the shared keys."""
         check_int("estimator.horizon", self.horizon, 1)
         check_int("estimator.update_every", self.update_every, 1)
+        if not isinstance(self.track_oagents, bool):
+            raise ConfigError(
+                f"'estimator.track_oagents' must be true or false (got {self.track_oagents!r})"
+            )

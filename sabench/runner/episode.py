@@ -53,12 +53,22 @@ class EpisodeLabels:
     #: The sensing policy's name and its ``sensing_*`` parameter columns.
     sensing: str = "fixed"
     sensing_params: tuple[tuple[str, Any], ...] = ()
+    #: Many o-agents (env.n_oagents, perception, estimator.track_oagents; 1, independent: one).
+    n_oagents: int = 1
+    perception: str = "independent"
+    perception_range: int | None = None
+    perception_budget_cells: int | None = None
+    track_oagents: bool = True
 
     def columns(self) -> dict[str, Any]:
         """The row's config columns, every ``sensing_*`` parameter column included."""
-        out = {k: v for k, v in self.__dict__.items() if k != "sensing_params"}
+        team = ("n_oagents", "perception", "perception_range", "perception_budget_cells")
+        skip = ("sensing_params", *team, "track_oagents")
+        out = {k: v for k, v in self.__dict__.items() if k not in skip}
         out.update(param_columns(None))
         out.update(dict(self.sensing_params))
+        for key in (*team, "track_oagents"):
+            out[key] = getattr(self, key)
         return out
 
 
@@ -312,6 +322,32 @@ def run_episode(
         "rss_peak_mb": sample.rss_peak_mb,
         "wall_s": sample.wall_s,
     }
+    return add_team_columns(row)
+
+
+#: Columns of episodes.csv that many o-agents add (docs/model.md "Many o-agents"); with one
+#: o-agent they are 0 or equal to the single agent's value.
+TEAM_COLUMNS: tuple[str, ...] = (
+    "collisions_oagent",
+    "csr",
+    "isr",
+    "makespan",
+    "sum_of_costs",
+    "comm_cells_sent",
+    "comm_cells_new",
+)
+
+
+def add_team_columns(row: dict[str, Any]) -> dict[str, Any]:
+    """A single o-agent's row with the team columns: one agent is the whole team."""
+    success = bool(row["success"])
+    row["collisions_oagent"] = 0
+    row["csr"] = success
+    row["isr"] = float(success)
+    row["makespan"] = row["steps"]
+    row["sum_of_costs"] = row["steps"]
+    row["comm_cells_sent"] = 0
+    row["comm_cells_new"] = 0
     return row
 
 

@@ -191,6 +191,7 @@ def episode_parts(cfg: RunConfig) -> EpisodeParts:
         trust,
         region_beliefs(cfg, estimator),
     )
+    perception = cfg.perception
     labels = EpisodeLabels(
         controller=controller_cfg.name,
         estimator=estimator_cfg.name,
@@ -206,6 +207,11 @@ def episode_parts(cfg: RunConfig) -> EpisodeParts:
         sensing_delay=cfg.env.sensing_delay,
         sensing=cfg.sensing.name,
         sensing_params=tuple(cfg.sensing.params().items()),
+        n_oagents=cfg.env.n_oagents,
+        perception=perception.name,
+        perception_range=perception.params()["perception_range"],
+        perception_budget_cells=perception.params()["perception_budget_cells"],
+        track_oagents=bool(getattr(estimator_cfg, "track_oagents", True)),
     )
     sensing = sensing_policy(cfg, estimator, radius)
     return EpisodeParts(env, agent, labels, sensing, trust, trust_source)
@@ -237,20 +243,29 @@ def _run(
         disable=not (cfg.progress and sys.stderr.isatty()),
         leave=False,
     )
-    # One untimed warm-up episode on a seed no recorded episode uses, so the first recorded
-    # episode does not carry the process's cold caches and lazy imports in its CPU figures.
-    run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, EpisodeMonitor(), sensing=sensing)
-    for episode in bar:
-        if INTERRUPT.is_set():
-            raise KeyboardInterrupt
-        rows.append(
-            run_episode(
-                env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop, danger, sensing
+    agent_rows: list[dict[str, Any]] | None = None
+    if cfg.env.n_oagents > 1:
+        from sabench.runner.team_job import team_episodes
+
+        agent_rows = []
+        rows = team_episodes(cfg, parts, bar, monitor, steps_log, inloop, danger, agent_rows)
+    else:
+        # One untimed warm-up episode on a seed no recorded episode uses, so the first recorded
+        # episode does not carry the process's cold caches and lazy imports in its CPU figures.
+        run_episode(env, agent, cfg.seed, WARMUP_EPISODE, labels, EpisodeMonitor(), sensing=sensing)
+        for episode in bar:
+            if INTERRUPT.is_set():
+                raise KeyboardInterrupt
+            rows.append(
+                run_episode(
+                    env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop, danger, sensing
+                )
             )
-        )
     job = job_monitor.stop()
     table = pd.DataFrame(rows)
     episodes_file = write_episodes(out_dir, table, cfg.compress)
+    if agent_rows is not None:
+        write_episodes(out_dir, pd.DataFrame(agent_rows), cfg.compress, name="oagents")
     if steps_log is not None:
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
@@ -283,7 +298,14 @@ def _run(
         },
     }
     atomic_write_json(out_dir / "metadata.json", metadata)
-    names = ("steps.csv", "inloop.csv", "danger.csv", "danger.csv.xz")
+    names = (
+        "oagents.csv",
+        "oagents.csv.xz",
+        "steps.csv",
+        "inloop.csv",
+        "danger.csv",
+        "danger.csv.xz",
+    )
     extra = tuple(f for f in names if (out_dir / f).exists())
     _complete(out_dir, started, (episodes_file, "metadata.json", *extra))
     return table
@@ -429,19 +451,22 @@ def _inloop_table(inloop: dict[int, list[int]], labels: EpisodeLabels) -> pd.Dat
     return pd.DataFrame(rows, columns=[*columns, "cell_accuracy", "manhattan_error"])
 
 
-def write_episodes(out_dir: Path, table: pd.DataFrame, compress: bool) -> str:
-    """Write the episodes table atomically; return its file name.
+def write_episodes(
+    out_dir: Path, table: pd.DataFrame, compress: bool, name: str = "episodes"
+) -> str:
+    """Write the episodes table (or another of its shape: ``name``) atomically; return its file
+    name.
 
     ``compress``: ``episodes.csv.xz``, with the timing columns to 4 significant digits (their
     run-to-run noise is far larger) and every other column exact. xz writes no timestamp, so the
     same table always gives the same bytes.
     """
     if not compress:
-        atomic_write_text(out_dir / "episodes.csv", _csv(table))
-        return "episodes.csv"
+        atomic_write_text(out_dir / f"{name}.csv", _csv(table))
+        return f"{name}.csv"
     text = _csv(_round_timings(table))
-    atomic_write_bytes(out_dir / "episodes.csv.xz", lzma.compress(text.encode(), preset=9))
-    return "episodes.csv.xz"
+    atomic_write_bytes(out_dir / f"{name}.csv.xz", lzma.compress(text.encode(), preset=9))
+    return f"{name}.csv.xz"
 
 
 def _round_timings(table: pd.DataFrame) -> pd.DataFrame:

@@ -1,0 +1,12 @@
+# o-agents pool their detections each step: each sends what it sees now to the o-agents within
+# `range` cells, at most `budget_cells` cells a step (docs/model.md "Many o-agents").
+# Schema: sabench.perception.SharedPerceptionConfig.
+defaults:
+  - base_shared
+
+# Registry key (sabench/perception.py).
+name: shared
+# Chebyshev distance (cells) within which another o-agent receives a sender's detections.
+range: 5
+# Cells an o-agent may send per step; null: no limit, 0: nothing is sent.
+budget_cells: null

@@ -1,0 +1,409 @@
+"""Many o-agents among the x-agents: the world of :class:`~sabench.envs.GridWorldEnv`, m-to-n.
+
+:class:`TeamGridWorld` is the simulation behind ``env.n_oagents > 1`` in the runner and behind
+:func:`sabench.parallel_env` (the PettingZoo interface, :mod:`sabench.envs.parallel`). Its rules
+are those of the single-agent env, applied to each o-agent, plus the o-agents' meetings:
+
+- o-agent ``0`` is the single-agent env's o-agent; the x-agents are the same. Episode ``i`` is the
+  same world (map, starts, goals, x-agent paths) for every number of o-agents: the extra
+  o-agents' starts and goals are drawn after every other draw of the episode, from a child
+  stream of their own (:func:`draw_extra_oagents`).
+- Every active o-agent moves at once with the x-agents. A move off the grid or into an obstacle
+  leaves it in place (a ``wall`` or ``obstacle`` collision). After all moves an o-agent meeting an
+  x-agent (same cell or swap) has an ``agent`` collision per x-agent, and two o-agents meeting
+  each other have an ``oagent`` collision each. Nobody blocks anybody.
+- An o-agent sees every other agent (x-agents and the other active o-agents) inside its
+  ``(2r+1) x (2r+1)`` window with a Bresenham line of sight free of obstacles. Percept indices:
+  x-agent ``i`` is ``i``, o-agent ``j`` is ``n_xagents + j``.
+- An o-agent that reaches its goal leaves the grid: it no longer moves, blocks, collides or is
+  seen. The episode ends when every o-agent has arrived or at the step limit.
+
+Imperfect sensors (``detect_prob``, ``position_noise``, ``sensing_delay``) are the single-agent
+env's only; this world senses perfectly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from sabench.envs.grid import check_env_args
+from sabench.envs.maps import GridMap, MapGenerationError, NextHopField, World, draw_world
+from sabench.envs.sight import sight_offsets
+from sabench.envs.xagents import XAgentPolicy, spawn_xagents
+from sabench.errors import ConfigError
+from sabench.types import MOVES, Cell
+
+#: Collision kinds of an o-agent among many: the single-agent env's and ``oagent``.
+TEAM_COLLISION_KINDS: tuple[str, ...] = ("agent", "obstacle", "wall", "oagent")
+
+#: Tries per extra o-agent to draw a start and a goal with a static path between them.
+EXTRA_TRIES = 1000
+
+
+def check_team_args(n_oagents: int, size: int, obstacle_density: float, n_xagents: int) -> None:
+    """Raise :class:`ConfigError` on a bad ``n_oagents`` or too few free cells for everyone.
+
+    Every agent needs a start of its own and each o-agent a goal apart from its start, so the
+    free cells must number at least ``n_xagents + n_oagents + 1``.
+    """
+    if isinstance(n_oagents, bool) or not isinstance(n_oagents, int | np.integer):
+        raise ConfigError(f"'n_oagents' must be an integer (got {n_oagents!r})")
+    if n_oagents < 1:
+        raise ConfigError(f"'n_oagents' must be >= 1 (got {n_oagents})")
+    n_free = size * size - round(obstacle_density * size * size)
+    need = n_xagents + n_oagents + 1
+    if n_free < need:
+        raise ConfigError(
+            f"'n_oagents'={n_oagents} with n_xagents={n_xagents}: {n_xagents + n_oagents} agents' "
+            f"starts and a goal need {need} free cells, but obstacle_density={obstacle_density} "
+            f"leaves {n_free} on a {size}x{size} grid; lower n_oagents or raise 'size'"
+        )
+
+
+def draw_extra_oagents(
+    world: World, rng: np.random.Generator, count: int
+) -> tuple[tuple[int, ...], tuple[int, ...], tuple[NextHopField, ...]]:
+    """Starts, goals and goal fields of ``count`` o-agents beyond the world's one, from ``rng``.
+
+    o-agent ``k`` (1-based among the extras) takes the first draw that has a start no agent
+    holds, a goal no other o-agent has, a goal apart from its start and a static path between
+    them; the draws of o-agent ``k`` do not depend on ``count``, so the first ``m' - 1`` extras
+    of ``m`` o-agents are those of ``m'``.
+
+    Raises:
+        MapGenerationError: if one of them finds no such pair in :data:`EXTRA_TRIES` draws.
+    """
+    grid: GridMap = world.map
+    free = grid.free
+    n_free = int(free.shape[0])
+    taken = set(world.starts)
+    o_goals = {world.goals[0]}
+    starts: list[int] = []
+    goals: list[int] = []
+    fields: list[NextHopField] = []
+    for k in range(count):
+        for _ in range(EXTRA_TRIES):
+            start = int(free[rng.integers(n_free)])
+            goal = int(free[rng.integers(n_free)])
+            if start == goal or start in taken or goal in o_goals:
+                continue
+            field = grid.field_to(goal)
+            if field.reachable(start):
+                break
+        else:
+            raise MapGenerationError(
+                f"no start and goal with a static path for o-agent {k + 1} in {EXTRA_TRIES} "
+                f"draws (size={grid.size}); lower n_oagents or obstacle_density"
+            )
+        taken.add(start)
+        o_goals.add(goal)
+        starts.append(start)
+        goals.append(goal)
+        fields.append(field)
+    return tuple(starts), tuple(goals), tuple(fields)
+
+
+class TeamGridWorld:
+    """``n_oagents`` o-agents crossing one grid among ``n_xagents`` x-agents (module docstring).
+
+    Positions are flat cells ``row * size + col`` inside; the properties give ``(row, col)``.
+    The observation of each o-agent is the single-agent env's: the ``(2r+1) x (2r+1)`` window
+    (1: wall, obstacle or an agent it sees) followed by its goal offset divided by ``size``.
+
+    Args:
+        size, radius, obstacle_density, n_xagents, epsilon, max_steps, xagent_policy: As
+            :class:`~sabench.envs.GridWorldEnv`.
+        n_oagents: Number of o-agents (>= 1).
+        reward_progress, reward_step, reward_collision, reward_goal: Each o-agent's reward, as
+            the single-agent env's (an ``oagent`` collision costs ``reward_collision`` too).
+
+    Raises:
+        ConfigError: if an argument is out of range (before anything is built).
+    """
+
+    def __init__(
+        self,
+        size: int = 15,
+        radius: int = 3,
+        obstacle_density: float = 0.1,
+        n_xagents: int = 1,
+        n_oagents: int = 1,
+        epsilon: float = 0.1,
+        max_steps: int | None = None,
+        xagent_policy: str = "epsilon_shortest",
+        reward_progress: float = 1.0,
+        reward_step: float = 0.1,
+        reward_collision: float = 10.0,
+        reward_goal: float = 10.0,
+    ) -> None:
+        check_env_args(size, radius, obstacle_density, n_xagents, epsilon, max_steps, xagent_policy)
+        check_team_args(n_oagents, size, obstacle_density, n_xagents)
+        self.size = int(size)
+        self.radius = int(radius)
+        self.obstacle_density = float(obstacle_density)
+        self.n_xagents = int(n_xagents)
+        self.n_oagents = int(n_oagents)
+        self.epsilon = float(epsilon)
+        self.max_steps = int(max_steps) if max_steps is not None else 4 * self.size
+        self.xagent_policy = xagent_policy
+        self.rewards = (
+            float(reward_progress),
+            float(reward_step),
+            float(reward_collision),
+            float(reward_goal),
+        )
+        w = 2 * self.radius + 1
+        self.window = w
+        self.obs_len = w * w + 2
+        self._rng: np.random.Generator | None = None
+        self._world: World | None = None
+        self._xpolicies: list[XAgentPolicy] = []
+        self._x: list[int] = []
+        self._o: list[int] = []
+        self._starts: tuple[int, ...] = ()
+        self._goals: tuple[int, ...] = ()
+        self._fields: tuple[NextHopField, ...] = ()
+        self._dist: list[int] = []
+        self._active: list[bool] = []
+        self._t = 0
+        self._blocked = b""
+        self._occ = np.zeros(0, dtype=np.float32)
+        self._goal_rows = self._goal_cols = np.zeros(0, dtype=np.intp)
+        # Flat offsets of the window's cells in the padded occupancy grid, row-major.
+        pw = self.size + 2 * self.radius
+        rows, cols = np.divmod(np.arange(w * w), w)
+        self._win = (rows * pw + cols).astype(np.intp)
+        self._pw = pw
+
+    # ----------------------------------------------------------------- read-only state
+    @property
+    def world(self) -> World:
+        """The drawn world (map, o-agent 0 and the x-agents' starts, goals and fields)."""
+        if self._world is None:
+            raise RuntimeError("call reset() before reading the world")
+        return self._world
+
+    @property
+    def grid_map(self) -> GridMap:
+        """The static map of the current episode."""
+        return self.world.map
+
+    @property
+    def obstacles(self) -> Any:
+        """Bool array ``(size, size)``, True at static obstacles (read-only)."""
+        return self.world.map.obstacles
+
+    @property
+    def steps(self) -> int:
+        """Steps taken in the current episode."""
+        return self._t
+
+    @property
+    def active(self) -> tuple[bool, ...]:
+        """Per o-agent: still on the grid (not yet arrived)."""
+        return tuple(self._active)
+
+    @property
+    def oagent_pos(self) -> list[Cell]:
+        """Every o-agent's cell ``(row, col)`` (an arrived one: its goal)."""
+        return [divmod(c, self.size) for c in self._o]
+
+    @property
+    def oagent_goals(self) -> list[Cell]:
+        """Every o-agent's goal ``(row, col)``."""
+        return [divmod(g, self.size) for g in self._goals]
+
+    @property
+    def goal_fields(self) -> tuple[NextHopField, ...]:
+        """Every o-agent's shortest-path field to its goal on the static map."""
+        return self._fields
+
+    @property
+    def xagent_pos(self) -> list[Cell]:
+        """Cells ``(row, col)`` of the x-agents, in index order (a copy)."""
+        return [divmod(c, self.size) for c in self._x]
+
+    @property
+    def xagent_goals(self) -> list[Cell]:
+        """Current goals of the x-agents."""
+        return [divmod(p.goal, self.size) for p in self._xpolicies]
+
+    @property
+    def xagent_policies(self) -> tuple[XAgentPolicy, ...]:
+        """The x-agents' policy objects (what ``oracle`` may read)."""
+        return tuple(self._xpolicies)
+
+    def agent_cells(self) -> list[Cell]:
+        """Every agent's cell by percept index: the x-agents, then the o-agents."""
+        return [divmod(c, self.size) for c in (*self._x, *self._o)]
+
+    def shortest_paths(self) -> list[int]:
+        """Each o-agent's static shortest-path length start -> goal."""
+        return [f.distance(s) for f, s in zip(self._fields, self._starts, strict=True)]
+
+    # ----------------------------------------------------------------- simulation
+    def reset(self, seed: int | None = None) -> None:
+        """Draw a new world. ``seed`` fixes everything; None continues the last seed's stream."""
+        if seed is not None or self._rng is None:
+            self._rng, _ = seeding.np_random(seed)
+        rng = self._rng
+        world = draw_world(rng, self.size, self.obstacle_density, self.n_xagents + 1)
+        # As GridWorldEnv.reset: the x-agents' one stream is drawn from the episode's generator
+        # right after the world.
+        self._xpolicies = spawn_xagents(world, rng, self.xagent_policy, self.epsilon)
+        # The extra o-agents' child stream, drawn after every other draw of the episode.
+        child = np.random.default_rng(rng.integers(2**63))
+        starts, goals, fields = draw_extra_oagents(world, child, self.n_oagents - 1)
+        self._world = world
+        size = self.size
+        self._x = list(world.starts[1:])
+        self._starts = (world.starts[0], *starts)
+        self._o = list(self._starts)
+        self._goals = (world.goals[0], *goals)
+        self._fields = (world.fields[0], *fields)
+        self._dist = [f.distance(s) for f, s in zip(self._fields, self._o, strict=True)]
+        self._active = [True] * self.n_oagents
+        self._t = 0
+        self._blocked = world.map.blocked
+        pad = self.radius
+        occ = np.ones((size + 2 * pad, size + 2 * pad), dtype=np.float32)
+        occ[pad : pad + size, pad : pad + size] = world.map.obstacles
+        self._occ = occ.ravel()
+        self._goal_rows, self._goal_cols = np.divmod(np.asarray(self._goals, dtype=np.intp), size)
+
+    def step(
+        self, actions: Sequence[int | None]
+    ) -> tuple[list[float], list[tuple[str, ...]], list[bool], bool]:
+        """Move every agent once.
+
+        Args:
+            actions: One per o-agent (0 up, 1 left, 2 down, 3 right); an arrived o-agent's entry
+                is ignored (None is fine).
+
+        Returns:
+            Per o-agent its reward and its collisions of the step (0 and ``()`` for one that had
+            arrived before), per o-agent whether it arrived at this step, and whether the step
+            limit was reached.
+        """
+        if self._world is None:
+            raise RuntimeError("call reset() before step()")
+        size = self.size
+        blocked = self._blocked
+        width = size + 2
+        m = self.n_oagents
+        o, active = self._o, self._active
+        old = o[:]
+        collisions: list[list[str]] = [[] for _ in range(m)]
+        movers = [k for k in range(m) if active[k]]
+        at: dict[int, list[int]] = {}
+        for k in movers:
+            a = actions[k]
+            if a is None or not 0 <= a < 4:
+                raise ValueError(
+                    f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {a!r})"
+                )
+            r, c = divmod(o[k], size)
+            dr, dc = MOVES[a]
+            nr, nc = r + dr, c + dc
+            if not (0 <= nr < size and 0 <= nc < size):
+                collisions[k].append("wall")
+            elif blocked[(nr + 1) * width + nc + 1]:
+                collisions[k].append("obstacle")
+            else:
+                o[k] = nr * size + nc
+            cell = o[k]
+            if cell in at:
+                at[cell].append(k)
+            else:
+                at[cell] = [k]
+        x = self._x
+        for i, policy in enumerate(self._xpolicies):
+            before = x[i]
+            moved = policy.move(before)
+            x[i] = moved
+            hit = at.get(moved)
+            swap = at.get(before)
+            if hit is None and swap is None:
+                continue
+            met = set(hit or ())
+            for k in swap or ():
+                if old[k] == moved:
+                    met.add(k)
+            for k in sorted(met):
+                collisions[k].append("agent")
+        if len(movers) > 1:
+            for k in movers:
+                nk, ok = o[k], old[k]
+                met = {j for j in at[nk] if j != k}
+                for j in at.get(ok, ()):
+                    if j != k and old[j] == nk:
+                        met.add(j)
+                for _ in met:
+                    collisions[k].append("oagent")
+        self._t += 1
+        truncated = self._t >= self.max_steps
+        w_prog, w_step, w_col, w_goal = self.rewards
+        rewards = [0.0] * m
+        arrived = [False] * m
+        for k in movers:
+            d_before = self._dist[k]
+            d_after = self._dist[k] = self._fields[k].distance(o[k])
+            reward = w_prog * (d_before - d_after) - w_step - w_col * len(collisions[k])
+            if o[k] == self._goals[k]:
+                reward += w_goal
+                arrived[k] = True
+                active[k] = False  # it leaves the grid
+            rewards[k] = reward
+        return rewards, [tuple(c) for c in collisions], arrived, truncated
+
+    def observe(self) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
+        """Every o-agent's observation and the agents it sees now.
+
+        Returns:
+            An array ``(n_oagents, (2r+1)**2 + 2)`` (an arrived o-agent's row is that of its last
+            cell) and per o-agent the agents it sees, percept index -> cell (None for an arrived
+            one).
+        """
+        size, rad, w = self.size, self.radius, self.window
+        o = self._o
+        m = self.n_oagents
+        rows, cols = np.divmod(np.asarray(o, dtype=np.intp), size)
+        obs = np.empty((m, self.obs_len), dtype=np.float32)
+        ww = w * w
+        obs[:, :ww] = self._occ[self._win[None, :] + (rows * self._pw + cols)[:, None]]
+        obs[:, ww] = (self._goal_rows - rows) / size
+        obs[:, ww + 1] = (self._goal_cols - cols) / size
+        active = self._active
+        seen: list[dict[int, Cell] | None] = [{} if active[k] else None for k in range(m)]
+        if rad == 0:
+            return obs, seen
+        n = self.n_xagents
+        others = [(i, *divmod(c, size)) for i, c in enumerate(self._x)]
+        mine = [(n + j, *divmod(o[j], size)) for j in range(m) if active[j]]
+        others += mine
+        blocked = self._blocked
+        width = size + 2
+        for me, r, c in mine:
+            vis = seen[me - n]
+            row = None
+            for index, xr, xc in others:
+                dr = xr - r
+                if dr > rad or dr < -rad:
+                    continue
+                dc = xc - c
+                if dc > rad or dc < -rad or index == me:
+                    continue
+                here = (r + 1) * width + c + 1
+                for off in sight_offsets(dr, dc, width):
+                    if blocked[here + off]:
+                        break
+                else:
+                    vis[index] = (xr, xc)  # type: ignore[index]
+                    if row is None:
+                        row = obs[me - n]
+                    row[(dr + rad) * w + dc + rad] = 1.0
+        return obs, seen

@@ -1,0 +1,130 @@
+"""How o-agents share what they sense: the ``perception`` config group (``conf/perception/``).
+
+- ``independent`` (the default): each o-agent acts on its own detections only.
+- ``shared``: at every step each o-agent broadcasts its own detections (the agents it sees now,
+  percept index -> cell) to the active o-agents within ``perception.range`` cells (Chebyshev
+  distance, the metric of the square window), at most ``perception.budget_cells`` cells a step,
+  nearest to itself first (ties: lower index first). A receiver adds what it does not see
+  itself; nothing is relayed further. What was sent and what was new to its receivers is
+  counted (``comm_cells_sent``, ``comm_cells_new`` in oagents.csv and, summed, episodes.csv).
+
+Pooling runs in the runner between sensing and deciding; its CPU is not the o-agents' decision
+time (it lands in ``env_cpu_s``), as the env's line of sight is not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sabench.errors import ConfigError
+from sabench.types import Cell
+
+
+@dataclass
+class IndependentPerceptionConfig:
+    """Schema of ``conf/perception/independent.yaml``: no sharing."""
+
+    #: Registry key.
+    name: str = "independent"
+
+    def validate(self) -> None:
+        """Nothing to check."""
+
+    def params(self) -> dict[str, Any]:
+        """The ``perception_*`` columns of this option (empty where it has no such key)."""
+        return {"perception_range": None, "perception_budget_cells": None}
+
+
+@dataclass
+class SharedPerceptionConfig:
+    """Schema of ``conf/perception/shared.yaml``: detections pooled within a range, on a budget."""
+
+    #: Registry key.
+    name: str = "shared"
+    #: o-agents within this Chebyshev distance (cells) of a sender receive its detections.
+    range: int = 5
+    #: Cells an o-agent may send per step (null: no limit; 0: nothing is sent).
+    budget_cells: int | None = None
+
+    def validate(self) -> None:
+        """Check the ranges.
+
+        Raises:
+            ConfigError: naming the key, the value and the rule.
+        """
+        r = self.range
+        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
+            raise ConfigError(f"'perception.range' must be an integer >= 0 (got {r!r})")
+        b = self.budget_cells
+        if b is not None and (isinstance(b, bool) or not isinstance(b, int) or b < 0):
+            raise ConfigError(
+                f"'perception.budget_cells' must be an integer >= 0 or null (no limit) (got {b!r})"
+            )
+
+    def params(self) -> dict[str, Any]:
+        """The ``perception_*`` columns of this option."""
+        return {"perception_range": self.range, "perception_budget_cells": self.budget_cells}
+
+
+#: Option name -> schema of every perception setting.
+PERCEPTION: dict[str, type] = {
+    "independent": IndependentPerceptionConfig,
+    "shared": SharedPerceptionConfig,
+}
+
+
+def pool(
+    seen: list[dict[int, Cell] | None],
+    cells: list[Cell],
+    n_xagents: int,
+    reach: int,
+    budget: int | None,
+) -> tuple[list[dict[int, Cell] | None], list[int], list[int]]:
+    """Every active o-agent's detections merged with those its neighbours send (module doc).
+
+    Args:
+        seen: Per o-agent its own detections (None: arrived, neither sends nor receives).
+        cells: Every o-agent's cell.
+        n_xagents: Number of x-agents (o-agent ``j``'s percept index is ``n_xagents + j``).
+        reach: ``perception.range``.
+        budget: ``perception.budget_cells`` (None: no limit).
+
+    Returns:
+        The merged detections (new dicts where something was added), the cells each o-agent
+        sent (0 without a receiver in range) and the cells each received that it did not see.
+    """
+    m = len(seen)
+    sent = [0] * m
+    new = [0] * m
+    live = [k for k in range(m) if seen[k] is not None]
+    if len(live) < 2 or budget == 0:
+        return seen, sent, new
+    out = list(seen)
+    for k in live:
+        own = seen[k]
+        if not own:
+            continue
+        r, c = cells[k]
+        receivers = [
+            j for j in live if j != k and max(abs(cells[j][0] - r), abs(cells[j][1] - c)) <= reach
+        ]
+        if not receivers:
+            continue
+        items = sorted(
+            own.items(), key=lambda ic: (max(abs(ic[1][0] - r), abs(ic[1][1] - c)), ic[0])
+        )
+        if budget is not None:
+            items = items[:budget]
+        sent[k] = len(items)
+        for j in receivers:
+            mine = out[j]
+            assert mine is not None
+            me = n_xagents + j
+            for index, cell in items:
+                if index != me and index not in mine:
+                    if mine is seen[j]:
+                        mine = out[j] = dict(mine)
+                    mine[index] = cell
+                    new[j] += 1
+    return out, sent, new
