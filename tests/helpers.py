@@ -36,7 +36,9 @@ def tiny_config(**changes: object) -> RunConfig:
 
 def run_tiny(out: Path, **changes: object) -> pd.DataFrame:
     """Run a tiny job into ``out`` and return the episodes.csv it wrote."""
-    overrides = [f"{k}={v}" for k, v in changes.items() if k not in ("env", "sensing", "perception")]
+    overrides = [
+        f"{k}={v}" for k, v in changes.items() if k not in ("env", "sensing", "perception")
+    ]
     run_job(tiny_config(**changes), out, overrides=overrides)
     return pd.read_csv(out / "episodes.csv")
 

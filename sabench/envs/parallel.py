@@ -94,14 +94,14 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self._obs_space = spaces.Box(-1.0, 1.0, shape=(self.world.obs_len,), dtype=np.float32)
         self._state_space = spaces.Box(0.0, 1.0, shape=(3, size, size), dtype=np.float32)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one space object per agent, as PettingZoo asks
+    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo asks
     def observation_space(self, agent: str) -> spaces.Box:
         """The agent's observation space (the single-agent env's)."""
         if agent not in self._index:
             raise KeyError(f"no agent {agent!r}; agents are {self.possible_agents}")
         return spaces.Box(-1.0, 1.0, shape=(self.world.obs_len,), dtype=np.float32)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
         """``Discrete(4)``: 0 up, 1 left, 2 down, 3 right."""
         if agent not in self._index:
@@ -136,7 +136,9 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         }
         return observations, infos
 
-    def step(self, actions: dict[str, Any]) -> tuple[
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
         dict[str, np.ndarray],
         dict[str, float],
         dict[str, bool],

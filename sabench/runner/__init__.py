@@ -9,9 +9,9 @@ from sabench.runner.job import (
     RESULT_SCHEMA,
     prepare_job_dir,
     run_job,
-    summary_line,
 )
 from sabench.runner.seeding import component_seed, episode_seed
+from sabench.runner.summary import summary_line
 
 __all__ = [
     "RESULT_FILES",

@@ -258,7 +258,16 @@ def _run(
                 raise KeyboardInterrupt
             rows.append(
                 run_episode(
-                    env, agent, cfg.seed, episode, labels, monitor, steps_log, inloop, danger, sensing
+                    env,
+                    agent,
+                    cfg.seed,
+                    episode,
+                    labels,
+                    monitor,
+                    steps_log,
+                    inloop,
+                    danger,
+                    sensing,
                 )
             )
     job = job_monitor.stop()
@@ -482,26 +491,3 @@ def _csv(table: pd.DataFrame) -> str:
     buf = io.StringIO()
     table.to_csv(buf, index=False, float_format="%.9g")
     return buf.getvalue()
-
-
-def summary_line(cfg: RunConfig, table: pd.DataFrame) -> str:
-    """One line of what a job measured, for the terminal."""
-    if cfg.task == "horizon":
-        if table.empty or "cell_accuracy" not in table:
-            return "no horizons scored"
-        first, last = table.iloc[0], table.iloc[-1]
-        return (
-            f"{cfg.estimator.name}: cell accuracy {first['cell_accuracy']:.3f} at h="
-            f"{int(first['horizon'])}, {last['cell_accuracy']:.3f} at h={int(last['horizon'])}; "
-            f"risk {first['risk']:.3f} at h={int(first['horizon'])}"
-        )
-    if table.empty or "steps" not in table:
-        return "no episodes"
-    done = table[table["success"].astype(bool)]
-    steps = f"{done['steps'].mean():.2f}" if len(done) else "n/a"
-    return (
-        f"{len(table)} episodes of {cfg.controller.name}+{cfg.estimator.name} at size {cfg.size}, "
-        f"radius {cfg.radius}: success {table['success'].mean():.3f}, time to destination "
-        f"{steps} steps, collisions {table['collisions'].mean():.3f} per episode, decision CPU "
-        f"{table['decision_cpu_us_per_step'].mean():.1f} µs/step"
-    )

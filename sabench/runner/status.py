@@ -125,6 +125,15 @@ def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix[:-1]: node}
 
 
+#: Keys added since results were first recorded, with the value that gives the episodes of
+#: before: a job recorded without one is the same job as one with it at this value.
+ADDED_DEFAULTS: dict[str, Any] = {
+    "env.n_oagents": 1,
+    "estimator.track_oagents": True,
+    "perception.name": "independent",
+}
+
+
 def config_changes(old: dict[str, Any], new: dict[str, Any], limit: int = 3) -> list[str]:
     """``key: old -> new`` for every setting that differs, leaving out :data:`RESUME_NEUTRAL`."""
     a, b = _flat(old), _flat(new)
@@ -135,6 +144,12 @@ def config_changes(old: dict[str, Any], new: dict[str, Any], limit: int = 3) -> 
         old_value, new_value = a.get(key, "<absent>"), b.get(key, "<absent>")
         if (old_value, new_value) in (("<absent>", None), (None, "<absent>")):
             continue  # a key added since (or dropped), left null: the same job
+        if (
+            "<absent>" in (old_value, new_value)
+            and key in ADDED_DEFAULTS
+            and ADDED_DEFAULTS[key] in (old_value, new_value)
+        ):
+            continue  # a key added since, at the value that gives the jobs of before
         if old_value != new_value:
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")
     return (

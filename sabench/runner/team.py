@@ -63,6 +63,7 @@ class _Tally:
     __slots__ = (
         "arrived",
         "before",
+        "blind_steps",
         "checks",
         "comm_new",
         "comm_sent",
@@ -71,7 +72,6 @@ class _Tally:
         "hits",
         "last_sensed",
         "los_cells",
-        "blind_steps",
         "reach_sum",
         "route_changes",
         "steps",
@@ -244,9 +244,7 @@ def run_team_episode(
         t += 1
     sample = monitor.stop()
     base = {"episode": episode, "seed": seed, "map_id": env.world.map_id, **labels.columns()}
-    rows = [
-        _agent_row(base, k, tallies[k], agents[k], shortest[k]) for k in range(m)
-    ]
+    rows = [_agent_row(base, k, tallies[k], agents[k], shortest[k]) for k in range(m)]
     decision = sum(r["decision_cpu_s"] for r in rows)
     return team_row(base, rows, t, sample, decision), rows
 

@@ -2,10 +2,21 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: baselines/smoke/smoke_horizon
+    dir: /tmp/newsmoke/smoke_horizon
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
-    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
+    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
+    n_jobs: 2
+    backend: null
+    prefer: processes
+    require: null
+    verbose: 0
+    timeout: null
+    pre_dispatch: 2*n_jobs
+    batch_size: auto
+    temp_folder: null
+    max_nbytes: null
+    mmap_mode: r
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
@@ -111,7 +122,9 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir='baselines/smoke/smoke_horizon'
+    - hydra/launcher=joblib
+    - hydra.launcher.n_jobs=2
+    - hydra.sweep.dir='/tmp/newsmoke/smoke_horizon'
     task:
     - experiment=smoke_horizon
     - compress=true
@@ -132,6 +145,7 @@ hydra:
         exclude_keys:
         - progress
         - compress
+        - objective
   runtime:
     version: 1.3.8
     version_base: '1.3'
@@ -149,6 +163,8 @@ hydra:
     output_dir: ???
     choices:
       experiment: smoke_horizon
+      perception: independent
+      sensing: fixed
       estimator: gru
       controller: game
       env: grid
@@ -159,7 +175,7 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: basic
+      hydra/launcher: joblib
       hydra/output: default
   verbose: false
 task: horizon
@@ -172,6 +188,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -182,6 +199,10 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 20
   length: null
@@ -220,6 +241,7 @@ estimator:
   name: gru
   horizon: 10
   update_every: 1
+  track_oagents: true
   hidden: 64
   history: 16
   loss: mse
@@ -240,3 +262,9 @@ estimator:
     length: 96
   model_dir: null
   train_if_missing: true
+  model: null
+sensing:
+  name: fixed
+  r_max: null
+perception:
+  name: independent

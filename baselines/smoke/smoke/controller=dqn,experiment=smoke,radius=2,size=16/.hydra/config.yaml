@@ -8,6 +8,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -21,6 +22,7 @@ env:
   detect_prob: 1.0
   position_noise: 0.0
   sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 100
   length: null
@@ -82,11 +84,13 @@ controller:
     eval_episodes: 20
   model_dir: null
   train_if_missing: true
+  model: null
   belief: distribution
 estimator:
   name: gru
   horizon: 10
   update_every: 1
+  track_oagents: true
   hidden: 64
   history: 16
   loss: mse
@@ -107,6 +111,9 @@ estimator:
     length: 96
   model_dir: null
   train_if_missing: true
+  model: null
 sensing:
   name: fixed
   r_max: null
+perception:
+  name: independent

@@ -8,6 +8,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -18,6 +19,10 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 20
   length: null
@@ -56,3 +61,9 @@ estimator:
   name: last_action
   horizon: 10
   update_every: 1
+  track_oagents: true
+sensing:
+  name: fixed
+  r_max: null
+perception:
+  name: independent
