@@ -27,7 +27,7 @@ CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper trust frontier train test test-slow test-cluster lint format bench \
+.PHONY: help install run horizon paper trust frontier team train test test-slow test-cluster lint format bench \
 	report baseline baseline-check clean
 
 help: ## List the targets
@@ -80,6 +80,10 @@ frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and nois
 	      hydra.sweep.dir=outputs/frontier/$$e || exit 1; done; done
 	$(PY) -m sabench.report outputs/frontier/frontier outputs/frontier/frontier_noise \
 	  --out outputs/frontier/report
+team: $(STAMP) ## Run many o-agents (m = 1, 2, 4, 8, each perception setting, every controller), then its report
+	$(PY) -m sabench.run experiment=team $(LAUNCHER) progress=false hydra.sweep.dir=outputs/team
+	$(PY) -m sabench.report outputs/team --out outputs/team/report
+
 train: $(STAMP) ## MAINTAINERS: retrain the models into baselines/models, replacing the committed ones (--force)
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
 	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).
@@ -113,10 +117,11 @@ report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (n
 	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) baselines/trust/trust \
 	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
+	$(PY) -m sabench.report baselines/team --out reports/team
 
 baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference runs in baselines/, then reports/
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
-	  baselines/trust baselines/frontier baselines/frontier_noise
+	  baselines/trust baselines/frontier baselines/frontier_noise baselines/team
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status
@@ -139,6 +144,9 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	  for extra in $(FRONTIER_EXTRA); do \
 	    $(PY) -m sabench.run experiment=$$e -m $$extra $(LAUNCHER) compress=true progress=false \
 	      hydra.sweep.dir=baselines/$$e || exit 1; done; done
+	@# Issue 14's many o-agents.
+	$(PY) -m sabench.run experiment=team $(LAUNCHER) compress=true progress=false \
+	  hydra.sweep.dir=baselines/team
 	@# GIFs of episodes chosen by rule from the controllers' sweep (make report keeps them).
 	$(PY) -m sabench.watch.gallery baselines/controllers --out reports/watch
 	# Hydra's own record of its settings and the empty logs are not needed to report.

@@ -12,8 +12,16 @@ from sabench.bench.deciders import (
     bench_estimators,
     bench_goal,
 )
-from sabench.bench.env import ENV_CASES, bench_env, bench_fields, bench_runner, bench_runner_parts
+from sabench.bench.env import (
+    ENV_CASES,
+    EnvCase,
+    bench_env,
+    bench_fields,
+    bench_runner,
+    bench_runner_parts,
+)
 from sabench.bench.presets import presets_section, train_section
+from sabench.bench.team import POGEMA_STEPS_S, TARGET_FACTOR, TARGET_RATIO, bench_parallel
 from sabench.report.render import markdown_table
 
 SECTIONS: tuple[str, ...] = ("micro", "presets", "train")
@@ -83,6 +91,42 @@ def _micro(seconds: float) -> None:
     print(
         "Target for the first row (the headline case): >= 150,000 steps/s overall and <= 1 ms per "
         "reset. 'bare grid': a numpy grid step with no x-agent and no line of sight, same run.\n"
+    )
+
+    print("## Many o-agents: sabench.parallel_env (PettingZoo), random joint actions\n")
+    case, m = EnvCase(64, 5, 0.2, 8), 8
+    t = bench_parallel(seconds, case, m)
+    row = [
+        f"{m} o-agents + {case.n_xagents} x-agents, {case.size}x{case.size}, density "
+        f"{case.density}, r {case.radius}",
+        f"{t['joint_steps_s']:,.0f}",
+        f"{t['agent_steps_s']:,.0f}",
+        f"{t['reset_ms']:.2f}",
+        f"{t['steps_per_episode']:.0f}",
+        f"{t['vs_pogema']:.2f}x",
+        f"{t['single_steps_s']:,.0f}",
+        f"{t['ratio']:.3f}",
+        f"{t['single_x_steps_s']:,.0f}",
+        f"{t['ratio_x']:.3f}",
+    ]
+    header = [
+        "case",
+        "joint steps/s",
+        "o-agent steps/s",
+        "ms/reset",
+        "steps/episode",
+        "vs POGEMA 5.4k",
+        "single-agent env steps/s (1 x-agent)",
+        "ratio",
+        f"single-agent env steps/s ({case.n_xagents} x-agents)",
+        "ratio",
+    ]
+    print(markdown_table(header, [row]))
+    print(
+        f"Resets included, line of sight included; the two envs alternate {3} times in this run. "
+        f"Targets: >= {TARGET_FACTOR:.0f}x POGEMA 1.4's {POGEMA_STEPS_S:,.0f} joint steps/s (the "
+        "issue's figure for 8 agents on this grid; POGEMA is not installed to re-measure it) "
+        f"and a ratio >= {TARGET_RATIO} to the single-agent env's headline case.\n"
     )
 
     print("## Maps and shortest-path fields (µs)\n")

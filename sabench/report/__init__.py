@@ -13,7 +13,7 @@ import pandas as pd
 
 from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
-from sabench.report import coverage, frontier, horizons, manifest, paper, scorecard, sweep
+from sabench.report import coverage, frontier, horizons, manifest, paper, scorecard, sweep, team
 from sabench.report import trust as trust_evidence
 from sabench.report.aggregate import (
     CELL_KEYS,
@@ -190,6 +190,8 @@ def _compile_source(
     is_frontier = not episodes.empty and frontier.is_frontier(episodes)
     if is_frontier:
         readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
+    if not episodes.empty and team.is_team(episodes):
+        readme.append(team.team_section(episodes, out_dir, prefix, seed, n_boot))
     if not summary.empty and not paper.is_fig4(episodes) and not paper.is_fig5(episodes):
         # A sweep of no figure's shape (or a single run): its table, and each swept key (a
         # frontier's keys are the policies' own parameters: its frontier section shows them).
@@ -322,7 +324,10 @@ def _pick(results: list[SourceResult], ok: Callable[[pd.DataFrame], bool], prefe
     fits = [
         r
         for r in results
-        if not r.episodes.empty and not paper.other_keys(r.episodes) and ok(r.episodes)
+        if not r.episodes.empty
+        and not paper.other_keys(r.episodes)
+        and not team.is_team(r.episodes)  # the paper's claims are about one o-agent
+        and ok(r.episodes)
     ]
     if prefer is not None and any(prefer(r.episodes) for r in fits):
         fits = [r for r in fits if prefer(r.episodes)]

@@ -73,6 +73,11 @@ def load_config(overrides: list[str]) -> RunConfig:
         cfg = to_run_config(compose("config", overrides=overrides))
     if cfg.task != "navigate":
         raise ConfigError(f"'task={cfg.task}' has no episodes to watch; use task=navigate")
+    if cfg.env.n_oagents > 1:
+        raise ConfigError(
+            f"'env.n_oagents'={cfg.env.n_oagents}: watch draws one o-agent's episode; use "
+            "env.n_oagents=1 (render a team with sabench.parallel_env(render_mode='ansi'))"
+        )
     return cfg
 
 

@@ -1,0 +1,6 @@
+- env.n_oagents=4
+- perception=independent
+- controller=dijkstra
+- experiment=team
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- env.n_oagents=1
+- perception=independent
+- controller=dqn
+- experiment=team
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- env.n_oagents=2
+- perception=shared
+- controller=dqn
+- experiment=team
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- env.n_oagents=1
+- perception=shared
+- controller=game
+- experiment=team
+- compress=True
+- progress=False

@@ -1,0 +1,6 @@
+- env.n_oagents=8
+- perception=shared
+- controller=game
+- experiment=team
+- compress=True
+- progress=False
