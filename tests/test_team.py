@@ -102,6 +102,7 @@ def _placed(cells: list[tuple[int, int]], goals: list[tuple[int, int]]) -> TeamG
     w._goals = tuple(r * 8 + c for r, c in goals)
     w._fields = tuple(w.grid_map.field_to(g) for g in w._goals)
     w._dist = [f.distance(c) for f, c in zip(w._fields, flat, strict=True)]
+    w.sync()
     return w
 
 
@@ -124,6 +125,7 @@ def test_an_arrived_oagent_leaves_the_grid() -> None:
     _, seen = w.observe()
     assert seen[1] is None and 1 not in (seen[0] or {})  # not seen any more
     w._o[0] = 3 * 8 + 3
+    w.sync()
     _, collisions, _, _ = w.step([3, None])  # o-agent 0 walks onto the cell it left
     assert collisions[0] == ()
 

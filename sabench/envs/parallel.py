@@ -162,19 +162,19 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         rewards, collisions, arrived, truncated = world.step(moves)
         obs, seen = world.observe()
         xagents = tuple(world.xagent_pos)
-        observations, rew, terms, truncs, infos = {}, {}, {}, {}, {}
-        for name, k in zip(live, ks, strict=True):
-            observations[name] = obs[k]
-            rew[name] = rewards[k]
-            done = arrived[k]
-            terms[name] = done
-            truncs[name] = truncated and not done
-            vis = seen[k]
-            infos[name] = {
+        rows = list(obs)
+        observations = {name: rows[k] for name, k in zip(live, ks, strict=True)}
+        rew = {name: rewards[k] for name, k in zip(live, ks, strict=True)}
+        terms = {name: arrived[k] for name, k in zip(live, ks, strict=True)}
+        truncs = {name: truncated and not arrived[k] for name, k in zip(live, ks, strict=True)}
+        infos = {
+            name: {
                 "collisions": collisions[k],
-                "observed": tuple(vis) if vis else (),
+                "observed": tuple(seen[k] or ()),
                 "xagents": xagents,
             }
+            for name, k in zip(live, ks, strict=True)
+        }
         if truncated:
             self.agents = []
         elif any(arrived):

@@ -24,6 +24,7 @@ env's only; this world senses perfectly.
 
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
 from typing import Any
 
@@ -172,7 +173,10 @@ class TeamGridWorld:
         self._t = 0
         self._blocked = b""
         self._occ = np.zeros(0, dtype=np.float32)
-        self._goal_rows = self._goal_cols = np.zeros(0, dtype=np.intp)
+        self._rc: list[Cell] = []
+        self._goal_rc: list[Cell] = []
+        self._corner: list[int] = []
+        self._drel: list[tuple[float, float]] = []
         # Flat offsets of the window's cells in the padded occupancy grid, row-major.
         pw = self.size + 2 * self.radius
         rows, cols = np.divmod(np.arange(w * w), w)
@@ -273,7 +277,23 @@ class TeamGridWorld:
         occ = np.ones((size + 2 * pad, size + 2 * pad), dtype=np.float32)
         occ[pad : pad + size, pad : pad + size] = world.map.obstacles
         self._occ = occ.ravel()
-        self._goal_rows, self._goal_cols = np.divmod(np.asarray(self._goals, dtype=np.intp), size)
+        self.sync()
+
+    def sync(self) -> None:
+        """Recompute what :meth:`observe` reads from the o-agents' cells and goals.
+
+        :meth:`step` keeps these up to date itself: each o-agent's (row, col), the flat index of
+        its window's corner in the padded grid, and its goal offset / size. Call this only after
+        placing o-agents by hand (tests do).
+        """
+        size, pw = self.size, self._pw
+        self._rc = [divmod(c, size) for c in self._o]
+        self._goal_rc = [divmod(g, size) for g in self._goals]
+        self._corner = [r * pw + c for r, c in self._rc]
+        self._drel = [
+            ((gr - r) / size, (gc - c) / size)
+            for (r, c), (gr, gc) in zip(self._rc, self._goal_rc, strict=True)
+        ]
 
     def step(
         self, actions: Sequence[int | None]
@@ -300,13 +320,14 @@ class TeamGridWorld:
         collisions: list[list[str]] = [[] for _ in range(m)]
         movers = [k for k in range(m) if active[k]]
         at: dict[int, list[int]] = {}
+        rc, corner, drel, goal_rc, pw = self._rc, self._corner, self._drel, self._goal_rc, self._pw
         for k in movers:
             a = actions[k]
             if a is None or not 0 <= a < 4:
                 raise ValueError(
                     f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {a!r})"
                 )
-            r, c = divmod(o[k], size)
+            r, c = rc[k]
             dr, dc = MOVES[a]
             nr, nc = r + dr, c + dc
             if not (0 <= nr < size and 0 <= nc < size):
@@ -315,6 +336,10 @@ class TeamGridWorld:
                 collisions[k].append("obstacle")
             else:
                 o[k] = nr * size + nc
+                rc[k] = (nr, nc)
+                corner[k] = nr * pw + nc
+                gr, gc = goal_rc[k]
+                drel[k] = ((gr - nr) / size, (gc - nc) / size)
             cell = o[k]
             if cell in at:
                 at[cell].append(k)
@@ -336,24 +361,28 @@ class TeamGridWorld:
             for k in sorted(met):
                 collisions[k].append("agent")
         if len(movers) > 1:
+            # o-agent meetings: the others on its new cell, and a swap with one that moved from
+            # its new cell onto its old one (the two never both hold for one pair).
             for k in movers:
                 nk, ok = o[k], old[k]
-                met = {j for j in at[nk] if j != k}
-                for j in at.get(ok, ()):
-                    if j != k and old[j] == nk:
-                        met.add(j)
-                for _ in met:
-                    collisions[k].append("oagent")
+                met = len(at[nk]) - 1
+                if ok != nk:
+                    for j in at.get(ok, ()):
+                        if old[j] == nk:
+                            met += 1
+                if met:
+                    collisions[k].extend(["oagent"] * met)
         self._t += 1
         truncated = self._t >= self.max_steps
         w_prog, w_step, w_col, w_goal = self.rewards
         rewards = [0.0] * m
         arrived = [False] * m
+        dist, fields, goals = self._dist, self._fields, self._goals
         for k in movers:
-            d_before = self._dist[k]
-            d_after = self._dist[k] = self._fields[k].distance(o[k])
+            d_before = dist[k]
+            d_after = dist[k] = fields[k].distance(o[k])
             reward = w_prog * (d_before - d_after) - w_step - w_col * len(collisions[k])
-            if o[k] == self._goals[k]:
+            if o[k] == goals[k]:
                 reward += w_goal
                 arrived[k] = True
                 active[k] = False  # it leaves the grid
@@ -368,42 +397,52 @@ class TeamGridWorld:
             cell) and per o-agent the agents it sees, percept index -> cell (None for an arrived
             one).
         """
-        size, rad, w = self.size, self.radius, self.window
-        o = self._o
+        rad, w = self.radius, self.window
         m = self.n_oagents
-        rows, cols = np.divmod(np.asarray(o, dtype=np.intp), size)
-        obs = np.empty((m, self.obs_len), dtype=np.float32)
         ww = w * w
-        obs[:, :ww] = self._occ[self._win[None, :] + (rows * self._pw + cols)[:, None]]
-        obs[:, ww] = (self._goal_rows - rows) / size
-        obs[:, ww + 1] = (self._goal_cols - cols) / size
+        obs = np.empty((m, self.obs_len), dtype=np.float32)
+        corner = np.array(self._corner, dtype=np.intp)
+        obs[:, :ww] = self._occ[self._win[None, :] + corner[:, None]]
+        obs[:, ww:] = self._drel
         active = self._active
-        seen: list[dict[int, Cell] | None] = [{} if active[k] else None for k in range(m)]
+        seen: list[dict[int, Cell] | None] = [{} if a else None for a in active]
         if rad == 0:
             return obs, seen
-        n = self.n_xagents
-        others = [(i, *divmod(c, size)) for i, c in enumerate(self._x)]
-        mine = [(n + j, *divmod(o[j], size)) for j in range(m) if active[j]]
-        others += mine
+        size, n = self.size, self.n_xagents
+        rc = self._rc
+        # Every agent that can be seen, by percept index, sorted by cell: each o-agent looks
+        # only at the rows within its radius (bisect), then at the columns.
+        ids = list(range(n))
+        cells = [divmod(c, size) for c in self._x]
+        for j in range(m):
+            if active[j]:
+                ids.append(n + j)
+                cells.append(rc[j])
+        order = sorted(range(len(cells)), key=cells.__getitem__)
+        rows = [cells[i][0] for i in order]
         blocked = self._blocked
         width = size + 2
-        for me, r, c in mine:
-            vis = seen[me - n]
-            row = None
-            for index, xr, xc in others:
-                dr = xr - r
-                if dr > rad or dr < -rad:
+        left, right = bisect_left, bisect_right
+        for k in range(m):
+            if not active[k]:
+                continue
+            r, c = rc[k]
+            me = n + k
+            vis = seen[k]
+            here = (r + 1) * width + c + 1
+            for p in range(left(rows, r - rad), right(rows, r + rad)):
+                j = order[p]
+                cell = cells[j]
+                dc = cell[1] - c
+                if dc > rad or dc < -rad or ids[j] == me:
                     continue
-                dc = xc - c
-                if dc > rad or dc < -rad or index == me:
-                    continue
-                here = (r + 1) * width + c + 1
+                dr = cell[0] - r
                 for off in sight_offsets(dr, dc, width):
                     if blocked[here + off]:
                         break
                 else:
-                    vis[index] = (xr, xc)  # type: ignore[index]
-                    if row is None:
-                        row = obs[me - n]
-                    row[(dr + rad) * w + dc + rad] = 1.0
+                    vis[ids[j]] = cell  # type: ignore[index]
+                    obs[k, (dr + rad) * w + dc + rad] = 1.0
+            if len(vis) > 1:  # type: ignore[arg-type]
+                seen[k] = dict(sorted(vis.items()))  # type: ignore[union-attr]  # index order
         return obs, seen
