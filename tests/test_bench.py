@@ -39,3 +39,14 @@ def test_the_goal_table_measures_both_hops() -> None:
         assert m["reset_ms"] > 0 and m["observe_us"] > 0 and m["rollout_ms"] > 0
         assert m["observe_rollouts_us"] > 0
         assert m["memory_mb"] > 0
+
+
+def test_the_many_oagent_table_times_both_envs_in_one_run() -> None:
+    from sabench.bench.env import EnvCase
+    from sabench.bench.team import bench_parallel
+
+    m = bench_parallel(0.3, EnvCase(16, 3, 0.1, 2), m=3, rounds=2)
+    assert m["joint_steps_s"] > 0 and m["single_steps_s"] > 0
+    assert m["agent_steps_s"] == 3 * m["joint_steps_s"]
+    assert m["ratio"] == m["joint_steps_s"] / m["single_steps_s"]
+    assert m["steps_per_episode"] > 1 and m["reset_ms"] > 0

@@ -58,7 +58,10 @@ def test_every_option_composes_and_builds(
 
 def test_yaml_options_match_registries() -> None:
     """Every registry key has its YAML file and every YAML file is registered."""
-    for group, registry in (("controller", CONTROLLERS), ("estimator", ESTIMATORS)):
+    from sabench.perception import PERCEPTION
+
+    pairs = (("controller", CONTROLLERS), ("estimator", ESTIMATORS), ("perception", PERCEPTION))
+    for group, registry in pairs:
         files = {p.stem for p in (CONF_DIR / group).glob("*.yaml")}
         assert files == set(registry), group
 

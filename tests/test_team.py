@@ -326,3 +326,25 @@ def test_bad_team_input_is_one_line_before_any_job(
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and message in lines[0], done.stderr
     assert not (tmp_path / "sweep").exists() and not (tmp_path / "outputs").exists()
+
+
+def test_watch_refuses_a_team() -> None:
+    from sabench.watch.replay import load_config
+
+    with pytest.raises(ConfigError, match="watch draws one o-agent's episode"):
+        load_config(["env.n_oagents=2"])
+
+
+def test_a_job_recorded_before_the_team_keys_is_the_same_job() -> None:
+    from sabench.runner.status import config_changes
+
+    old = {"env": {"n_xagents": 1}, "estimator": {"name": "gru"}, "radius": 3}
+    new = {
+        "env": {"n_xagents": 1, "n_oagents": 1},
+        "estimator": {"name": "gru", "track_oagents": True},
+        "perception": {"name": "independent"},
+        "radius": 3,
+    }
+    assert config_changes(old, new) == []
+    new["env"]["n_oagents"] = 2  # type: ignore[index]
+    assert config_changes(old, new) == ["env.n_oagents: '<absent>' -> 2"]

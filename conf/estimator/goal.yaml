@@ -9,6 +9,9 @@ name: goal
 horizon: 10
 # Steps between two rollouts of one x-agent (predict n steps, refresh every n).
 update_every: 1
+# With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
+# when hidden).
+track_oagents: true
 # The x-agents' probability of a random legal move, in [0, 1] (known; never read from the env),
 # or null: inferred per episode with the goal (a posterior over a grid of values).
 epsilon: null

@@ -1,7 +1,7 @@
 # A torch GRU over the x-agent's observed states, trained on simulated trajectories.
 # Schema: sabench.estimators.gru.GRUConfig. The model is found by a hash of the keys below
-# (all but horizon, update_every, model_dir, train_if_missing) in baselines/models, then
-# outputs/models; a missing one is trained on demand.
+# (all but horizon, update_every, track_oagents, model_dir, train_if_missing) in
+# baselines/models, then outputs/models; a missing one is trained on demand.
 defaults:
   - base_gru
 
@@ -11,6 +11,9 @@ name: gru
 horizon: 10
 # Steps between two rollouts of one x-agent (predict n steps, refresh every n).
 update_every: 1
+# With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
+# when hidden).
+track_oagents: true
 # Hidden units of the GRU.
 hidden: 64
 # k: states per training sequence (paper eq. 10).

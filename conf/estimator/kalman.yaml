@@ -9,6 +9,9 @@ name: kalman
 horizon: 10
 # Steps between two rollouts of one x-agent (predict n steps, refresh every n).
 update_every: 1
+# With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
+# when hidden).
+track_oagents: true
 # Variance of the white-noise acceleration (cells^2 / step^4).
 process_var: 0.5
 # Variance of an observed position (cells^2); observations are exact cells.

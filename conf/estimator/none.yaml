@@ -9,3 +9,6 @@ name: none
 horizon: 10
 # Unused by none.
 update_every: 1
+# With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
+# when hidden).
+track_oagents: true

@@ -9,3 +9,6 @@ name: stationary
 horizon: 10
 # Steps between two rollouts of one x-agent (predict n steps, refresh every n).
 update_every: 1
+# With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
+# when hidden).
+track_oagents: true
