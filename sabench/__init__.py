@@ -21,7 +21,7 @@ def parallel_env(**kwargs: Any) -> GridWorldParallelEnv:
     """m o-agents among n x-agents as a PettingZoo ``ParallelEnv``.
 
     Takes the Gymnasium env's keyword arguments (``size``, ``radius``, ``obstacle_density``,
-    ``n_xagents``, ``max_steps``, ...) plus ``n_oagents``; see
+    ``n_xagents``, ``max_steps``, ...) plus ``n_oagents`` (default 2); see
     :class:`sabench.envs.parallel.GridWorldParallelEnv`. PettingZoo is imported on the first call.
     """
     from sabench.envs.parallel import GridWorldParallelEnv

@@ -266,7 +266,10 @@ def validate(cfg: RunConfig) -> None:
     try:
         check_team_args(cfg.env.n_oagents, cfg.size, cfg.env.obstacle_density, cfg.env.n_xagents)
     except ConfigError as err:
-        raise ConfigError(str(err).replace("'n_oagents'", "'env.n_oagents'", 1)) from None
+        message = str(err).replace("'n_oagents'", "'env.n_oagents'", 1)
+        for key in ("n_xagents", "obstacle_density"):
+            message = message.replace(f" {key}=", f" env.{key}=")
+        raise ConfigError(message) from None
     validate_team(cfg)
     hs = cfg.horizon_study
     _int("horizon_study.episodes", hs.episodes, 1)

@@ -3,10 +3,12 @@
 - ``independent`` (the default): each o-agent acts on its own detections only.
 - ``shared``: at every step each o-agent broadcasts its own detections (the agents it sees now,
   percept index -> cell) to the active o-agents within ``perception.range`` cells (Chebyshev
-  distance, the metric of the square window), at most ``perception.budget_cells`` cells a step,
-  nearest to itself first (ties: lower index first). A receiver adds what it does not see
+  distance, the metric of the square window), at most ``perception.budget_cells`` cells a step:
+  x-agents first, then the other o-agents, each nearest to the sender first (ties: lower index
+  first); a receiver's own cell is not sent (it knows it). A receiver adds what it does not see
   itself; nothing is relayed further. What was sent and what was new to its receivers is
-  counted (``comm_cells_sent``, ``comm_cells_new`` in oagents.csv and, summed, episodes.csv).
+  counted (``comm_cells_sent``, ``comm_cells_new`` in oagents.csv and, summed, episodes.csv;
+  with ``record_steps``, ``steps.csv`` lists each step's cells sent).
 
 Pooling runs in the runner between sensing and deciding; its CPU is not the o-agents' decision
 time (it lands in ``env_cpu_s``), as the env's line of sight is not.
@@ -80,7 +82,7 @@ def pool(
     n_xagents: int,
     reach: int,
     budget: int | None,
-) -> tuple[list[dict[int, Cell] | None], list[int], list[int]]:
+) -> tuple[list[dict[int, Cell] | None], list[tuple[tuple[int, Cell], ...]], list[int]]:
     """Every active o-agent's detections merged with those its neighbours send (module doc).
 
     Args:
@@ -91,11 +93,12 @@ def pool(
         budget: ``perception.budget_cells`` (None: no limit).
 
     Returns:
-        The merged detections (new dicts where something was added), the cells each o-agent
-        sent (0 without a receiver in range) and the cells each received that it did not see.
+        The merged detections (new dicts where something was added), what each o-agent sent
+        (percept index and cell; empty without a receiver in range) and the number of cells each
+        received that it did not see itself.
     """
     m = len(seen)
-    sent = [0] * m
+    sent: list[tuple[tuple[int, Cell], ...]] = [()] * m
     new = [0] * m
     live = [k for k in range(m) if seen[k] is not None]
     if len(live) < 2 or budget == 0:
@@ -111,18 +114,23 @@ def pool(
         ]
         if not receivers:
             continue
-        items = sorted(
-            own.items(), key=lambda ic: (max(abs(ic[1][0] - r), abs(ic[1][1] - c)), ic[0])
-        )
+        skip = {n_xagents + j for j in receivers}  # a receiver knows its own cell
+
+        def rank(item: tuple[int, Cell], r: int = r, c: int = c) -> tuple[bool, int, int]:
+            index, (xr, xc) = item
+            return index >= n_xagents, max(abs(xr - r), abs(xc - c)), index
+
+        items = sorted(((i, cell) for i, cell in own.items() if i not in skip), key=rank)
         if budget is not None:
             items = items[:budget]
-        sent[k] = len(items)
+        if not items:
+            continue
+        sent[k] = tuple(items)
         for j in receivers:
             mine = out[j]
             assert mine is not None
-            me = n_xagents + j
             for index, cell in items:
-                if index != me and index not in mine:
+                if index not in mine:
                     if mine is seen[j]:
                         mine = out[j] = dict(mine)
                     mine[index] = cell

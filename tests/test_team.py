@@ -197,14 +197,19 @@ def test_pooling_sends_within_range_on_a_budget() -> None:
     merged, sent, new = pool(seen, cells, n_xagents=2, reach=3, budget=None)
     assert merged[1] == {0: (1, 1), 1: (9, 9)} and merged[2] == {}  # 2 is out of range
     assert merged[3] is None  # arrived: neither sends nor receives
-    assert sent == [2, 0, 0, 0] and new == [0, 2, 0, 0]
+    assert sent == [((0, (1, 1)), (1, (9, 9))), (), (), ()] and new == [0, 2, 0, 0]
     merged, sent, new = pool(seen, cells, n_xagents=2, reach=3, budget=1)
-    assert merged[1] == {0: (1, 1)} and sent[0] == 1  # the nearest to the sender first
+    assert merged[1] == {0: (1, 1)} and sent[0] == ((0, (1, 1)),)  # the nearest first
     merged, sent, _ = pool(seen, cells, n_xagents=2, reach=3, budget=0)
-    assert merged[1] == {} and sent == [0, 0, 0, 0]
-    # A receiver is never sent itself, and what it sees itself stays its own.
-    merged, _, new = pool([{3: (2, 2), 0: (5, 5)}, {0: (4, 4)}], [(0, 0), (2, 2)], 2, 5, None)
-    assert merged[1] == {0: (4, 4)} and new == [0, 0]
+    assert merged[1] == {} and sent == [(), (), (), ()]
+    # x-agents before o-agents on a budget; a receiver is not sent its own cell, and what it
+    # sees itself stays its own.
+    three = [{3: (0, 1), 4: (1, 0), 1: (5, 5)}, {0: (4, 4)}, {}]
+    merged, sent, new = pool(three, [(0, 0), (0, 1), (1, 0)], 2, 5, 1)
+    assert sent[0] == ((1, (5, 5)),)
+    merged, sent, new = pool(three, [(0, 0), (0, 1), (1, 0)], 2, 5, None)
+    assert sent[0] == ((1, (5, 5)),)  # o-agents 1 and 2 (indices 3, 4) are the receivers
+    assert merged[1] == {0: (4, 4), 1: (5, 5)} and new == [1, 1, 2]
 
 
 def test_untracked_oagents_are_seen_but_not_estimated() -> None:
@@ -348,3 +353,24 @@ def test_a_job_recorded_before_the_team_keys_is_the_same_job() -> None:
     assert config_changes(old, new) == []
     new["env"]["n_oagents"] = 2  # type: ignore[index]
     assert config_changes(old, new) == ["env.n_oagents: '<absent>' -> 2"]
+
+
+def test_a_bad_action_leaves_the_world_as_it_was() -> None:
+    w = _placed([(3, 3), (5, 5)], [(0, 0), (7, 7)])
+    before = (list(w._o), w.steps)
+    with pytest.raises(ValueError, match="o-agent 1's action must be"):
+        w.step([3, 9])
+    assert (w._o, w.steps) == before
+    w.step([3, 3])
+    w._t = w.max_steps
+    with pytest.raises(RuntimeError, match="the episode has ended"):
+        w.step([3, 3])
+
+
+def test_parallel_env_wants_one_action_per_live_agent() -> None:
+    env = sabench.parallel_env(size=8, n_oagents=2, n_xagents=1)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"unknown or done \['bogus'\]"):
+        env.step({"oagent_0": 1, "oagent_1": 1, "bogus": 2})
+    with pytest.raises(ValueError, match=r"missing \['oagent_1'\]"):
+        env.step({"oagent_0": 1})

@@ -9,8 +9,8 @@ import numpy as np
 from sabench.bench.env import EnvCase
 from sabench.envs import GridWorldEnv
 
-#: The issue's POGEMA 1.4 figure on the development machine (8 agents, 64 x 64, density 0.2,
-#: radius 5, resets included; not re-measured here: POGEMA is not a dependency).
+#: The issue's POGEMA 1.4 figure (8 agents, 64 x 64, density 0.2, radius 5, resets included;
+#: not re-measured here: POGEMA is not a dependency).
 POGEMA_STEPS_S = 5400.0
 #: Targets: joint steps/s of 3x POGEMA's, and at least this share of the single-agent env's.
 TARGET_FACTOR = 3.0

@@ -145,20 +145,30 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         dict[str, bool],
         dict[str, dict[str, Any]],
     ]:
-        """Move every agent once; an agent left out of ``actions`` takes the shortest path."""
+        """Move every agent once: ``actions`` holds one action per agent in ``agents``.
+
+        Raises:
+            ValueError: on an action for an agent not in ``agents``, a live agent without one,
+                or an action that is not 0, 1, 2 or 3 (the world is left as it was).
+        """
         world = self.world
         live = self.agents
         if not live:
             raise RuntimeError("every agent is done: call reset()")
         index = self._index
-        fields, cells = world.goal_fields, world._o
+        if len(actions) != len(live) or not all(name in actions for name in live):
+            unknown = sorted(set(actions) - set(live))
+            missing = sorted(set(live) - set(actions))
+            raise ValueError(
+                f"actions must name every live agent once: unknown or done {unknown}, missing "
+                f"{missing} (agents: {live})"
+            )
         moves: list[int | None] = [None] * world.n_oagents
         ks = []
         for name in live:
             k = index[name]
             ks.append(k)
-            a = actions.get(name)
-            moves[k] = fields[k].next_action(cells[k]) if a is None else int(a)
+            moves[k] = actions[name]
         rewards, collisions, arrived, truncated = world.step(moves)
         obs, seen = world.observe()
         xagents = tuple(world.xagent_pos)

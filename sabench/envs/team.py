@@ -241,9 +241,14 @@ class TeamGridWorld:
         """The x-agents' policy objects (what ``oracle`` may read)."""
         return tuple(self._xpolicies)
 
-    def agent_cells(self) -> list[Cell]:
-        """Every agent's cell by percept index: the x-agents, then the o-agents."""
-        return [divmod(c, self.size) for c in (*self._x, *self._o)]
+    def agent_cells(self) -> list[Cell | None]:
+        """Every agent's cell by percept index: the x-agents, then the o-agents (None: an
+        o-agent that has arrived and left the grid)."""
+        size = self.size
+        cells: list[Cell | None] = [divmod(c, size) for c in self._x]
+        for c, on in zip(self._o, self._active, strict=True):
+            cells.append(divmod(c, size) if on else None)
+        return cells
 
     def shortest_paths(self) -> list[int]:
         """Each o-agent's static shortest-path length start -> goal."""
@@ -311,6 +316,16 @@ class TeamGridWorld:
         """
         if self._world is None:
             raise RuntimeError("call reset() before step()")
+        if self._t >= self.max_steps or not any(self._active):
+            raise RuntimeError("the episode has ended (every o-agent arrived, or the step limit)")
+        for k, a in enumerate(actions):
+            # Every action is checked before anyone moves: a bad one leaves the world as it was.
+            if self._active[k] and (a is None or a not in (0, 1, 2, 3) or isinstance(a, float)):
+                raise ValueError(
+                    f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {a!r})"
+                )
+        if len(actions) != self.n_oagents:
+            raise ValueError(f"{len(actions)} actions for {self.n_oagents} o-agents")
         size = self.size
         blocked = self._blocked
         width = size + 2
@@ -322,13 +337,8 @@ class TeamGridWorld:
         at: dict[int, list[int]] = {}
         rc, corner, drel, goal_rc, pw = self._rc, self._corner, self._drel, self._goal_rc, self._pw
         for k in movers:
-            a = actions[k]
-            if a is None or not 0 <= a < 4:
-                raise ValueError(
-                    f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {a!r})"
-                )
             r, c = rc[k]
-            dr, dc = MOVES[a]
+            dr, dc = MOVES[actions[k]]  # type: ignore[index]
             nr, nc = r + dr, c + dc
             if not (0 <= nr < size and 0 <= nc < size):
                 collisions[k].append("wall")

@@ -42,6 +42,7 @@ TEAM_METRICS: tuple[tuple[str, str], ...] = (
     ("collisions_agent", "o–x collisions"),
     ("collisions_oagent", "o–o collisions"),
     ("comm_cells_sent", "cells sent"),
+    ("comm_cells_new", "cells new to receivers"),
     ("decision_cpu_us_per_step", "CPU µs per o-agent step"),
 )
 #: The panels of the two figures: (metric, y label).
@@ -87,6 +88,7 @@ def with_team_columns(episodes: pd.DataFrame) -> pd.DataFrame:
         "sum_of_costs": eps.get("steps", math.nan),
         "collisions_oagent": 0.0,
         "comm_cells_sent": 0.0,
+        "comm_cells_new": 0.0,
     }
     for col, value in derived.items():
         if col not in eps:
@@ -252,7 +254,9 @@ def team_section(
         "step (or the limit) added up (/ m: per o-agent); collisions are summed over the "
         "o-agents, so a meeting of two o-agents (o–o) counts once for each of the two; o–x: an "
         "o-agent against an x-agent; cells sent: detections broadcast to other o-agents per "
-        "episode (shared perception); CPU: decision time per o-agent step.\n\n"
+        "episode (shared perception), and cells new to receivers: those a receiver did not see "
+        "itself (one cell sent to two receivers can be new to both); CPU: decision time per "
+        "o-agent step.\n\n"
     )
     out.write(f"![collisions against m]({prefix}team_collisions.png)\n\n")
     out.write(f"![makespan and sum of costs against m]({prefix}team_time.png)\n\n")

@@ -117,7 +117,8 @@ def run_team_episode(
         sensing: One sensing policy per o-agent (None: each scans its whole window).
         steps_log: If given, one dict per (step, o-agent) is appended: ``episode``, ``t``,
             ``oagent``, ``branch``, ``action``, its cell after the step, its collisions, the
-            agents it saw itself and those it was sent.
+            number of agents it saw itself (``observed``) and of those it was sent on top
+            (``received``), and what it sent (``sent``: ``"i:r,c"`` joined by ``;``).
         inloop: As :func:`~sabench.runner.episode.run_episode`'s, over every o-agent.
         danger: As :func:`~sabench.runner.episode.run_episode`'s, over every o-agent.
 
@@ -172,10 +173,11 @@ def run_team_episode(
                 tallies[k].decision_s += clock() - t0
                 windows[k] = window
         own_counts = [len(s) if s is not None else 0 for s in seen]
+        sent: list[tuple[tuple[int, Cell], ...]] = [()] * m
         if shared:
             seen, sent, new = pool(seen, pos, n, perception.range, perception.budget_cells)
             for k in range(m):
-                tallies[k].comm_sent += sent[k]
+                tallies[k].comm_sent += len(sent[k])
                 tallies[k].comm_new += new[k]
         actions: list[int | None] = [None] * m
         branches: list[int] = [Branch.SHORTEST] * m
@@ -197,6 +199,8 @@ def run_team_episode(
                     if belief.cell is not None or guess is None:
                         continue
                     true = cells[belief.index]
+                    if true is None:
+                        continue  # an o-agent that has left the grid: nothing to check
                     err = abs(guess[0] - true[0]) + abs(guess[1] - true[1])
                     tally.checks += 1
                     tally.hits += err == 0
@@ -221,7 +225,8 @@ def run_team_episode(
             for kind in collisions[k]:
                 tally.counts[kind] += 1
             if danger is not None and agents[k].last_beliefs:
-                danger.add(episode, agents[k].last_beliefs, pos[k], p, cells, after_cells)
+                beliefs = [b for b in agents[k].last_beliefs if after_cells[b.index] is not None]
+                danger.add(episode, beliefs, pos[k], p, cells, after_cells)  # type: ignore[arg-type]
             if arrived[k]:
                 tally.arrived = True
             if steps_log is not None:
@@ -237,6 +242,7 @@ def run_team_episode(
                         "collisions": "+".join(collisions[k]),
                         "observed": own_counts[k],
                         "received": len(seen[k] or ()) - own_counts[k],
+                        "sent": ";".join(f"{i}:{r},{c}" for i, (r, c) in sent[k]),
                     }
                 )
         pos = after_pos
@@ -253,22 +259,23 @@ def _sensing_cost(
     tally: _Tally,
     window: Window,
     pos: Cell,
-    cells: list[Cell],
+    cells: list[Cell | None],
     me: int,
     blocked: bytes,
     width: int,
 ) -> None:
-    """One step's window cells and the line-of-sight cells checked for every agent inside."""
+    """One step's window cells and the line-of-sight cells checked for every agent inside
+    (an o-agent that has left the grid is not)."""
     if window.blind:
         tally.blind_steps += 1
         return
     tally.window_cells += window.cells
     tally.reach_sum += window.reach
     here = (pos[0] + 1) * width + pos[1] + 1
-    for index, (xr, xc) in enumerate(cells):
-        if index == me:
+    for index, cell in enumerate(cells):
+        if index == me or cell is None:
             continue
-        dr, dc = xr - pos[0], xc - pos[1]
+        dr, dc = cell[0] - pos[0], cell[1] - pos[1]
         if not window.contains(dr, dc):
             continue
         for off in sight_offsets(dr, dc, width):
