@@ -88,8 +88,10 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self.world = TeamGridWorld(n_oagents=n_oagents, **kwargs)
         self.render_mode = render_mode
         self.possible_agents = [agent_name(k) for k in range(self.world.n_oagents)]
-        self.agents: list[str] = []
         self._index = {name: k for k, name in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        self._live: set[str] = set()
+        self._ks: list[int] = []
         size = self.world.size
         self._obs_space = spaces.Box(-1.0, 1.0, shape=(self.world.obs_len,), dtype=np.float32)
         self._state_space = spaces.Box(0.0, 1.0, shape=(3, size, size), dtype=np.float32)
@@ -119,7 +121,7 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         """Draw a new world (``seed`` fixes it; as the single-agent env's for o-agent 0)."""
         world = self.world
         world.reset(seed)
-        self.agents = self.possible_agents[:]
+        self._set_agents(self.possible_agents[:])
         obs, seen = world.observe()
         xagents = tuple(world.xagent_pos)
         shortest = world.shortest_paths()
@@ -155,41 +157,45 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         live = self.agents
         if not live:
             raise RuntimeError("every agent is done: call reset()")
-        index = self._index
-        if len(actions) != len(live) or not all(name in actions for name in live):
+        if actions.keys() != self._live:
             unknown = sorted(set(actions) - set(live))
             missing = sorted(set(live) - set(actions))
             raise ValueError(
                 f"actions must name every live agent once: unknown or done {unknown}, missing "
                 f"{missing} (agents: {live})"
             )
+        ks = self._ks
         moves: list[int | None] = [None] * world.n_oagents
-        ks = []
-        for name in live:
-            k = index[name]
-            ks.append(k)
+        for name, k in zip(live, ks):  # noqa: B905 - equal lengths by construction
             moves[k] = actions[name]
         rewards, collisions, arrived, truncated = world.step(moves)
         obs, seen = world.observe()
         xagents = tuple(world.xagent_pos)
         rows = list(obs)
-        observations = {name: rows[k] for name, k in zip(live, ks, strict=True)}
-        rew = {name: rewards[k] for name, k in zip(live, ks, strict=True)}
-        terms = {name: arrived[k] for name, k in zip(live, ks, strict=True)}
-        truncs = {name: truncated and not arrived[k] for name, k in zip(live, ks, strict=True)}
+        pairs = list(zip(live, ks))  # noqa: B905
+        observations = {name: rows[k] for name, k in pairs}
+        rew = {name: rewards[k] for name, k in pairs}
+        terms = {name: arrived[k] for name, k in pairs}
+        truncs = {name: truncated and not arrived[k] for name, k in pairs}
         infos = {
             name: {
                 "collisions": collisions[k],
                 "observed": tuple(seen[k] or ()),
                 "xagents": xagents,
             }
-            for name, k in zip(live, ks, strict=True)
+            for name, k in pairs
         }
         if truncated:
-            self.agents = []
+            self._set_agents([])
         elif any(arrived):
-            self.agents = [n for n, k in zip(live, ks, strict=True) if not arrived[k]]
+            self._set_agents([n for n, k in pairs if not arrived[k]])
         return observations, rew, terms, truncs, infos
+
+    def _set_agents(self, agents: list[str]) -> None:
+        """``agents``, and the index and key set that :meth:`step` reads."""
+        self.agents = agents
+        self._live = set(agents)
+        self._ks = [self._index[name] for name in agents]
 
     def state(self) -> np.ndarray:
         """The whole grid: obstacles, active o-agents, x-agents, as ``float32 (3, size, size)``."""

@@ -41,6 +41,9 @@ from sabench.types import MOVES, Cell
 #: Collision kinds of an o-agent among many: the single-agent env's and ``oagent``.
 TEAM_COLLISION_KINDS: tuple[str, ...] = ("agent", "obstacle", "wall", "oagent")
 
+#: Action id -> (d_row, d_col): a dict, so that an id outside 0..3 is a KeyError, not an index.
+_DELTAS: dict[int, Cell] = dict(enumerate(MOVES))
+
 #: Tries per extra o-agent to draw a start and a goal with a static path between them.
 EXTRA_TRIES = 1000
 
@@ -174,14 +177,17 @@ class TeamGridWorld:
         self._blocked = b""
         self._occ = np.zeros(0, dtype=np.float32)
         self._rc: list[Cell] = []
-        self._goal_rc: list[Cell] = []
-        self._corner: list[int] = []
-        self._drel: list[tuple[float, float]] = []
         # Flat offsets of the window's cells in the padded occupancy grid, row-major.
         pw = self.size + 2 * self.radius
         rows, cols = np.divmod(np.arange(w * w), w)
         self._win = (rows * pw + cols).astype(np.intp)
         self._pw = pw
+        # Per flat cell: the flat index of its window's corner in the padded grid.
+        cell_rows, cell_cols = np.divmod(np.arange(self.size * self.size), self.size)
+        self._cell_rc = (cell_rows, cell_cols)
+        self._corner_of = (cell_rows * pw + cell_cols).astype(np.intp)
+        self._drel_of = np.zeros((self.n_oagents, self.size * self.size, 2), dtype=np.float32)
+        self._karange = np.arange(self.n_oagents)
 
     # ----------------------------------------------------------------- read-only state
     @property
@@ -287,18 +293,18 @@ class TeamGridWorld:
     def sync(self) -> None:
         """Recompute what :meth:`observe` reads from the o-agents' cells and goals.
 
-        :meth:`step` keeps these up to date itself: each o-agent's (row, col), the flat index of
-        its window's corner in the padded grid, and its goal offset / size. Call this only after
-        placing o-agents by hand (tests do).
+        :meth:`step` keeps each o-agent's (row, col) up to date itself; this also makes each
+        o-agent's table of goal offsets. Call it after placing o-agents or goals by hand (tests
+        do).
         """
-        size, pw = self.size, self._pw
+        size = self.size
         self._rc = [divmod(c, size) for c in self._o]
-        self._goal_rc = [divmod(g, size) for g in self._goals]
-        self._corner = [r * pw + c for r, c in self._rc]
-        self._drel = [
-            ((gr - r) / size, (gc - c) / size)
-            for (r, c), (gr, gc) in zip(self._rc, self._goal_rc, strict=True)
-        ]
+        goal_rows, goal_cols = np.divmod(np.asarray(self._goals, dtype=np.intp), size)
+        cell_rows, cell_cols = self._cell_rc
+        # Each o-agent's goal offset / size from every cell (as float64, then float32: the
+        # single-agent env's rounding).
+        self._drel_of[:, :, 0] = (goal_rows[:, None] - cell_rows[None, :]) / size
+        self._drel_of[:, :, 1] = (goal_cols[:, None] - cell_cols[None, :]) / size
 
     def step(
         self, actions: Sequence[int | None]
@@ -318,38 +324,36 @@ class TeamGridWorld:
             raise RuntimeError("call reset() before step()")
         if self._t >= self.max_steps or not any(self._active):
             raise RuntimeError("the episode has ended (every o-agent arrived, or the step limit)")
-        for k, a in enumerate(actions):
-            # Every action is checked before anyone moves: a bad one leaves the world as it was.
-            if self._active[k] and (a is None or a not in (0, 1, 2, 3) or isinstance(a, float)):
-                raise ValueError(
-                    f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {a!r})"
-                )
         if len(actions) != self.n_oagents:
             raise ValueError(f"{len(actions)} actions for {self.n_oagents} o-agents")
+        m = self.n_oagents
+        active = self._active
+        movers = [k for k in range(m) if active[k]]
+        try:  # every action is checked before anyone moves: a bad one leaves the world as it was
+            deltas = [_DELTAS[actions[k]] for k in movers]  # type: ignore[index]
+        except (KeyError, TypeError):
+            k = next(k for k in movers if actions[k] not in _DELTAS)
+            raise ValueError(
+                f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {actions[k]!r})"
+            ) from None
         size = self.size
         blocked = self._blocked
         width = size + 2
-        m = self.n_oagents
-        o, active = self._o, self._active
+        o = self._o
         old = o[:]
-        collisions: list[list[str]] = [[] for _ in range(m)]
-        movers = [k for k in range(m) if active[k]]
+        collisions: list[tuple[str, ...]] = [()] * m
         at: dict[int, list[int]] = {}
-        rc, corner, drel, goal_rc, pw = self._rc, self._corner, self._drel, self._goal_rc, self._pw
-        for k in movers:
+        rc = self._rc
+        for k, (dr, dc) in zip(movers, deltas):  # noqa: B905 - equal lengths by construction
             r, c = rc[k]
-            dr, dc = MOVES[actions[k]]  # type: ignore[index]
             nr, nc = r + dr, c + dc
             if not (0 <= nr < size and 0 <= nc < size):
-                collisions[k].append("wall")
+                collisions[k] = ("wall",)
             elif blocked[(nr + 1) * width + nc + 1]:
-                collisions[k].append("obstacle")
+                collisions[k] = ("obstacle",)
             else:
                 o[k] = nr * size + nc
                 rc[k] = (nr, nc)
-                corner[k] = nr * pw + nc
-                gr, gc = goal_rc[k]
-                drel[k] = ((gr - nr) / size, (gc - nc) / size)
             cell = o[k]
             if cell in at:
                 at[cell].append(k)
@@ -369,8 +373,10 @@ class TeamGridWorld:
                 if old[k] == moved:
                     met.add(k)
             for k in sorted(met):
-                collisions[k].append("agent")
-        if len(movers) > 1:
+                collisions[k] += ("agent",)
+        if len(movers) > 1 and (
+            len(at) < len(movers) or not at.keys().isdisjoint([old[k] for k in movers])
+        ):
             # o-agent meetings: the others on its new cell, and a swap with one that moved from
             # its new cell onto its old one (the two never both hold for one pair).
             for k in movers:
@@ -381,7 +387,7 @@ class TeamGridWorld:
                         if old[j] == nk:
                             met += 1
                 if met:
-                    collisions[k].extend(["oagent"] * met)
+                    collisions[k] += ("oagent",) * met
         self._t += 1
         truncated = self._t >= self.max_steps
         w_prog, w_step, w_col, w_goal = self.rewards
@@ -390,14 +396,18 @@ class TeamGridWorld:
         dist, fields, goals = self._dist, self._fields, self._goals
         for k in movers:
             d_before = dist[k]
-            d_after = dist[k] = fields[k].distance(o[k])
+            cell = o[k]
+            d_after = fields[k]._dist.get(cell)  # the field's memo; distance() fills it
+            if d_after is None:
+                d_after = fields[k].distance(cell)
+            dist[k] = d_after
             reward = w_prog * (d_before - d_after) - w_step - w_col * len(collisions[k])
             if o[k] == goals[k]:
                 reward += w_goal
                 arrived[k] = True
                 active[k] = False  # it leaves the grid
             rewards[k] = reward
-        return rewards, [tuple(c) for c in collisions], arrived, truncated
+        return rewards, collisions, arrived, truncated
 
     def observe(self) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
         """Every o-agent's observation and the agents it sees now.
@@ -411,9 +421,9 @@ class TeamGridWorld:
         m = self.n_oagents
         ww = w * w
         obs = np.empty((m, self.obs_len), dtype=np.float32)
-        corner = np.array(self._corner, dtype=np.intp)
-        obs[:, :ww] = self._occ[self._win[None, :] + corner[:, None]]
-        obs[:, ww:] = self._drel
+        cells_now = np.array(self._o, dtype=np.intp)
+        obs[:, :ww] = self._occ[self._win[None, :] + self._corner_of[cells_now][:, None]]
+        obs[:, ww:] = self._drel_of[self._karange, cells_now]
         active = self._active
         seen: list[dict[int, Cell] | None] = [{} if a else None for a in active]
         if rad == 0:
