@@ -374,3 +374,16 @@ def test_parallel_env_wants_one_action_per_live_agent() -> None:
         env.step({"oagent_0": 1, "oagent_1": 1, "bogus": 2})
     with pytest.raises(ValueError, match=r"missing \['oagent_1'\]"):
         env.step({"oagent_0": 1})
+
+
+def test_the_team_example_runs() -> None:
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "team" / "team_loop.py")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert [line.split()[0] for line in lines] == ["greedy", "sidestep"]
+    assert all("o-agent meetings per episode" in line for line in lines)
