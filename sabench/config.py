@@ -9,7 +9,7 @@ only plain dataclasses exist, no ``DictConfig`` reaches the env, torch or SB3.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -58,21 +58,15 @@ class EnvConfig:
     #: Number of o-agents (1: the paper's single o-agent; more: sabench.envs.team).
     n_oagents: int = 1
 
+    def _world_keys(self) -> dict[str, Any]:
+        """The keys both worlds take: all but the imperfect sensors and ``n_oagents``."""
+        own = ("detect_prob", "position_noise", "sensing_delay", "n_oagents")
+        return {k: v for k, v in asdict(self).items() if k not in own}
+
     def build_team(self, size: int, radius: int) -> TeamGridWorld:
         """The world of ``n_oagents`` o-agents (:class:`~sabench.envs.team.TeamGridWorld`)."""
         return TeamGridWorld(
-            size=size,
-            radius=radius,
-            obstacle_density=self.obstacle_density,
-            n_xagents=self.n_xagents,
-            n_oagents=self.n_oagents,
-            epsilon=self.epsilon,
-            max_steps=self.max_steps,
-            xagent_policy=self.xagent_policy,
-            reward_progress=self.reward_progress,
-            reward_step=self.reward_step,
-            reward_collision=self.reward_collision,
-            reward_goal=self.reward_goal,
+            size=size, radius=radius, n_oagents=self.n_oagents, **self._world_keys()
         )
 
     def build(self, size: int, radius: int) -> GridWorldEnv:
@@ -80,18 +74,10 @@ class EnvConfig:
         return GridWorldEnv(
             size=size,
             radius=radius,
-            obstacle_density=self.obstacle_density,
-            n_xagents=self.n_xagents,
-            epsilon=self.epsilon,
-            max_steps=self.max_steps,
-            xagent_policy=self.xagent_policy,
-            reward_progress=self.reward_progress,
-            reward_step=self.reward_step,
-            reward_collision=self.reward_collision,
-            reward_goal=self.reward_goal,
             detect_prob=self.detect_prob,
             position_noise=self.position_noise,
             sensing_delay=self.sensing_delay,
+            **self._world_keys(),
         )
 
 

@@ -315,6 +315,15 @@ def run_episode(
         "decision_controller_cpu_s": agent.controller_cpu_s,
         "decision_estimator_cpu_s": agent.estimator_cpu_s,
         "decision_cpu_us_per_step": 1e6 * decision_s / max(t, 1),
+        **process_columns(sample, decision_s),
+    }
+    return add_team_columns(row)
+
+
+def process_columns(sample: Any, decision_s: float) -> dict[str, Any]:
+    """The episode's process figures (the monitor's ``sample``), the decisions' CPU taken out
+    of ``env_cpu_s``."""
+    return {
         "env_cpu_s": max(sample.cpu_s - decision_s, 0.0),
         "episode_cpu_s": sample.cpu_s,
         "cpu_percent": sample.cpu_percent,
@@ -322,7 +331,6 @@ def run_episode(
         "rss_peak_mb": sample.rss_peak_mb,
         "wall_s": sample.wall_s,
     }
-    return add_team_columns(row)
 
 
 #: Columns of episodes.csv that many o-agents add (docs/model.md "Many o-agents"); with one

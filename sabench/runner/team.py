@@ -27,7 +27,7 @@ from sabench.envs.team import TEAM_COLLISION_KINDS, TeamGridWorld
 from sabench.monitor import Monitor
 from sabench.perception import pool
 from sabench.runner.danger import DangerTally
-from sabench.runner.episode import EpisodeLabels
+from sabench.runner.episode import EpisodeLabels, process_columns
 from sabench.runner.seeding import episode_seed
 from sabench.sensing import SensingPolicy, Window
 from sabench.types import Cell
@@ -355,12 +355,7 @@ def team_row(
         "sensing_reach_mean": reach / max(agent_steps, 1),
         **{c: total[c] for c in SUMMED[12:]},
         "decision_cpu_us_per_step": 1e6 * decision_s / max(agent_steps, 1),
-        "env_cpu_s": max(sample.cpu_s - decision_s, 0.0),
-        "episode_cpu_s": sample.cpu_s,
-        "cpu_percent": sample.cpu_percent,
-        "rss_mb": sample.rss_mb,
-        "rss_peak_mb": sample.rss_peak_mb,
-        "wall_s": sample.wall_s,
+        **process_columns(sample, decision_s),
         "collisions_oagent": sum(r["collisions_oagent"] for r in rows),
         "csr": csr,
         "isr": sum(bool(r["success"]) for r in rows) / len(rows),
