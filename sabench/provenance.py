@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import os
 import platform
-import subprocess
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import psutil
+
+from sabench._git import checkout_commit
 
 #: Packages whose versions every result records.
 PACKAGES: tuple[str, ...] = (
@@ -29,38 +31,52 @@ PACKAGES: tuple[str, ...] = (
 )
 
 
+#: The file the wheel's build hook (:mod:`sabench._build`) writes into the package: the version
+#: and the commit the wheel was built from.
+BUILD_INFO = "_build_info.json"
+#: The package's folder; in a checkout, the folder above it is the top of the git work tree.
+_PACKAGE = Path(__file__).resolve().parent
+
+
 def git_info(repo: Path | None = None) -> dict[str, Any]:
-    """``{"commit": sha or None, "dirty": bool or None}`` of the checkout holding sabench.
+    """Where the running code comes from: ``{"commit", "dirty", "version", "source"}``.
 
-    ``dirty`` means a tracked file of the code, the configs or the models differs from the
-    commit; changed result files under ``reports/`` and ``baselines/`` do not count.
+    - From a checkout (the folder above the package is the top of its git work tree), the
+      checkout's ``HEAD`` and whether its code differs from it
+      (:func:`sabench._git.checkout_commit`); ``source`` is ``"checkout"``.
+    - From an installed wheel, the commit and dirty flag of the checkout it was built from, as
+      the build recorded them (``sabench/_build_info.json``); ``source`` is ``"wheel"``. A
+      repository that merely encloses the virtualenv is never asked.
+    - Otherwise (a wheel built without git, say) ``commit`` and ``dirty`` are None and
+      ``source`` is ``"unknown"``.
+
+    Args:
+        repo: Ask this checkout instead of the package's own (tests).
     """
-    where = repo or Path(__file__).resolve().parents[2]
+    from sabench import __version__
+
+    found = checkout_commit(repo or _PACKAGE.parent)
+    if found is not None:
+        return {**found, "version": __version__, "source": "checkout"}
+    built = _build_info()
+    if built is not None:
+        return {
+            "commit": built.get("commit"),
+            "dirty": built.get("dirty"),
+            "version": built.get("version", __version__),
+            "source": "wheel",
+        }
+    return {"commit": None, "dirty": None, "version": __version__, "source": "unknown"}
+
+
+def _build_info() -> dict[str, Any] | None:
+    """What the wheel's build recorded (None: not an installed wheel, or a broken record)."""
+    file = _PACKAGE / BUILD_INFO
     try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=where,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return {"commit": None, "dirty": None}
-    changed = [line[3:] for line in status.splitlines() if line.strip()]
-    return {"commit": commit, "dirty": any(not _is_output(path) for path in changed)}
-
-
-def _is_output(path: str) -> bool:
-    """A tracked path that results are written to (``make baseline`` rewrites them), so a change
-    there is no change of the code: the reports and the result folders of ``baselines/``, but
-    not ``baselines/models/``, whose weights change results."""
-    path = path.strip('"').split(" -> ")[-1]
-    if path.startswith("reports/"):
-        return True
-    return path.startswith("baselines/") and not path.startswith("baselines/models/")
+        data = json.loads(file.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def package_versions() -> dict[str, str | None]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 import pandas as pd
@@ -13,6 +14,8 @@ from sabench.io import sha256
 from sabench.runner import RESULT_FILES, episode_seed, run_job
 from sabench.runner.status import job_state
 from tests.helpers import run_tiny, tiny_config, without_timing
+
+ROOT = Path(__file__).resolve().parents[1]
 
 REQUIRED = [
     "episode",
@@ -80,7 +83,11 @@ def test_metadata_and_status(tmp_path: Path) -> None:
     for key in ("config", "git", "packages", "torch_threads", "machine", "schema", "job"):
         assert key in meta, key
     assert meta["torch_threads"] == 1
-    assert {"commit", "dirty"} <= set(meta["git"])
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert meta["git"]["commit"] == head  # the checkout that ran it
+    assert meta["git"]["source"] == "checkout" and isinstance(meta["git"]["dirty"], bool)
     assert meta["packages"]["gymnasium"]
     status = json.loads((tmp_path / "job" / "status.json").read_text())
     assert status["status"] == "complete"
@@ -160,7 +167,7 @@ def test_a_failing_job_is_marked_failed(tmp_path: Path, monkeypatch: pytest.Monk
 
 
 def test_result_folders_do_not_make_the_checkout_dirty() -> None:
-    from sabench.provenance import _is_output
+    from sabench._git import is_output as _is_output
 
     assert _is_output("reports/README.md")
     assert _is_output("baselines/paper_fig4/controller=dqn,radius=0/metadata.json")
