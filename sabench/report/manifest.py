@@ -42,9 +42,12 @@ MANIFEST = "manifest.json"
 STAGING_PREFIX, STAGING_SUFFIX = ".sabench-report-", ".tmp"
 #: How many foreign files an error names before it gives a count.
 SHOWN = 3
-#: What a manifest of this package says it was written by; any other ``manifest.json`` is a
-#: user's file like any other.
+#: What a report's manifest says it was written by.
 WRITTEN_BY = "python -m sabench.report"
+#: The commands of this package that write folders under a manifest: the report, and the
+#: gallery of watched episodes (``reports/watch/``, which ``make report`` leaves alone). A
+#: ``manifest.json`` that names another writer is a user's file like any other.
+WRITERS: tuple[str, ...] = (WRITTEN_BY, "python -m sabench.watch.gallery")
 
 T = TypeVar("T")
 
@@ -65,7 +68,7 @@ def is_report_manifest(file: Path) -> bool:
         data = json.loads(file.read_text())
     except (OSError, ValueError):
         return False
-    return isinstance(data, dict) and data.get("written_by") == WRITTEN_BY
+    return isinstance(data, dict) and data.get("written_by") in WRITERS
 
 
 def _safe_entry(rel: object) -> bool:
@@ -228,8 +231,10 @@ def _through_link(folder: Path, rel: str) -> bool:
     return False
 
 
-def _write_manifest(folder: Path, files: Sequence[str], sources: Sequence[Path]) -> None:
-    manifest = {"written_by": WRITTEN_BY, "sources": [str(s) for s in sources], "files": files}
+def _write_manifest(
+    folder: Path, files: Sequence[str], sources: Sequence[Path], written_by: str = WRITTEN_BY
+) -> None:
+    manifest = {"written_by": written_by, "sources": [str(s) for s in sources], "files": files}
     atomic_write_text(folder / MANIFEST, json.dumps(manifest, indent=2) + "\n")
 
 
@@ -247,7 +252,13 @@ def _no_interrupt() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def publish(staging: Path, folder: Path, old: set[str], sources: Sequence[Path]) -> list[str]:
+def publish(
+    staging: Path,
+    folder: Path,
+    old: set[str],
+    sources: Sequence[Path],
+    written_by: str = WRITTEN_BY,
+) -> list[str]:
     """Move the staged report into ``folder``, remove what only the old report wrote, write the
     manifest; return the files written (relative to ``folder``).
 
@@ -266,7 +277,7 @@ def publish(staging: Path, folder: Path, old: set[str], sources: Sequence[Path])
             "not write through links: choose a new --out folder"
         )
     with _no_interrupt():
-        _write_manifest(folder, sorted(old | set(new)), sources)
+        _write_manifest(folder, sorted(old | set(new)), sources, written_by)
         for rel in new:
             dest = folder / rel
             dest.parent.mkdir(parents=True, exist_ok=True)
@@ -277,7 +288,7 @@ def publish(staging: Path, folder: Path, old: set[str], sources: Sequence[Path])
                 continue
             path.unlink()
             _remove_empty_parents(folder, path)
-        _write_manifest(folder, new, sources)
+        _write_manifest(folder, new, sources, written_by)
     return new
 
 
@@ -287,6 +298,7 @@ def write_report(
     build: Callable[[Path], T],
     subfolders: Sequence[str] = (),
     force: bool = False,
+    written_by: str = WRITTEN_BY,
 ) -> T:
     """Check ``folder``, run ``build(staging)`` and publish what it wrote there into ``folder``.
 
@@ -299,6 +311,7 @@ def write_report(
         build: Writes the report into the folder it is given; its result is returned.
         subfolders: The sub-folders the report will write (see :func:`check_folder`).
         force: See :func:`check_folder`.
+        written_by: The command the manifest names (one of :data:`WRITERS`).
 
     Raises:
         ReportFolderError: see :func:`check_folder`.
@@ -316,7 +329,7 @@ def write_report(
     staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, suffix=STAGING_SUFFIX, dir=folder))
     try:
         result = build(staging)
-        publish(staging, folder, old, sources)
+        publish(staging, folder, old, sources, written_by)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
         if created:

@@ -11,7 +11,9 @@ on ``baselines/controllers`` into ``reports/watch/``; ``make report`` leaves tha
   smaller episode): the estimator at work while an x-agent is hidden.
 
 Each GIF is written by :mod:`sabench.watch` from the job's own config (its overrides), and
-``README.md`` beside them says which episode each is and why.
+``README.md`` beside them says which episode each is and why. The folder is written like a
+report's (:mod:`sabench.report.manifest`): under a ``manifest.json`` of its files, refusing a
+folder that holds files of someone else's, so a report into the folder above leaves it alone.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -26,6 +29,11 @@ import pandas as pd
 from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
 from sabench.report.collect import episodes_file
+from sabench.report.manifest import WRITERS, write_report
+from sabench.text import plain
+
+#: What the gallery's manifest names as its writer.
+GALLERY = WRITERS[1]
 
 #: The jobs of the sweep the rule reads: the game controller blind and at radius 3.
 BLIND, SEEING = "controller=game,episodes=500,radius=0", "controller=game,episodes=500,radius=3"
@@ -71,7 +79,11 @@ def choose(blind: pd.DataFrame, seeing: pd.DataFrame) -> dict[str, tuple[int, st
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m sabench.watch.gallery", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m sabench.watch.gallery",
+        description=plain(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("sweep", type=Path, help="a sweep with the game controller at r = 0, 3")
     parser.add_argument("--out", type=Path, required=True, help="folder of the GIFs")
     args = parser.parse_args(argv)
@@ -84,10 +96,33 @@ def main(argv: list[str] | None = None) -> int:
     except (ResultsError, OSError, KeyError) as err:
         print(f"sabench.watch.gallery: error: {err}", file=sys.stderr)
         return 2
+    try:
+        write_report(
+            args.out,
+            [args.sweep],
+            lambda staging: _draw(staging, args.sweep, chosen, blind_keys, seeing_keys, watch),
+            written_by=GALLERY,
+        )
+    except ResultsError as err:
+        print(f"sabench.watch.gallery: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out / 'README.md'} and {len(chosen)} GIFs")
+    return 0
+
+
+def _draw(
+    folder: Path,
+    sweep: Path,
+    chosen: dict[str, tuple[int, str]],
+    blind_keys: list[str],
+    seeing_keys: list[str],
+    watch: Callable[[list[str]], None],
+) -> None:
+    """Write each chosen episode's GIF and the README that says why into ``folder``."""
     lines = [
         "# Watched episodes",
         "",
-        f"Chosen by rule from `{args.sweep}` (`python -m sabench.watch.gallery`; the rule is in",
+        f"Chosen by rule from `{sweep}` (`python -m sabench.watch.gallery`; the rule is in",
         "its docstring) and drawn by `python -m sabench.watch`:",
         "",
         "| GIF | command | why |",
@@ -95,12 +130,11 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for name, (episode, why) in chosen.items():
         keys = blind_keys if name == "blind" else seeing_keys
-        gif = args.out / f"{name}.gif"
-        watch([*keys, "--episode", str(episode), "--out", str(gif)])
+        gif = folder / f"{name}.gif"
+        watch([*keys, "--episode", str(episode), "--out", str(gif)])  # exits on bad input
         command = f"`python -m sabench.watch {' '.join(keys)} --episode {episode} --out {gif.name}`"
         lines.append(f"| ![{name}]({gif.name}) | {command} | {why} |")
-    atomic_write_text(args.out / "README.md", "\n".join(lines) + "\n")
-    return 0
+    atomic_write_text(folder / "README.md", "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
