@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -28,20 +27,37 @@ def _plugin(tmp_path: Path, group: str, yaml: str, module: str = "") -> list[str
 
 
 def test_the_example_runs_end_to_end_through_the_report(tmp_path: Path) -> None:
-    here = tmp_path / "my_controller"
-    shutil.copytree(EXAMPLE, here, ignore=shutil.ignore_patterns("outputs"))
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
-    done = subprocess.run(["sh", "run.sh"], cwd=here, capture_output=True, text=True, env=env)
+    """``sh examples/my_controller/run.sh`` as the README gives it: from the top of the
+    checkout, no virtualenv active (no sabench on the PATH), so the script finds the project's
+    .venv itself (when the tests run from another interpreter, PYTHON names it, as a user
+    would)."""
+    bins = {str(Path(sys.executable).parent), str(ROOT / ".venv" / "bin")}
+    path = ":".join(p for p in os.environ["PATH"].split(":") if p not in bins)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHON", "VIRTUAL_ENV")}
+    env.update(PATH=path, OUT=str(tmp_path / "out"))
+    if Path(sys.executable).parent != ROOT / ".venv" / "bin":
+        env["PYTHON"] = sys.executable
+    script = EXAMPLE.relative_to(ROOT) / "run.sh"
+    done = subprocess.run(["sh", str(script)], cwd=ROOT, capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
-    episodes = pd.concat(
-        pd.read_csv(p) for p in (here / "outputs" / "keepaway").glob("*/episodes.csv")
-    )
+    out = tmp_path / "out"
+    episodes = pd.concat(pd.read_csv(p) for p in (out / "keepaway").glob("*/episodes.csv"))
     assert set(episodes["controller"]) == {"keepaway"} and len(episodes) == 100
-    assert (here / "outputs" / "keepaway-report" / "README.md").exists()
-    paired = pd.read_csv(here / "outputs" / "compare" / "paired.csv")
+    assert (out / "keepaway-report" / "README.md").exists()
+    paired = pd.read_csv(out / "compare" / "paired.csv")
     assert sorted(paired["radius"]) == [0, 3] and (paired["pairs"] == 50).all()
     # Blind, the plugin and the game controller walk the same shortest path.
     assert paired.loc[paired["radius"] == 0, "steps_diff"].iloc[0] == 0
+    assert not (EXAMPLE / "outputs").exists()
+
+
+def test_the_example_says_how_to_get_a_python_with_sabench(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHON": str(tmp_path / "no-python"), "OUT": str(tmp_path / "out")}
+    done = subprocess.run(
+        ["sh", str(EXAMPLE / "run.sh")], capture_output=True, text=True, env=env, check=False
+    )
+    assert done.returncode == 2 and "make install" in done.stderr, done.stderr
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.fixture
