@@ -9,7 +9,9 @@ what ``reset()`` does.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -120,3 +122,42 @@ def _make_env() -> Callable[..., GridWorldEnv]:
 @pytest.fixture(name="grid")
 def _grid() -> Callable[..., np.ndarray]:
     return grid
+
+
+# --- Tests write nothing into the checkout -----------------------------------------------------
+#: The checkout's top; what a test writes goes under pytest's temporary folders instead.
+ROOT = Path(__file__).resolve().parents[1]
+#: Files under the checkout's outputs/ when the session started.
+_OUTPUTS_AT_START: set[Path] = set()
+
+
+def _outputs_files() -> set[Path]:
+    outputs = ROOT / "outputs"
+    return {p for p in outputs.rglob("*") if p.is_file()} if outputs.is_dir() else set()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _models_made_on_demand_stay_in_a_temporary_folder(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[None]:
+    """A model or calibration made on demand by a test goes to a folder of the session's, not
+    to the checkout's outputs/models/ (where a user's own would be)."""
+    import sabench.models as models
+
+    old = models.TRAINED_MODELS
+    models.TRAINED_MODELS = tmp_path_factory.mktemp("models-on-demand")
+    yield
+    models.TRAINED_MODELS = old
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    _OUTPUTS_AT_START.update(_outputs_files())
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Fail the session if a test left files in the checkout's outputs/."""
+    new = sorted(_outputs_files() - _OUTPUTS_AT_START)
+    if new:
+        shown = ", ".join(str(p.relative_to(ROOT)) for p in new[:5])
+        print(f"\nthe tests left {len(new)} file(s) in the checkout: {shown}", file=sys.stderr)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
