@@ -13,7 +13,8 @@ HORIZON_ARGS ?= task=horizon -m estimator=gru,goal,kalman,last_action,stationary
 CONTROLLER_ARGS ?= -m controller=dijkstra,game,dqn radius=0,3,7 episodes=500
 # How `make paper` and `make baseline` launch a preset's jobs: one per core, on this machine.
 LAUNCHER ?= hydra/launcher=joblib
-# The paper's figures (conf/experiment/) and where `make paper` puts them.
+# The paper's figures (conf/experiment/) and where `make paper` puts them (and their report, in
+# outputs/paper/report/; `make report` makes reports/ from the committed runs in baselines/).
 PAPER    := paper_fig4 paper_fig5 paper_fig6
 PAPER_OUT = $(foreach e,$(PAPER),outputs/paper/$(e))
 # What `make frontier` and `make baseline` add to each frontier preset (one sweep per quoted
@@ -32,10 +33,10 @@ endif
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | grep -v '## MAINTAINERS' | \
-	  awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	  awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
 	@echo "For maintainers (they overwrite committed files in baselines/ and reports/):"
 	@grep -E '^[a-zA-Z_-]+:.*## MAINTAINERS' $(MAKEFILE_LIST) | \
-	  awk -F':.*## MAINTAINERS: ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	  awk -F':.*## MAINTAINERS: ' '{printf "  make %-14s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "$(PYTHON) not found: set PYTHON=/path/to/python3.11"; exit 1; }
@@ -55,14 +56,14 @@ horizon: $(STAMP) ## Run the estimator horizon study (GRU, Kalman, references), 
 	$(PY) -m sabench.run $(HORIZON_ARGS)
 	$(PY) -m sabench.report
 
-paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then the report into reports/
+paper: $(STAMP) ## Run the paper's Figs. 4-6 (resumes if interrupted), then their report into outputs/paper/report/
 	@# A failed job never stops the others: the report shows its cell as failed, then make fails.
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) progress=false \
 	    hydra.sweep.dir=outputs/paper/$$e || status=1; done; \
-	$(PY) -m sabench.report $(PAPER_OUT) --out reports || status=1; exit $$status
+	$(PY) -m sabench.report $(PAPER_OUT) --out outputs/paper/report || status=1; exit $$status
 
-trust: $(STAMP) ## Run issue 11's evidence (trust horizon x belief x estimator, alpha sweep), then its report
+trust: $(STAMP) ## Run the trust-in-the-loop evidence (trust horizon x belief x estimator, alpha sweep), then its report
 	$(PY) -m sabench.run experiment=trust $(LAUNCHER) progress=false hydra.sweep.dir=outputs/trust/trust
 	$(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/trust/trust
@@ -130,21 +131,21 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	    hydra.sweep.dir=baselines/smoke/$$e || exit 1; done
 	$(PY) -m sabench.run $(CONTROLLER_ARGS) compress=true progress=false \
 	  hydra.sweep.dir=baselines/controllers
-	@# Issue 11's evidence: trust horizon x belief x estimator, and the alpha sweep, each with
+	@# Trust in the loop: trust horizon x belief x estimator, and the alpha sweep, each with
 	@# estimator=none on the same episodes.
 	for e in trust trust_alpha; do d=$${e#trust_}; \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/trust/$$d || exit 1; \
 	  $(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	    compress=true progress=false hydra.sweep.dir=baselines/trust/$$d || exit 1; done
-	@# Issue 12's frontier, noiseless and noisy, with the same extras as `make frontier`.
+	@# The safety-versus-sensing frontier, noiseless and noisy, with the extras of `make frontier`.
 	for e in frontier frontier_noise; do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || exit 1; \
 	  for extra in $(FRONTIER_EXTRA); do \
 	    $(PY) -m sabench.run experiment=$$e -m $$extra $(LAUNCHER) compress=true progress=false \
 	      hydra.sweep.dir=baselines/$$e || exit 1; done; done
-	@# Issue 14's many o-agents.
+	@# Many o-agents.
 	$(PY) -m sabench.run experiment=team $(LAUNCHER) compress=true progress=false \
 	  hydra.sweep.dir=baselines/team
 	@# GIFs of episodes chosen by rule from the controllers' sweep (make report keeps them).
