@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+import io
+import json
+import warnings
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import pandas as pd
 import pytest
 
+from sabench.perception import IndependentPerceptionConfig, SharedPerceptionConfig
 from sabench.report import compile_report
-from sabench.report.sweep import ordered_values, paired_over, swept_keys
+from sabench.report.aggregate import summarize
+from sabench.report.collect import Job, varying_settings
+from sabench.report.sweep import (
+    HEADLINE,
+    draw,
+    ordered_values,
+    paired_over,
+    sweep_section,
+    swept_keys,
+)
 from tests.helpers import run_tiny
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -106,3 +120,98 @@ def test_the_first_value_of_a_key() -> None:
     assert ordered_values(pd.Series(["10.0", "2.5"])) == ["2.5", "10.0"]  # config values as text
     controllers = pd.Series(["game", "dqn", "dijkstra"], name="controller")
     assert ordered_values(controllers) == ["dijkstra", "dqn", "game"]
+
+
+def _job(root: Path, name: str, **groups: dict[str, object]) -> Job:
+    """A complete job folder whose metadata.json holds the config ``groups`` (by hand)."""
+    (root / name).mkdir(parents=True)
+    config = {"size": 8, "radius": 2, "env": {"n_oagents": 2}, **groups}
+    (root / name / "metadata.json").write_text(json.dumps({"config": config}))
+    return Job(root / name, "complete", [name])
+
+
+def test_an_options_own_keys_vary_only_within_that_option(tmp_path: Path) -> None:
+    perception = [
+        _job(tmp_path, "independent", perception={"name": "independent"}),
+        _job(tmp_path, "shared", perception={"name": "shared", "range": 5, "budget_cells": None}),
+    ]
+    settings = varying_settings(perception)
+    assert settings["independent"] == {"perception.name": '"independent"'}
+    assert settings["shared"] == {"perception.name": '"shared"'}
+    # Sensing likewise; two values of the periodic option's own k split its cells.
+    sensing = [
+        _job(tmp_path, "fixed", sensing={"name": "fixed", "r_max": None}),
+        _job(tmp_path, "k2", sensing={"name": "periodic", "r_max": None, "k": 2}),
+        _job(tmp_path, "k4", sensing={"name": "periodic", "r_max": None, "k": 4}),
+    ]
+    settings = varying_settings(sensing)
+    assert set(settings["k2"]) == {"sensing.name", "sensing.k"}
+    assert settings["fixed"]["sensing.k"] == "-" and settings["k4"]["sensing.k"] == "4"
+
+
+def test_sweeping_the_perception_group_makes_no_fake_sweeps(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    for name, perception in (
+        ("independent", IndependentPerceptionConfig()),
+        ("shared", SharedPerceptionConfig()),
+    ):
+        run_tiny(sweep / name, perception=perception, env={"n_oagents": 2}, episodes=4)
+    compile_report(sweep, tmp_path / "rep", n_boot=50)
+    text = (tmp_path / "rep" / "README.md").read_text()
+    assert '## Against perception.name ("independent", "shared")' in text
+    assert "perception.range" not in text and "perception.budget_cells" not in text
+    assert not list((tmp_path / "rep").glob("sweep_perception.r*.png"))
+
+
+def test_a_sweep_whose_keys_have_no_pairs_is_still_reported(tmp_path: Path) -> None:
+    # An option's own setting beside the option's name: no two cells share the other keys.
+    episodes = _episodes().query("controller == 'game'")
+    episodes = episodes.assign(
+        **{
+            "sensing.name": episodes["radius"].map({0: "fixed", 3: "periodic"}),
+            "sensing.k": episodes["radius"].map({0: "-", 3: "4"}),
+        }
+    ).drop(columns="radius")
+    episodes["radius"] = 2
+    summary = summarize(episodes, n_boot=20)
+    text, pairs = sweep_section(episodes, summary, tmp_path, "", n_boot=20)
+    assert pairs.empty and "## Against sensing.name (fixed, periodic)" in text
+
+
+def _summary(cells: int) -> pd.DataFrame:
+    """A summary of a sweep over ``estimator`` beside ``cells`` long-named settings."""
+    rows = []
+    for j in range(cells):
+        for i, estimator in enumerate(("goal", "gru", "kalman")):
+            row: dict[str, object] = {
+                "estimator": estimator,
+                "size": 15 + j,
+                "trust_horizon": j % 9,
+                "controller.belief": f'"distribution-{j}"',
+                "trust.source": '"auto"' if j % 2 else "-",
+            }
+            for metric, _ in HEADLINE:
+                mean = 10.0 + i + j
+                row[f"{metric}_mean"] = mean
+                row[f"{metric}_lo"], row[f"{metric}_hi"] = mean - 1, mean + 1
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+@pytest.mark.parametrize("cells", [2, 30])
+def test_the_legend_is_below_the_panels_and_hides_no_point(cells: int) -> None:
+    fig = draw(_summary(cells), "estimator")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # "axes sizes collapsed to zero" among them
+            fig.savefig(io.BytesIO(), format="png", dpi=80)
+        assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
+        renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+        legend = fig.legends[0].get_window_extent(renderer)
+        assert len(fig.legends[0].get_texts()) == cells
+        for ax in fig.axes:
+            box = ax.get_window_extent(renderer)
+            assert box.height > 50 and box.width > 50  # the panels keep their size
+            assert not legend.overlaps(box)
+    finally:
+        plt.close(fig)

@@ -9,6 +9,7 @@ that never started is reported as *missing* rather than silently absent.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -179,6 +180,13 @@ def job_config(job: Job) -> dict[str, str]:
     return out
 
 
+def option_groups(configs: Iterable[dict[str, str]]) -> set[str]:
+    """The config groups whose options carry a ``name`` (a flat config's ``<group>.name``): the
+    groups of ``conf/`` that a sweep picks options of (``controller=game``, ``sensing=risk``)."""
+    names = {k for c in configs for k in c if k.count(".") == 1 and k.endswith(".name")}
+    return {k.split(".")[0] for k in names}
+
+
 def varying_settings(
     jobs: list[Job], neutral: frozenset[str] = NEUTRAL_KEYS
 ) -> dict[str, dict[str, str]]:
@@ -187,15 +195,20 @@ def varying_settings(
     A sweep over any key (``controller.chi=0,10``, ``estimator.process_var=0.1,1``) thus splits
     the report's cells instead of looking like duplicate episodes. A key a job lacks (another
     option's setting) reads ``-``.
+
+    In a config group whose options carry a ``name`` (``controller``, ``estimator``,
+    ``sensing``, ``perception``: :func:`option_groups`), an option's own keys split cells only
+    when they differ between jobs of that option: between options the name already tells them
+    apart, so ``-m perception=independent,shared`` varies ``perception.name`` alone, not the
+    ``perception.range`` that only ``shared`` has.
     """
     configs = {job.name: job_config(job) for job in jobs}
     keys = sorted({k for c in configs.values() for k in c})
+    groups = option_groups(configs.values())
 
     def varies(key: str) -> bool:
         group = key.split(".", 1)[0]
-        if group in ("controller", "estimator"):
-            # An option's own keys split cells only when they differ between jobs of that
-            # option: between options the option's name already tells them apart.
+        if group in groups and key != f"{group}.name":
             by_option: dict[str, set[str]] = {}
             for c in configs.values():
                 by_option.setdefault(c.get(f"{group}.name", ""), set()).add(c.get(key, "-"))

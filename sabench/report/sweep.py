@@ -14,6 +14,7 @@ Nothing is re-simulated: it reads the episodes table of one source
 from __future__ import annotations
 
 import io
+import itertools
 import math
 import re
 from pathlib import Path
@@ -24,9 +25,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
+from sabench.report.legend import legend_below, line_style
 from sabench.report.render import _num, markdown_table
 
 #: The headline metrics of a sweep: (column of the summary and the episodes, label).
@@ -126,9 +129,10 @@ def paired_over(
     return pd.DataFrame(rows)
 
 
-def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
+def draw(summary: pd.DataFrame, key: str) -> Figure:
     """The headline metrics against ``key``: mean and 95% CI (error bars) per value, one line per
-    setting of the other swept keys; a cell without a complete job has no point."""
+    setting of the other swept keys; a cell without a complete job has no point. The legend is
+    below the panels (:func:`sabench.report.legend.legend_below`), never over a point."""
     metrics = [(m, label) for m, label in HEADLINE if f"{m}_mean" in summary]
     values = ordered_values(summary[key])
     numeric = all(_as_float(v) is not None for v in values)
@@ -137,8 +141,12 @@ def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
     }
     others = [k for k in swept_keys(summary) if k != key]
     cells = _cells(summary, others)
-    span = (max(position.values()) - min(position.values())) or 1.0
-    dodge = span * 0.015 if numeric else 0.08  # side by side, so the error bars stay readable
+    xs = sorted(position.values())
+    span = (xs[-1] - xs[0]) or 1.0
+    gap = min((b - a for a, b in itertools.pairwise(xs)), default=1.0) or 1.0
+    # Side by side, so the error bars stay readable; all of a value's points within 60% of the
+    # gap to the next value, however many lines there are.
+    dodge = min(span * 0.015 if numeric else 0.08, 0.6 * gap / max(len(cells) - 1, 1))
     fig, axes = plt.subplots(
         1, len(metrics), figsize=(3.9 * len(metrics), 3.8), constrained_layout=True, squeeze=False
     )
@@ -146,7 +154,6 @@ def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
         label = ", ".join(f"{k}={v}" for k, v in cell.items()) or None
         group = group.assign(_x=group[key].map(position)).sort_values("_x")
         x = group["_x"].to_numpy(float) + (j - (len(cells) - 1) / 2) * dodge
-        color = f"C{j % 10}"
         for ax, (metric, _) in zip(axes[0], metrics, strict=True):
             mean = group[f"{metric}_mean"].to_numpy(float)
             lo = np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
@@ -155,12 +162,11 @@ def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
                 x,
                 mean,
                 yerr=[lo, hi],
-                marker="o",
                 ms=4,
                 capsize=3,
-                color=color,
                 label=label,
                 ls="-" if numeric else "none",  # no line between categories
+                **line_style(j),
             )
     for ax, (_, label) in zip(axes[0], metrics, strict=True):
         ax.set_xticks(list(position.values()), [str(v) for v in values])
@@ -170,8 +176,14 @@ def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     if len(cells) > 1:
-        axes[0][0].legend(fontsize=7)
+        legend_below(fig)
     fig.suptitle(f"Against {key}: mean with 95% bootstrap CI (error bars)", fontsize=11)
+    return fig
+
+
+def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
+    """Write :func:`draw`'s figure of ``key`` as a PNG to ``path``."""
+    fig = draw(summary, key)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=80, metadata={"Software": None})
     plt.close(fig)
@@ -242,8 +254,8 @@ def sweep_section(
         return "", pd.DataFrame()
     out_dir.mkdir(parents=True, exist_ok=True)
     frames = [paired_over(episodes, k, seed, n_boot) for k in keys if k != CONTROLLER]
-    pairs = pd.concat([f for f in frames if not f.empty], ignore_index=True) if frames else None
-    pairs = pairs if pairs is not None else pd.DataFrame()
+    frames = [f for f in frames if not f.empty]  # a key with no pair (an option's own setting)
+    pairs = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
     if not pairs.empty:
         buf = io.StringIO()
         pairs.to_csv(buf, index=False, float_format="%.6g")

@@ -25,6 +25,7 @@ import pandas as pd
 
 from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
+from sabench.report.legend import legend_below, line_style
 from sabench.report.render import _num, markdown_table
 
 #: The perception setting of a team: its name and its parameters.
@@ -200,11 +201,10 @@ def figure(
                 x,
                 mean,
                 yerr=[lo, hi],
-                marker="o",
                 ms=4,
                 capsize=3,
-                color=f"C{j % 10}",
                 label=label,
+                **line_style(j),
             )
     for ax, (_, ylabel) in zip(axes[0], panels, strict=False):
         if log:
@@ -214,7 +214,7 @@ def figure(
         ax.set_xlabel("o-agents m")
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7, title="perception", title_fontsize=7)
+    legend_below(fig, title="perception")
     fig.suptitle(f"{title} against the number of o-agents m: mean, 95% bootstrap CI", fontsize=11)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=80, metadata={"Software": None})

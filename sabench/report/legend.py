@@ -1,0 +1,61 @@
+"""Legends of the report's line figures: outside the axes, so they never hide a point.
+
+A legend drawn inside an axes covers the data under it, and one taller than its axes (a sweep
+over many settings) makes matplotlib's constrained layout give up ("axes sizes collapsed to
+zero"). Here the legend goes below the row of panels, in as many columns as the figure's width
+holds, and the figure grows by the legend's height, so the panels keep their size however many
+lines there are.
+"""
+
+from __future__ import annotations
+
+import math
+
+from matplotlib.figure import Figure
+
+#: Markers, cycled once the ten colours of matplotlib's default cycle are used up, so that line
+#: 11 does not look like line 1.
+MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X", "*")
+#: Font size (pt) of the legend's entries.
+FONT_PT = 7.0
+
+
+def line_style(j: int) -> dict[str, str]:
+    """Colour and marker of the ``j``-th line: ``C0``..``C9``, then the next marker."""
+    return {"color": f"C{j % 10}", "marker": MARKERS[(j // 10) % len(MARKERS)]}
+
+
+def legend_below(fig: Figure, title: str | None = None) -> None:
+    """Put one legend of the figure's lines below its panels, growing the figure to hold it.
+
+    The entries are those of the first axes that has labelled lines (every panel draws the same
+    lines). Call it after drawing, on a figure with the constrained layout.
+
+    Args:
+        fig: The figure.
+        title: The legend's title, if any.
+    """
+    handles: list = []  # type: ignore[type-arg]
+    labels: list[str] = []
+    for ax in fig.axes:
+        handles, labels = ax.get_legend_handles_labels()
+        if labels:
+            break
+    if not labels:
+        return
+    # Width of one column: the marker, its line and the gap to the next column (about 0.6 in),
+    # and the longest label, at about half the font size per character (DejaVu Sans).
+    column_in = 0.6 + max(len(label) for label in labels) * FONT_PT * 0.52 / 72
+    ncol = max(1, min(len(labels), int(fig.get_figwidth() // column_in)))
+    rows = math.ceil(len(labels) / ncol) + (1 if title else 0)
+    fig.set_figheight(fig.get_figheight() + rows * FONT_PT * 1.9 / 72 + 0.2)
+    fig.legend(
+        handles,
+        labels,
+        loc="outside lower center",
+        ncol=ncol,
+        fontsize=FONT_PT,
+        title=title,
+        title_fontsize=FONT_PT,
+        frameon=False,
+    )
