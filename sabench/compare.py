@@ -6,8 +6,10 @@ but differ between them (the controller or estimator being compared) are what di
 named, not matched. Episodes are matched by ``(seed, episode)`` and must be the same world on
 both sides (``map_id``): a pair whose worlds differ is refused. For each matched cell the
 headline metrics' paired differences (B minus A) are printed and written to ``--out`` as
-``mean [lo, hi]`` (95% percentile bootstrap over the pairs). Exit status 0: compared; 2: the
-folders cannot be read or paired.
+``mean [lo, hi]`` (95% percentile bootstrap over the pairs). A cell of one side with no cell
+to pair with on the other is named, never dropped in silence: ``Left out ...: radius=7 (only in
+B)``, in the printed output and in ``paired.md``. Exit status 0: compared; 2: the folders cannot
+be read or paired.
 
 **Regression check (``--check``).** Do two result folders hold the same outcomes? ``make
 baseline-check`` re-runs the smoke presets and checks them against ``baselines/smoke``. Jobs are
@@ -25,6 +27,7 @@ import argparse
 import io
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -203,9 +206,43 @@ def _cells(configs: dict[str, dict[str, str]], keys: list[str]) -> dict[tuple, s
     return cells
 
 
+def _order(value: str) -> tuple[int, float, str]:
+    """Sort key of a config value: numbers by value, before names."""
+    shown = _show(value)
+    if isinstance(shown, int | float) and not isinstance(shown, bool):
+        return (0, float(shown), "")
+    return (1, 0.0, str(shown))
+
+
+def _label(keys: list[str], cell: tuple) -> str:
+    return ", ".join(f"{k}={_show(v)}" for k, v in zip(keys, cell, strict=True)) or "all"
+
+
+def left_out(a_root: Path, b_root: Path) -> list[str]:
+    """The cells of one side that have no cell to pair with on the other, in sweep order:
+    ``radius=7 (only in B)``; those only in A first.
+
+    Raises:
+        ResultsError: a folder holds no complete navigation job, or a cell is ambiguous.
+    """
+    a, b = _navigation_jobs(a_root), _navigation_jobs(b_root)
+    keys = sorted(_varying(a) | _varying(b))
+    ca, cb = _cells(a, keys), _cells(b, keys)
+
+    def order(cell: tuple) -> list[tuple[int, float, str]]:
+        return [_order(v) for v in cell]
+
+    only_a = sorted((c for c in ca if c not in cb), key=order)
+    only_b = sorted((c for c in cb if c not in ca), key=order)
+    return [f"{_label(keys, c)} (only in A)" for c in only_a] + [
+        f"{_label(keys, c)} (only in B)" for c in only_b
+    ]
+
+
 def paired(a_root: Path, b_root: Path, seed: int = 0, n_boot: int = 2000) -> pd.DataFrame:
     """B minus A per matched cell: pairs and, per headline metric, both means and the paired
     difference with its 95% bootstrap CI (``<metric>_a``, ``_b``, ``_diff``, ``_lo``, ``_hi``).
+    The cells of one side only are not in it: :func:`left_out` names them.
 
     Raises:
         ResultsError: a folder holds no complete navigation job, no cell is in both, a cell is
@@ -226,7 +263,7 @@ def paired(a_root: Path, b_root: Path, seed: int = 0, n_boot: int = 2000) -> pd.
         ea = pd.read_csv(episodes_file(Path(ca[cell])))  # type: ignore[arg-type]
         eb = pd.read_csv(episodes_file(Path(cb[cell])))  # type: ignore[arg-type]
         both = ea.merge(eb, on=["seed", "episode"], suffixes=("_a", "_b"))
-        label = ", ".join(f"{k}={_show(v)}" for k, v in zip(keys, cell, strict=True)) or "all"
+        label = _label(keys, cell)
         if both.empty:
             raise ResultsError(f"cell {label}: no episode (seed, episode) is on both sides")
         other = both[both["map_id_a"].astype(str) != both["map_id_b"].astype(str)]
@@ -260,8 +297,11 @@ def _cell_text(value: object) -> str:
     return str(value)
 
 
-def paired_markdown(table: pd.DataFrame, diff: dict[str, tuple], a: Path, b: Path) -> str:
-    """The comparison as Markdown: what differs, then one row per cell."""
+def paired_markdown(
+    table: pd.DataFrame, diff: dict[str, tuple], a: Path, b: Path, left: Sequence[str] = ()
+) -> str:
+    """The comparison as Markdown: what differs, the cells left out (``left``: :func:`left_out`),
+    then one row per cell."""
     out = io.StringIO()
     out.write(f"# {b} minus {a}, on the same episodes\n\n")
     if diff:
@@ -269,6 +309,12 @@ def paired_markdown(table: pd.DataFrame, diff: dict[str, tuple], a: Path, b: Pat
         out.write("What differs (constant on each side): " + "; ".join(shown) + ".\n\n")
     else:
         out.write("The sides share every constant setting.\n\n")
+    if left:
+        out.write(
+            f"**Left out**, no cell to pair with on the other side (A: `{a}`, B: `{b}`): "
+            + "; ".join(left)
+            + ".\n\n"
+        )
     metrics = [m for m in HEADLINE if f"{m}_diff" in table]
     keys = [c for c in table.columns if c != "pairs" and not c.startswith(tuple(HEADLINE))]
     rows = []
@@ -336,10 +382,11 @@ def _main_paired(args: argparse.Namespace) -> int:
     try:
         table = paired(a, b, n_boot=args.boot)
         diff = differences(_navigation_jobs(a), _navigation_jobs(b))
+        left = left_out(a, b)
     except ResultsError as err:
         print(f"sabench.compare: error: {err}", file=sys.stderr)
         return 2
-    text = paired_markdown(table, diff, a, b)
+    text = paired_markdown(table, diff, a, b, left)
     out = args.out or Path("outputs") / "compare" / f"{a.name or 'A'}-vs-{b.name or 'B'}"
     buf = io.StringIO()
     table.to_csv(buf, index=False, float_format="%.6g")

@@ -71,3 +71,31 @@ def test_paired_compare_refuses_other_worlds(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "not the same world" in err and "env.obstacle_density" in err and "\n" not in err[:-1]
     assert not (tmp_path / "cmp").exists()
+
+
+def test_cells_of_one_side_only_are_named(tmp_path, capsys) -> None:
+    from sabench.compare import left_out, main
+    from sabench.controllers import DijkstraConfig, GameConfig
+    from tests.helpers import run_tiny
+
+    a, b = _sides(tmp_path)
+    run_tiny(a / "radius=4", controller=DijkstraConfig(), radius=4)
+    for radius in (5, 10):  # 10 after 5: in the sweep's order, not the folders'
+        run_tiny(b / f"radius={radius}", controller=GameConfig(), radius=radius)
+    assert left_out(a, b) == [
+        "radius=4 (only in A)",
+        "radius=5 (only in B)",
+        "radius=10 (only in B)",
+    ]
+    out = tmp_path / "cmp"
+    assert main([str(a), str(b), "--out", str(out), "--boot", "50"]) == 0
+    line = (
+        f"**Left out**, no cell to pair with on the other side (A: `{a}`, B: `{b}`): "
+        "radius=4 (only in A); radius=5 (only in B); radius=10 (only in B)."
+    )
+    assert line in (out / "paired.md").read_text()
+    assert line in capsys.readouterr().out
+    assert sorted(pd.read_csv(out / "paired.csv")["radius"]) == [0, 2]
+    # Nothing left out: no such line.
+    assert main([str(a), str(a), "--out", str(tmp_path / "same"), "--boot", "50"]) == 0
+    assert "Left out" not in (tmp_path / "same" / "paired.md").read_text()
