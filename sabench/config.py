@@ -10,21 +10,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from sabench.conformal.settings import ConformalConfig
 from sabench.controllers import CONTROLLERS, ControllerConfig, FlowSettings
-from sabench.envs import GridWorldEnv, check_env_args, check_sensor_args
-from sabench.envs.team import TeamGridWorld, check_team_args
 from sabench.errors import ConfigError
 from sabench.estimators import ESTIMATORS, EstimatorConfig
 from sabench.perception import PERCEPTION
 from sabench.plugins import PluginConfig, plugins_of
 from sabench.risk import RiskModel
 from sabench.sensing import SENSING
+
+if TYPE_CHECKING:
+    # The worlds are imported where they are built or checked: a config check of the command
+    # line starts before gymnasium's spaces and scipy's sparse graphs (sabench.envs.grid).
+    from sabench.envs.grid import GridWorldEnv
+    from sabench.envs.team import TeamGridWorld
 
 
 @dataclass
@@ -65,12 +69,16 @@ class EnvConfig:
 
     def build_team(self, size: int, radius: int) -> TeamGridWorld:
         """The world of ``n_oagents`` o-agents (:class:`~sabench.envs.team.TeamGridWorld`)."""
+        from sabench.envs.team import TeamGridWorld
+
         return TeamGridWorld(
             size=size, radius=radius, n_oagents=self.n_oagents, **self._world_keys()
         )
 
     def build(self, size: int, radius: int) -> GridWorldEnv:
         """The environment for grid side ``size`` and observation radius ``radius``."""
+        from sabench.envs.grid import GridWorldEnv
+
         return GridWorldEnv(
             size=size,
             radius=radius,
@@ -211,6 +219,9 @@ def validate(cfg: RunConfig) -> None:
     Raises:
         ConfigError: on the first bad value.
     """
+    from sabench.envs.grid import check_env_args, check_sensor_args
+    from sabench.envs.team import check_team_args
+
     if cfg.task not in TASKS:
         raise ConfigError(f"'task' must be one of {list(TASKS)} (got {cfg.task!r})")
     _int("seed", cfg.seed, 0)

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import ast
 import math
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from sabench.errors import ConfigError
+
+if TYPE_CHECKING:
+    import pandas as pd  # evaluate's argument; the config check (parse) needs no pandas
 
 #: The columns of episodes.csv an objective may name (its outcomes and costs, per episode).
 COLUMNS: tuple[str, ...] = (
@@ -101,6 +103,8 @@ def evaluate(expression: str, episodes: pd.DataFrame) -> float:
 
     A column with no value (``detour`` when no episode succeeded) reads as NaN.
     """
+    import pandas as pd
+
     tree = parse(expression)
     names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
     means = {name: float(pd.to_numeric(episodes[name]).mean()) for name in names}

@@ -25,7 +25,6 @@ from omegaconf.errors import OmegaConfBaseException
 from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
 from sabench.paths import CONF_DIR
-from sabench.runner.status import check_folder, recorded_git
 from sabench.sweeps import (
     check_swept_group_keys,
     expand,
@@ -129,11 +128,26 @@ def _leaf_keys(node: DictConfig, prefix: str = "") -> Iterator[str]:
             yield path
 
 
+def _base(
+    config_name: str,
+    choices: tuple[str, ...],
+    bases: dict[tuple[str, ...], DictConfig],
+    search: Sequence[str] = (),
+) -> DictConfig:
+    """The config composed from the group choices alone (``controller=dqn``), once per choices."""
+    if choices not in bases:
+        bases[choices] = compose(config_name, overrides=[*search, *choices] or None)
+    return bases[choices]
+
+
 def _check_keys(
-    point: list[Override], groups: dict[str, list[str]], config_name: str, search: list[str]
+    point: list[Override],
+    groups: dict[str, list[str]],
+    config_name: str,
+    search: list[str],
+    bases: dict[tuple[str, ...], DictConfig] | None = None,
 ) -> None:
     """Unknown keys and group options, with a suggestion, before Hydra's own messages."""
-    choices = [*search, *(o.input_line for o in point if o.get_key_element() in groups)]
     for override in point:
         key = override.get_key_element()
         if key.lstrip("+~").startswith("hydra"):
@@ -149,7 +163,8 @@ def _check_keys(
             value = override.get_value_element_as_str()
             if value not in groups[key]:
                 raise ConfigError(f"'{key}' must be one of {groups[key]} (got {value!r})")
-    base = compose(config_name, overrides=choices or None)
+    choices = tuple(o.input_line for o in point if o.get_key_element() in groups)
+    base = _base(config_name, choices, {} if bases is None else bases, search)
     keys = list(_leaf_keys(base))
     for override in point:
         key = override.get_key_element()
@@ -249,6 +264,8 @@ def _given_dir(overrides: list[str], key: str) -> Path | None:
 
 def _check_existing(job_dir: Path, cfg: DictConfig, where: str) -> str:
     """The state of an existing job folder (:func:`sabench.runner.status.check_folder`)."""
+    from sabench.runner.status import check_folder  # see plan: the runner after the checks
+
     try:
         config = OmegaConf.to_container(cfg, resolve=True)
         return check_folder(job_dir, config).state  # type: ignore[arg-type]
@@ -294,9 +311,7 @@ def _compose_point(
     values = [o for o in parsed if o.get_key_element() not in groups]
     if any(o.is_delete() or o.is_add() or o.is_force_add() for o in values):
         return compose(config_name, overrides=[*search, *user])
-    if choices not in bases:
-        bases[choices] = compose(config_name, overrides=[*search, *choices] or None)
-    cfg = bases[choices].copy()
+    cfg = _base(config_name, choices, bases, search).copy()
     for override in values:
         OmegaConf.update(cfg, override.get_key_element(), override.value(), merge=True)
     return cfg
@@ -424,6 +439,35 @@ def plan(argv: Sequence[str]) -> Plan | None:
                     f"'{line}': sabench names each job's folder after its overrides, and resuming "
                     "a sweep relies on it; move the sweep with hydra.sweep.dir instead"
                 )
+        # Every point's config first, then the folders: a bad key or value is reported before
+        # the job folders are read (and before the runner that reads them is imported).
+        checked: set[tuple[str, ...]] = set()
+        bases: dict[tuple[str, ...], DictConfig] = {}
+        composed: list[tuple[list[str], DictConfig, str]] = []
+        notes: list[str] = []
+        for point in points:
+            point_parsed = parser.parse_overrides(point)
+            key_choices = tuple(o.input_line for o in point_parsed if o.get_key_element() in groups)
+            if key_choices not in checked:  # keys depend only on the group choices
+                _check_keys(point_parsed, groups, config_name, search, bases)
+                checked.add(key_choices)
+            user = [o for o in point if not o.lstrip("+~").startswith("hydra")]
+            try:
+                cfg = _compose_point(config_name, user, groups, bases, search)
+            except MissingConfigException as err:
+                raise ConfigError(str(err).splitlines()[0]) from None
+            except (HydraException, OmegaConfBaseException) as err:
+                raise ConfigError(_describe(err, " ".join(user))) from None
+            where = f" (job {','.join(point)})" if len(points) > 1 else ""
+            try:
+                run_cfg = to_run_config(cfg)
+                _check_models(run_cfg, point)
+            except ConfigError as err:
+                raise ConfigError(f"{err}{where}") from None
+            for note in _no_effect(run_cfg, point):
+                if note not in notes:
+                    notes.append(note)
+            composed.append((point, cfg, where))
         dir_key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
         given = _given_dir(overrides, dir_key)
         if given is not None and "${" in str(given):
@@ -441,41 +485,44 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 result.notes.append(note)
         if own_choice:
             result.sweeper = sweeper.rsplit(".", 1)[-1]
-        dirname = head.hydra.job.config.override_dirname
-        seps = (str(dirname.item_sep), str(dirname.kv_sep))
-        checked: set[tuple[str, ...]] = set()
-        bases: dict[tuple[str, ...], DictConfig] = {}
-        for point in points:
-            point_parsed = parser.parse_overrides(point)
-            key_choices = tuple(o.input_line for o in point_parsed if o.get_key_element() in groups)
-            if key_choices not in checked:  # keys depend only on the group choices
-                _check_keys(point_parsed, groups, config_name, search)
-                checked.add(key_choices)
-            user = [o for o in point if not o.lstrip("+~").startswith("hydra")]
-            try:
-                cfg = _compose_point(config_name, user, groups, bases, search)
-            except MissingConfigException as err:
-                raise ConfigError(str(err).splitlines()[0]) from None
-            except (HydraException, OmegaConfBaseException) as err:
-                raise ConfigError(_describe(err, " ".join(user))) from None
-            where = f" (job {','.join(point)})" if len(points) > 1 else ""
-            try:
-                run_cfg = to_run_config(cfg)
-                _check_models(run_cfg, point)
-            except ConfigError as err:
-                raise ConfigError(f"{err}{where}") from None
-            for note in _no_effect(run_cfg, point):
-                if note not in result.notes:
-                    result.notes.append(note)
-            if folder is None or own_choice:
-                continue
-            job_dir = folder / job_subdir(point, exclude, *seps) if multirun else folder
-            result.job_dirs.append(job_dir)
-            result.states.append(_check_existing(job_dir, cfg, where))
-            if result.states[-1] == "complete":
-                commit = (recorded_git(job_dir) or {}).get("commit") or "?"
-                result.kept_commits[commit] = result.kept_commits.get(commit, 0) + 1
+        result.notes += [note for note in notes if note not in result.notes]
+        if folder is not None and not own_choice:
+            dirname = head.hydra.job.config.override_dirname
+            seps = (str(dirname.item_sep), str(dirname.kv_sep))
+            _read_job_folders(result, composed, exclude, seps)
     return result
+
+
+def _read_job_folders(
+    result: Plan,
+    composed: list[tuple[list[str], DictConfig, str]],
+    exclude: list[str],
+    seps: tuple[str, str],
+) -> None:
+    """Fill ``result``'s job folders, their states and the kept jobs' commits.
+
+    Args:
+        result: The plan, with its folder set.
+        composed: Each point's overrides, composed config and ``(job ...)`` suffix for errors.
+        exclude: Keys left out of job folder names (``hydra.job.config...exclude_keys``).
+        seps: Hydra's ``item_sep`` and ``kv_sep`` of folder names.
+
+    Raises:
+        ConfigError: a job folder that holds a complete job of another config.
+    """
+    from sabench.runner.status import recorded_git  # the runner package imports pandas
+
+    assert result.folder is not None  # the caller checks
+    for point, cfg, where in composed:
+        if result.multirun:
+            job_dir = result.folder / job_subdir(point, exclude, *seps)
+        else:
+            job_dir = result.folder
+        result.job_dirs.append(job_dir)
+        result.states.append(_check_existing(job_dir, cfg, where))
+        if result.states[-1] == "complete":
+            commit = (recorded_git(job_dir) or {}).get("commit") or "?"
+            result.kept_commits[commit] = result.kept_commits.get(commit, 0) + 1
 
 
 def preflight(argv: Sequence[str]) -> int:

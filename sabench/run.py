@@ -29,13 +29,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
-from sabench.objective import evaluate
 from sabench.paths import CONF_DIR
 from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
-from sabench.provenance import git_info
-from sabench.runner import run_job, summary_line
-from sabench.runner.job import INTERRUPT
-from sabench.runner.status import job_state, mark_failed
+
+# The runner (pandas, and torch where a model is used) is imported by the functions that run
+# jobs: a bad key or value is reported before any of it is loaded (tests/test_cli_speed.py).
 
 OmegaConf.register_new_resolver("sabench_job_dir", job_dir_name, replace=True)
 register_configs()
@@ -47,6 +45,10 @@ def _say(message: str) -> None:
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def _job(cfg: DictConfig) -> float | None:
+    from sabench.objective import evaluate
+    from sabench.runner import run_job, summary_line
+    from sabench.runner.status import job_state, mark_failed
+
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
     name = ",".join(hc.overrides.task) or out_dir.name
@@ -87,6 +89,8 @@ def _job(cfg: DictConfig) -> float | None:
 
 def _finish(result: Plan) -> int:
     """Exit status of a sweep: 1 if any job failed, naming them; 0 otherwise."""
+    from sabench.runner.status import job_state
+
     dirs = result.job_dirs
     if result.sweeper and result.folder is not None and result.folder.exists():
         # The sweeper chose the jobs: they are the folders it made.
@@ -109,7 +113,9 @@ def _finish(result: Plan) -> int:
 
 def _interrupt(signum: int, frame: object) -> None:
     """Ctrl-C: remember it (the runner checks between episodes), then interrupt as usual."""
-    INTERRUPT.set()
+    job = sys.modules.get("sabench.runner.job")
+    if job is not None:  # before the runner is imported no job runs: nothing to tell
+        job.INTERRUPT.set()
     raise KeyboardInterrupt
 
 
@@ -170,6 +176,8 @@ def main() -> None:
             f"{len(result.points)} jobs in {result.folder}: {result.to_run} to run"
             + (f", {kept} complete already (kept)" if kept else "")
         )
+        from sabench.provenance import git_info
+
         now = git_info().get("commit") or "?"
         older = {c: n for c, n in result.kept_commits.items() if c != now}
         if older:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 import sabench.bench
+from sabench.bench.cli import TARGET_S, bench_cli
 from sabench.bench.deciders import (
     GOAL_CASES,
     bench_controllers,
@@ -45,11 +46,28 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         parser.error(f"--sections: unknown {unknown}; choose from {list(SECTIONS)}")
     if "micro" in sections:
+        _cli(3 if args.quick else 5)
         _micro(0.5 if args.quick else 3.0)
     if "presets" in sections:
         presets_section()
     if "train" in sections:
         train_section()
+
+
+def _cli(runs: int) -> None:
+    """The command-line table: wall time to a bad key's or value's error line."""
+    print(f"## Command line: start to the answer (wall s, median of {runs} runs)\n")
+    print(
+        markdown_table(
+            ["case", "command", "median s", "fastest s", "exit status", "median / floor"],
+            bench_cli(runs),
+        )
+    )
+    print(
+        f"Target: a bad key or value reported within {TARGET_S} s, start-up included (the check "
+        "runs before torch, SB3, filterpy, scipy.stats and pandas are imported). Each command "
+        "runs in a fresh process; 'floor' is Python importing Hydra and numpy, same run.\n"
+    )
 
 
 def _micro(seconds: float) -> None:

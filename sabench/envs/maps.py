@@ -12,14 +12,16 @@ import hashlib
 import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
 
 from sabench.errors import MapGenerationError
 from sabench.types import MOVES, BoolGrid, Cell
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 #: Predecessor value scipy uses for the root and for unreachable cells.
 NO_PRED = -9999
@@ -75,6 +77,9 @@ class GridMap:
     graph: csr_matrix = field(init=False)
 
     def __post_init__(self) -> None:
+        # scipy.sparse is imported by the first map, not by the package (0.3 s of a CLI's check).
+        from scipy.sparse import csr_matrix
+
         self.obstacles = np.asarray(self.obstacles, dtype=bool)
         if self.obstacles.ndim != 2 or self.obstacles.shape[0] != self.obstacles.shape[1]:
             raise ValueError(
@@ -150,6 +155,8 @@ class NextHopField:
     @classmethod
     def bfs(cls, world: GridMap, goal: int) -> NextHopField:
         """Run the BFS from ``goal`` on ``world``'s movement graph."""
+        from scipy.sparse.csgraph import breadth_first_order
+
         if world.obstacles.flat[goal]:
             raise ValueError(f"goal {divmod(goal, world.size)} is an obstacle")
         _, pred = breadth_first_order(world.graph, goal, directed=True, return_predecessors=True)

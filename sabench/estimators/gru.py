@@ -21,19 +21,16 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
-import torch
-from scipy.special import expit
-from torch import nn
 
 from sabench.envs.maps import GridMap
 from sabench.errors import ConfigError, ModelError
 from sabench.estimators.base import Estimator, Rollout, Track, attr_dict_bytes
-from sabench.estimators.data import N_FEATURES
 from sabench.estimators.propagation import PATTERN_LEGAL, GridDist, WindowPropagator
 from sabench.estimators.settings import EstimatorSettings, check_int, check_positive
 from sabench.percept import Briefing
@@ -41,31 +38,16 @@ from sabench.types import MOVES
 
 if TYPE_CHECKING:
     from sabench.envs.grid import GridWorldEnv
+    from sabench.estimators.gru_net import GRUNet
 
 
-class GRUNet(nn.Module):
-    """GRU over state vectors ``(batch, k, 13)`` and a linear head to 4 move logits."""
+def __getattr__(name: str) -> Any:
+    """``GRUNet``, from :mod:`sabench.estimators.gru_net` on first use (it imports torch)."""
+    if name == "GRUNet":
+        from sabench.estimators.gru_net import GRUNet
 
-    def __init__(self, hidden: int = 64) -> None:
-        super().__init__()
-        self.hidden = hidden
-        self.gru = nn.GRU(N_FEATURES, hidden, batch_first=True)
-        self.head = nn.Linear(hidden, 4)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Logits ``(batch, k, 4)`` of the next move after each state."""
-        out, _ = self.gru(x)
-        return self.head(out)
-
-    def cell(self) -> nn.GRUCell:
-        """A ``GRUCell`` with the same weights, for one-step online updates."""
-        cell = nn.GRUCell(N_FEATURES, self.hidden)
-        with torch.no_grad():
-            cell.weight_ih.copy_(self.gru.weight_ih_l0)
-            cell.weight_hh.copy_(self.gru.weight_hh_l0)
-            cell.bias_ih.copy_(self.gru.bias_ih_l0)
-            cell.bias_hh.copy_(self.gru.bias_hh_l0)
-        return cell
+        return GRUNet
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class GRUCellNumpy:
@@ -80,14 +62,21 @@ class GRUCellNumpy:
     is an ``(hidden,)`` float32 array, never changed in place.
     """
 
+    #: The logistic function, scipy's ``expit``: bound by the first network made, so that
+    #: importing this module (a config check) does not import scipy.special (0.4 s).
+    _expit: ClassVar[Callable[..., Any]]
+
     def __init__(self, net: GRUNet) -> None:
-        with torch.no_grad():
-            w_ih = net.gru.weight_ih_l0.detach().numpy().astype(np.float32)
-            b_ih = net.gru.bias_ih_l0.detach().numpy().astype(np.float32)
-            w_hh = net.gru.weight_hh_l0.detach().numpy().astype(np.float32)
-            b_hh = net.gru.bias_hh_l0.detach().numpy().astype(np.float32)
-            w_head = net.head.weight.detach().numpy().astype(np.float32)
-            b_head = net.head.bias.detach().numpy().astype(np.float32)
+        from scipy.special import expit
+
+        GRUCellNumpy._expit = expit
+        # detach(): the copies hold no autograd history (no torch.no_grad needed, so no torch).
+        w_ih = net.gru.weight_ih_l0.detach().numpy().astype(np.float32)
+        b_ih = net.gru.bias_ih_l0.detach().numpy().astype(np.float32)
+        w_hh = net.gru.weight_hh_l0.detach().numpy().astype(np.float32)
+        b_hh = net.gru.bias_hh_l0.detach().numpy().astype(np.float32)
+        w_head = net.head.weight.detach().numpy().astype(np.float32)
+        b_head = net.head.bias.detach().numpy().astype(np.float32)
         self.hidden = int(w_hh.shape[1])
         #: Row ``pattern``: ``W_ih`` times the occupancy bits of ``pattern`` (bit k: neighbour k).
         bits = ((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.float32)
@@ -125,7 +114,7 @@ class GRUCellNumpy:
         occupancy ``pattern`` by ``move`` (4: unknown)."""
         n = self.hidden
         gi = self.occupancy[pattern] + self.moves[move]
-        rz = expit(gi[: 2 * n] + out[: 2 * n])
+        rz = self._expit(gi[: 2 * n] + out[: 2 * n])
         new = np.tanh(gi[2 * n :] + rz[:n] * out[2 * n : 3 * n])
         return new + rz[n:] * (h - new)
 
@@ -459,6 +448,7 @@ def load_gru(cfg: GRUConfig, path: Any) -> GRUNet:
         ModelError: on any mismatch.
     """
     from sabench import models
+    from sabench.estimators.gru_net import GRUNet
 
     state, _ = models.load(path, "gru", cfg.spec())
     net = GRUNet(cfg.hidden)

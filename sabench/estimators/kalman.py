@@ -21,8 +21,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 from sabench.estimators.base import CellDist, Estimator, Rollout, Track, attr_dict_bytes
 from sabench.estimators.propagation import GridDist
@@ -31,6 +29,8 @@ from sabench.percept import Briefing
 from sabench.types import MOVES
 
 if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
+
     from sabench.envs.grid import GridWorldEnv
 
 #: Constant-velocity transition, dt = 1.
@@ -135,6 +135,10 @@ class KalmanEstimator(Estimator):
         init_pos_var: float = 0.05,
         init_vel_var: float = 1.0,
     ) -> None:
+        # filterpy is imported where a filter is made, not with the config (it imports
+        # scipy.stats: 0.5 s of a command's config check).
+        from filterpy.common import Q_discrete_white_noise
+
         super().__init__(horizon, update_every)
         self.q = Q_discrete_white_noise(
             dim=2, dt=1.0, var=process_var, block_size=2, order_by_dim=False
@@ -152,6 +156,8 @@ class KalmanEstimator(Estimator):
         z = np.array(track.cell, dtype=float)
         held = self.filters.get(index)
         if held is None:
+            from filterpy.kalman import KalmanFilter  # a new track only; see __init__
+
             kf = KalmanFilter(dim_x=4, dim_z=2)
             kf.F, kf.H, kf.Q, kf.R = F.copy(), H.copy(), self.q.copy(), self.r.copy()
             kf.inv = inverse_2x2  # filterpy's hook for the innovation's inverse

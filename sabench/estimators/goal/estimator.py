@@ -9,9 +9,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.special import betainc
 
 from sabench.estimators.base import Estimator, Rollout, Track, attr_dict_bytes
 from sabench.estimators.goal.relaxed import relaxed_towards
@@ -31,6 +28,8 @@ from sabench.percept import Briefing
 from sabench.types import MOVES, Cell
 
 if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
+
     from sabench.envs.grid import GridWorldEnv
 
 
@@ -68,6 +67,9 @@ class GoalEstimator(Estimator):
         max_goals: int | None = None,
         cached_hops: bool = True,
     ) -> None:
+        # scipy at first use, not at import (a command's config check imports this module).
+        from scipy.special import betainc
+
         super().__init__(horizon, update_every)
         if hops not in HOPS:
             raise ValueError(f"hops must be one of {list(HOPS)} (got {hops!r})")
@@ -127,6 +129,9 @@ class GoalEstimator(Estimator):
 
     def _reset(self, briefing: Briefing, env: GridWorldEnv | None) -> None:
         """Index the map's free cells, their moves and components; nothing per goal yet."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
+
         world = briefing.map
         size = world.size
         free = world.free

@@ -6,7 +6,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse.csgraph import breadth_first_order
 
 from sabench.estimators.goal.state import (
     _INVERSE,
@@ -32,6 +31,9 @@ def relaxed_towards(
         the cell moved to ``(n_free,)`` int32 and the goals it is closer to than ``c``
         ``(n_free,)`` bool.
     """
+    # scipy.sparse at first use, not at import (a command's config check imports this module).
+    from scipy.sparse.csgraph import breadth_first_order
+
     here = held.cell
     dist = held.dist if held.dist is not None else bfs_distances(est._graph, here, est._n_free)
     dag = est._dag

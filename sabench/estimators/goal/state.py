@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 #: Values of ``estimator.hops``.
 HOPS: tuple[str, ...] = ("auto", "exact", "relaxed")
@@ -60,6 +62,9 @@ def bfs_distances(graph: csr_matrix, cell: int, n_free: int) -> npt.NDArray[np.i
     The BFS order lists cells by distance, and the positions of their parents in it do not
     decrease, so the levels' starts follow from a count of the parents' positions.
     """
+    # scipy.sparse at first use, not at import (a command's config check imports this module).
+    from scipy.sparse.csgraph import breadth_first_order
+
     order, pred = breadth_first_order(graph, cell, directed=True, return_predecessors=True)
     n = int(order.shape[0])
     pos = np.empty(n_free, dtype=np.intp)
