@@ -33,6 +33,7 @@ from sabench.sweeps import (
     job_subdir,
     other_sweep_note,
     sampled_points,
+    search_dirs,
     sweep_name,
 )
 
@@ -162,7 +163,7 @@ def _check_keys(
         if key in groups:
             value = override.get_value_element_as_str()
             if value not in groups[key]:
-                raise ConfigError(f"'{key}' must be one of {groups[key]} (got {value!r})")
+                raise _unknown_option(key, value, groups[key], search)
     choices = tuple(o.input_line for o in point if o.get_key_element() in groups)
     base = _base(config_name, choices, {} if bases is None else bases, search)
     keys = list(_leaf_keys(base))
@@ -183,8 +184,48 @@ def _check_keys(
             near = [k for k in keys if k.endswith(f".{key}")] or difflib.get_close_matches(
                 key, keys, n=3, cutoff=0.6
             )
-            hint = f"; did you mean {' or '.join(repr(k) for k in near)}?" if near else ""
-            raise ConfigError(f"unknown key '{key}' (in '{override.input_line}'){hint}")
+            where = f"unknown key '{key}' (in '{override.input_line}')"
+            if near:
+                raise ConfigError(
+                    f"{where}; did you mean {' or '.join(repr(k) for k in near)}? "
+                    f"({_LISTS_KEYS} lists every key and group)"
+                )
+            raise ConfigError(f"{where}; {_LISTS_KEYS} lists every key and group")
+
+
+#: The command whose help lists the groups' options and the config's keys (sabench.usage).
+_LISTS_KEYS = "`python -m sabench.run --help`"
+#: The groups a user's own class may be an option of (a ``_target_`` YAML, sabench.plugins).
+_PLUGIN_GROUPS = ("controller", "estimator", "sensing")
+
+
+def _unknown_option(
+    group: str, value: str, options: list[str], search: Sequence[str] = ()
+) -> ConfigError:
+    """The error of ``group=value`` for a value not among the group's ``options``.
+
+    A near miss of an option (``controller=gam``, ``experiment=fig5``) gets a did-you-mean;
+    anything else, in a group that takes a class of one's own, is taken for such an option given
+    without the search path that holds its YAML.
+    """
+    message = f"'{group}' must be one of {options} (got {value!r})"
+    near = difflib.get_close_matches(value, options, n=2, cutoff=0.6)
+    near = near or [o for o in options if value and value in o][:2]
+    if near:
+        return ConfigError(f"{message}; did you mean {' or '.join(repr(o) for o in near)}?")
+    if group not in _PLUGIN_GROUPS:
+        return ConfigError(message)
+    dirs = search_dirs(list(search))
+    if dirs:
+        return ConfigError(
+            f"{message}; no folder of hydra.searchpath "
+            f"({', '.join(str(d) for d in dirs)}) has {group}/{value}.yaml"
+        )
+    return ConfigError(
+        f"{message}; an option of your own needs its config folder on the search path, "
+        f"hydra.searchpath=[file://$PWD/myconf] with myconf/{group}/{value}.yaml "
+        '(docs/guide.md "Your own method")'
+    )
 
 
 def _options_with(
@@ -402,7 +443,7 @@ def plan(argv: Sequence[str]) -> Plan | None:
         for line in choices:
             key, _, value = line.partition("=")
             if value not in groups[key]:
-                raise ConfigError(f"'{key}' must be one of {groups[key]} (got {value!r})")
+                raise _unknown_option(key, value, groups[key], search)
         # Hydra's own keys given on the command line (folder names, launcher) count too.
         hydra_lines = [
             o.input_line

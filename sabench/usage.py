@@ -13,6 +13,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from sabench.config import register_configs
+from sabench.text import plain
 
 USAGE = """usage: python -m sabench.run [-m] [key=value ...] [group=option ...]
 
@@ -38,8 +39,14 @@ def help_text(argv: Sequence[str]) -> str:
             config = OmegaConf.to_yaml(cfg)
         except Exception as err:  # the help still lists the groups
             config = f"(the arguments do not compose: {str(err).splitlines()[0]})\n"
-    lines = [USAGE, "== Config groups (group=option) ==", ""]
+    lines = [plain(USAGE), "== Config groups (group=option) ==", ""]
     lines += [f"{group}: {', '.join(options)}" for group, options in groups.items()]
     lines += ["", "== Config (key=value; this command line's) ==", "", config]
-    lines += ["Hydra's own flags and help: --hydra-help"]
+    lines += [
+        "Every key above is set as key=value (a nested one with dots: env.n_xagents=3). An",
+        "option of a group has keys of its own: name it to see them, e.g.",
+        "`python -m sabench.run controller=dqn --help`.",
+        "",
+        "Hydra's own flags and help: --hydra-help",
+    ]
     return "\n".join(lines)

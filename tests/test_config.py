@@ -196,3 +196,85 @@ def test_a_reused_sweep_folder_is_noted(tmp_path: Path) -> None:
     note = other_sweep_note(tmp_path, ["radius=0,3", "size=20"])
     assert note is not None and "holds the sweep of another command line (radius=0,3)" in note
     assert other_sweep_note(tmp_path / "new", ["radius=1"]) is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["foo=1"],
+            "unknown key 'foo' (in 'foo=1'); `python -m sabench.run --help` lists every "
+            "key and group",
+        ),
+        (
+            ["radiuss=3"],
+            "unknown key 'radiuss' (in 'radiuss=3'); did you mean 'radius'? "
+            "(`python -m sabench.run --help` lists every key and group)",
+        ),
+        (
+            ["controller=gam"],
+            "'controller' must be one of ['dijkstra', 'dqn', 'game'] (got 'gam'); "
+            "did you mean 'game'?",
+        ),
+        (["experiment=fig5"], "(got 'fig5'); did you mean 'paper_fig5'?"),
+        (
+            ["controller=mine"],
+            "'controller' must be one of ['dijkstra', 'dqn', 'game'] (got "
+            "'mine'); an option of your own needs its config folder on the search path, "
+            "hydra.searchpath=[file://$PWD/myconf] with myconf/controller/mine.yaml (docs/guide.md "
+            '"Your own method")',
+        ),
+        (["estimator=mine"], "with myconf/estimator/mine.yaml"),
+        (["-m", "controller=game,mine"], "with myconf/controller/mine.yaml"),
+    ],
+)
+def test_an_unknown_key_or_option_says_where_to_look(argv: list[str], message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        preflight(argv)
+    assert message in str(info.value)
+    if "did you mean" in message:
+        assert "searchpath" not in str(info.value)
+
+
+def test_an_own_option_missing_from_the_search_path_names_the_folders(tmp_path: Path) -> None:
+    (tmp_path / "controller").mkdir()
+    (tmp_path / "controller" / "other.yaml").write_text("name: other\n")
+    with pytest.raises(ConfigError) as info:
+        preflight([f"hydra.searchpath=[file://{tmp_path}]", "controller=mine"])
+    assert str(info.value).endswith(
+        f"(got 'mine'); no folder of hydra.searchpath ({tmp_path}) has controller/mine.yaml"
+    )
+
+
+@pytest.mark.parametrize(
+    "choice",
+    [f"controller={c}" for c in sorted(CONTROLLERS)] + [f"estimator={e}" for e in ESTIMATORS],
+)
+def test_help_lists_every_key_and_group(choice: str) -> None:
+    """What the unknown key's message promises: the help names every group's options and
+    every key of the config the command line composes."""
+    from omegaconf import DictConfig, OmegaConf
+
+    from sabench.sweeps import group_options
+    from sabench.usage import help_text
+
+    text = help_text([choice])
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        groups = group_options()
+        cfg = compose("config", overrides=[choice])
+    for group, options in groups.items():
+        assert f"{group}: {', '.join(options)}" in text
+
+    def leaves(node: DictConfig, indent: str = "") -> list[str]:
+        out = []
+        for key in node:
+            child = node._get_node(key)
+            out.append(f"\n{indent}{key}:")
+            if isinstance(child, DictConfig):
+                out += leaves(child, indent + "  ")
+        return out
+
+    assert isinstance(cfg, DictConfig) and OmegaConf.select(cfg, "controller.name")
+    missing = [k for k in leaves(cfg) if k not in text]
+    assert not missing
+    assert "controller=dqn --help" in text
