@@ -31,6 +31,7 @@ from sabench.config import register_configs, to_run_config
 from sabench.errors import ConfigError, SabenchError
 from sabench.paths import CONF_DIR
 from sabench.preflight import Plan, check_folder_can_be_made, flags_first, job_dir_name, plan
+from sabench.sweeps import job_label
 
 # The runner (pandas, and torch where a model is used) is imported by the functions that run
 # jobs: a bad key or value is reported before any of it is loaded (tests/test_cli_speed.py).
@@ -51,7 +52,9 @@ def _job(cfg: DictConfig) -> float | None:
 
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
-    name = ",".join(hc.overrides.task) or out_dir.name
+    # Named as its folder is: without the keys that change no result (exclude_keys).
+    exclude = list(hc.job.config.override_dirname.exclude_keys)
+    name = job_label(list(hc.overrides.task), exclude) or out_dir.name
     multirun = hc.mode == RunMode.MULTIRUN
     kept = job_state(out_dir).state == "complete"
     try:

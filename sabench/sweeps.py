@@ -96,15 +96,27 @@ def job_dir_name(dirname: str) -> str:
     return dirname.replace("/", "_") or "default"
 
 
-def job_subdir(point: list[str], exclude: list[str], item_sep: str = ",", kv_sep: str = "=") -> str:
-    """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``: its
-    ``override_dirname`` through :func:`job_dir_name`)."""
-    lines = sorted(
+def _named(point: list[str], exclude: list[str]) -> list[str]:
+    """The overrides that name a job: not Hydra's own, not the ``exclude`` keys."""
+    return [
         o
         for o in point
         if not o.lstrip("+~").startswith("hydra") and o.split("=", 1)[0] not in exclude
-    )
+    ]
+
+
+def job_subdir(point: list[str], exclude: list[str], item_sep: str = ",", kv_sep: str = "=") -> str:
+    """A job's folder inside the sweep folder, as Hydra names it (``hydra.sweep.subdir``: its
+    ``override_dirname`` through :func:`job_dir_name`)."""
+    lines = sorted(_named(point, exclude))
     return job_dir_name(item_sep.join(lines).replace("=", kv_sep))
+
+
+def job_label(point: list[str], exclude: list[str]) -> str:
+    """A job's name in the lines the run prints: its overrides in their order, with the keys
+    its folder name leaves out (``exclude``: ``progress``, ``compress``, ``objective``; Hydra's
+    own) left out too. Empty for a job of the defaults."""
+    return ",".join(_named(point, exclude))
 
 
 def check_swept_group_keys(

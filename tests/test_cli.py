@@ -176,3 +176,28 @@ def test_ctrl_c_during_the_preflight_is_one_line(
     assert capsys.readouterr().err.splitlines() == [
         "sabench: interrupted while checking the command line; nothing was run or written"
     ]
+
+
+def test_job_labels_leave_out_the_keys_folder_names_leave_out(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    done = _run(
+        "sabench.run",
+        "-m",
+        "radius=0,1",
+        "size=6",
+        "episodes=2",
+        "progress=false",
+        "compress=true",
+        "objective=steps",
+        f"hydra.sweep.dir={sweep}",
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    jobs = [x for x in done.stderr.splitlines() if x.startswith("sabench: job ")]
+    assert len(jobs) == 4  # a summary and an objective line per job
+    labels = {x.removeprefix("sabench: job ").split(":", 1)[0] for x in jobs}
+    assert labels == {"radius=0,size=6,episodes=2", "radius=1,size=6,episodes=2"}
+    assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == [
+        "episodes=2,radius=0,size=6",
+        "episodes=2,radius=1,size=6",
+    ]
