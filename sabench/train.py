@@ -25,11 +25,16 @@ from sabench.config import RunConfig, flow_settings, register_configs, to_run_co
 from sabench.errors import ConfigError, ModelError
 from sabench.preflight import CONF_DIR, expand, preflight
 from sabench.runner.job import set_torch_threads
+from sabench.text import plain
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m sabench.train", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m sabench.train",
+        description=plain(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("-m", "--multirun", action="store_true", help="one model per sweep point")
     parser.add_argument("--out", type=Path, default=models.TRAINED_MODELS, help="model folder")
     parser.add_argument("--force", action="store_true", help="retrain even if the model exists")

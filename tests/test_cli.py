@@ -201,3 +201,21 @@ def test_job_labels_leave_out_the_keys_folder_names_leave_out(tmp_path: Path) ->
         "episodes=2,radius=0,size=6",
         "episodes=2,radius=1,size=6",
     ]
+
+
+@pytest.mark.parametrize(
+    ("command", "needle"),
+    [
+        ("sabench.run", "== Config groups (group=option) =="),
+        ("sabench.train", "Trains the model a config asks for"),
+        ("sabench.watch", "replay one episode of a run config"),
+        ("sabench.bench", "python -m sabench.bench --sections micro"),
+        ("sabench.cluster.local_slurm", "A real one-node Slurm cluster on this machine"),
+    ],
+)
+def test_help_has_no_restructuredtext_markup(tmp_path: Path, command: str, needle: str) -> None:
+    done = _run(command, "--help", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert needle in done.stdout
+    for markup in ("``", ":mod:", ":func:", ":class:", ":meth:"):
+        assert markup not in done.stdout, markup

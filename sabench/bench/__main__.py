@@ -24,6 +24,7 @@ from sabench.bench.env import (
 from sabench.bench.presets import presets_section, train_section
 from sabench.bench.team import POGEMA_STEPS_S, TARGET_FACTOR, TARGET_RATIO, bench_parallel
 from sabench.report.render import markdown_table
+from sabench.text import plain
 
 SECTIONS: tuple[str, ...] = ("micro", "presets", "train")
 
@@ -33,7 +34,11 @@ bench_doc = sabench.bench.__doc__
 
 def main(argv: list[str] | None = None) -> None:
     """Print the tables."""
-    parser = argparse.ArgumentParser(prog="python -m sabench.bench", description=bench_doc)
+    parser = argparse.ArgumentParser(
+        prog="python -m sabench.bench",
+        description=plain(bench_doc),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--quick", action="store_true", help="0.5 s per micro row instead of 3 s")
     parser.add_argument(
         "--sections",

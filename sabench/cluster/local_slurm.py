@@ -46,6 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sabench.errors import SabenchError
+from sabench.text import plain
 
 #: Debian packages that bring a Slurm with MUNGE authentication.
 PACKAGES: tuple[str, ...] = ("slurm-wlm", "munge")
@@ -481,7 +482,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = argparse.ArgumentParser(
         prog="python -m sabench.cluster.local_slurm",
-        description="Start, inspect or stop a one-node Slurm cluster in a temporary folder.",
+        description=plain(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True)
     p_start = sub.add_parser("start", help="start a cluster; prints `export SLURM_CONF=...`")

@@ -12,6 +12,7 @@ from typing import NoReturn
 from sabench.errors import ConfigError, SabenchError
 from sabench.io import atomic_write_bytes
 from sabench.preflight import check_folder_can_be_made
+from sabench.text import plain
 from sabench.watch.draw import FrameDrawer, _write_mp4, gif_bytes
 from sabench.watch.replay import Frame, load_config, replay
 
@@ -38,10 +39,12 @@ def parse_args(argv: list[str]) -> WatchArgs:
     Raises:
         ConfigError: a bad flag, a bad value, an unwritable or unknown output.
     """
+    from sabench import watch  # the package's docstring is the command's data sheet
+
     parser = _Parser(
         prog="python -m sabench.watch",
-        description="Replay one episode of a run config as an animated GIF (run keys as in "
-        "python -m sabench.run).",
+        description=plain(watch.__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False,
     )
     parser.add_argument("overrides", nargs="*", help="run keys, e.g. controller=game radius=3")
