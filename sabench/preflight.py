@@ -286,6 +286,10 @@ class Plan:
     #: The sweeper's class name when it is not Hydra's basic one (it chooses the points: then
     #: ``points`` are only the values checked, and ``job_dirs`` stays empty).
     sweeper: str | None = None
+    #: The seed the sweeper's sampler is to get (``hydra.sweeper.sampler.seed``): the run's
+    #: ``seed``, so the same command chooses the same points; None where the sampler takes no
+    #: seed or the command line or its preset gave it one.
+    sampler_seed: int | None = None
 
     @property
     def to_run(self) -> int:
@@ -526,12 +530,39 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 result.notes.append(note)
         if own_choice:
             result.sweeper = sweeper.rsplit(".", 1)[-1]
+            result.sampler_seed = _sampler_seed(head, parsed, int(composed[0][1].seed))
         result.notes += [note for note in notes if note not in result.notes]
         if folder is not None and not own_choice:
             dirname = head.hydra.job.config.override_dirname
             seps = (str(dirname.item_sep), str(dirname.kv_sep))
             _read_job_folders(result, composed, exclude, seps)
     return result
+
+
+def _sampler_seed(head: DictConfig, parsed: list[Override], seed: int) -> int | None:
+    """``seed`` for the sweeper's sampler, unless it takes none or was given one.
+
+    Optuna's samplers draw their points from an unseeded generator by default, so the same
+    command would tune through other points each time; seeded with the run's ``seed`` it repeats
+    (for one trial at a time: parallel trials finish in any order).
+
+    Args:
+        head: The command line's config with Hydra's (``hydra.sweeper.sampler``).
+        parsed: The command line's overrides.
+        seed: The run's seed (of the first point checked).
+    """
+    sampler = head.hydra.sweeper.get("sampler")
+    if not isinstance(sampler, DictConfig) or "seed" not in sampler:
+        return None  # no sampler, or one without a seed (GridSampler)
+    if sampler.get("seed") is not None:
+        return None  # the preset's
+    if any(o.get_key_element().lstrip("+~") == _SAMPLER_SEED for o in parsed):
+        return None  # the user's own, even null
+    return seed
+
+
+#: The optuna sweeper's key of its sampler's seed (hydra-optuna-sweeper 1.2).
+_SAMPLER_SEED = "hydra.sweeper.sampler.seed"
 
 
 def _read_job_folders(

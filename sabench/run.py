@@ -168,10 +168,17 @@ def main() -> None:
         argv = [a for a in argv if a.split("=", 1)[0] != key]
         folder = str(result.folder).replace("\\", "\\\\").replace("'", "\\'")
         argv.append(f"{key}='{folder}'")
+    if result is not None and result.sampler_seed is not None:
+        argv.append(f"hydra.sweeper.sampler.seed={result.sampler_seed}")
     if result is not None and result.sweeper:
+        seeded = (
+            f", its sampler seeded with seed={result.sampler_seed}"
+            if result.sampler_seed is not None
+            else ""
+        )
         _say(
             f"a sweep by {result.sweeper} in {result.folder}: it chooses the points "
-            f"({len(result.points)} settings checked before it starts)"
+            f"({len(result.points)} settings checked before it starts{seeded})"
         )
     elif result is not None and result.multirun:
         kept = len(result.points) - result.to_run

@@ -88,3 +88,64 @@ def test_optuna_minimises_the_objective_end_to_end(tmp_path: Path) -> None:
         evaluate("collisions_agent+0.01*steps", pd.read_csv(d / "episodes.csv")) for d in jobs
     ]
     assert best["best_value"] == pytest.approx(min(values))
+
+
+@pytest.mark.parametrize(
+    ("argv", "seed"),
+    [
+        (["seed=3"], 3),
+        ([], 0),
+        (["seed=3", "hydra/sweeper/sampler=random"], 3),
+        (["seed=3", "hydra.sweeper.sampler.seed=7"], None),  # the user's own stays
+        (["seed=3", "hydra.sweeper.sampler.seed=null"], None),
+        (["seed=3", "hydra/sweeper/sampler=grid"], None),  # a sampler without a seed
+    ],
+)
+def test_the_sampler_is_seeded_from_the_run_s_seed(argv: list[str], seed: int | None) -> None:
+    result = plan(["-m", "hydra/sweeper=optuna", "controller.chi=choice(1,20)", *argv])
+    assert result is not None and result.sweeper == "OptunaSweeper"
+    assert result.sampler_seed == seed
+    basic = plan(["-m", "radius=1,2", "seed=3"])
+    assert basic is not None and basic.sampler_seed is None
+
+
+def _tune(folder: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sabench.run",
+            "-m",
+            "hydra/sweeper=optuna",
+            "hydra.sweeper.n_trials=4",
+            "controller.chi=interval(1,20)",
+            "controller=game",
+            "estimator=none",
+            "size=6",
+            "radius=2",
+            "episodes=2",
+            "objective=collisions_agent+0.01*steps",
+            "progress=false",
+            f"hydra.sweep.dir={folder}",
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=folder.parent,
+        check=False,
+    )
+
+
+def test_the_same_tuning_command_chooses_the_same_points(tmp_path: Path) -> None:
+    points = []
+    for name in ("first", "second"):
+        done = _tune(tmp_path / name, "seed=3")
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert "its sampler seeded with seed=3" in done.stderr
+        jobs = sorted(d for d in (tmp_path / name).iterdir() if d.is_dir())
+        for job in jobs:  # what Hydra recorded of the sweeper that chose the job
+            hydra = yaml.safe_load((job / ".hydra" / "hydra.yaml").read_text())["hydra"]
+            assert hydra["sweeper"]["sampler"]["seed"] == 3
+        points.append([d.name for d in jobs])
+    assert len(points[0]) == 4
+    assert points[0] == points[1]
