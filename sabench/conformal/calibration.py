@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from tqdm import tqdm
 
 from sabench import models
 from sabench.conformal.scores import Ranking, conformal_quantile
@@ -45,6 +46,7 @@ from sabench.estimators.base import Estimator
 from sabench.estimators.data import XAgentSim, split_seed
 from sabench.io import atomic_write_bytes, atomic_write_json, sha256
 from sabench.percept import Briefing
+from sabench.progress import ProgressLines
 from sabench.risk import RiskModel, classify, risk, trust_horizon
 from sabench.types import KEY_NEUTRAL_KEYS
 
@@ -144,8 +146,11 @@ def calibration_key(spec: dict[str, Any]) -> str:
     return models.model_key("calib", spec)
 
 
-def calibrate(estimator: Estimator, spec: dict[str, Any]) -> Calibration:
+def calibrate(estimator: Estimator, spec: dict[str, Any], progress: bool = True) -> Calibration:
     """Score ``estimator`` on the calibration split described by ``spec``.
+
+    With ``progress``, a bar over the trajectories on a terminal, else a plain line now and
+    then (:class:`~sabench.progress.ProgressLines`).
 
     Raises:
         ValueError: if the trajectories are too short for the horizon and ``min_history``.
@@ -164,6 +169,13 @@ def calibrate(estimator: Estimator, spec: dict[str, Any]) -> Calibration:
     counted = np.zeros(H)
     reachable = np.zeros(H)
     started = time.time()
+    bar = tqdm(
+        total=n,
+        desc=f"calibrate {estimator.name}",
+        unit="trajectory",
+        disable=not (progress and sys.stderr.isatty()),
+    )
+    lines = ProgressLines(f"calibrate {estimator.name}", n, "trajectories", enabled=progress)
     for i in range(n):
         seed = split_seed(int(spec["seed"]), "calib", i)
         draws = np.random.default_rng([int(spec["seed"]), _DRAWS, i])
@@ -208,6 +220,10 @@ def calibrate(estimator: Estimator, spec: dict[str, Any]) -> Calibration:
             manhattan[i, h - 1] = abs(guess[0] - true[0]) + abs(guess[1] - true[1])
             curve[h - 1] += ranking.sizes(Q_GRID, us)
             counted[h - 1] += 1
+        bar.update(1)
+        lines.update(i + 1)
+    bar.close()
+    lines.close(n)
     curve /= np.maximum(counted, 1)[:, None]
     # Kept as the file keeps them (float32), so a calibration just made and one loaded give the
     # same thresholds, regions and trust horizons to the last bit.

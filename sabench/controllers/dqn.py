@@ -44,6 +44,7 @@ from sabench.controllers.base import (
 from sabench.controllers.flow import Branch
 from sabench.envs.maps import NextHopField
 from sabench.errors import ConfigError, ModelError
+from sabench.progress import ProgressLines
 
 #: The paper's network: two hidden layers of 128 (Sec. IV-A).
 NET_ARCH: tuple[int, ...] = (128, 128)
@@ -464,6 +465,19 @@ def load_qnet(
     return net
 
 
+def _lines_callback(lines: ProgressLines) -> Any:
+    """An SB3 callback that hands ``lines`` the steps done after every step (it stops
+    nothing: SB3 imports only where a DQN is trained)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Lines(BaseCallback):
+        def _on_step(self) -> bool:
+            lines.update(self.num_timesteps)
+            return True
+
+    return _Lines()
+
+
 def train_dqn(
     cfg: DQNConfig,
     radius: int,
@@ -474,13 +488,14 @@ def train_dqn(
     """Train SB3's DQN for ``radius`` inside ``flow`` and save its q-network at ``path``.
 
     The evaluation env of SB3's ``EvalCallback`` is seeded from ``train_seed`` (a stream of its
-    own), so the learning curve in the sidecar repeats.
+    own), so the learning curve in the sidecar repeats. With ``progress``, SB3's progress bar on
+    a terminal, else a plain line now and then (:class:`~sabench.progress.ProgressLines`).
 
     Returns:
         The SB3 model.
     """
     from stable_baselines3 import DQN
-    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
     from stable_baselines3.common.monitor import Monitor
 
     from sabench import models
@@ -519,10 +534,16 @@ def train_dqn(
             deterministic=True,
             verbose=0,
         )
+        lines = ProgressLines(f"train dqn radius {radius}", t.total_timesteps, "steps", progress)
         model.learn(
             total_timesteps=t.total_timesteps,
-            callback=callback,
+            callback=CallbackList([callback, _lines_callback(lines)]),
             progress_bar=progress and sys.stderr.isatty(),
+        )
+        best = max((float(np.mean(r)) for r in callback.evaluations_results), default=None)
+        lines.close(
+            int(model.num_timesteps),
+            f"best evaluation reward {best:.2f}" if best is not None else "",
         )
     curve = [
         {"timesteps": int(step), "mean_reward": float(np.mean(r))}

@@ -21,10 +21,12 @@ import torch
 from tqdm import tqdm
 
 from sabench.estimators.data import legal_mask, occupancy8, simulate, split_seed, state_features
+from sabench.progress import ProgressLines
 from sabench.types import MOVES
 
 if TYPE_CHECKING:
-    from sabench.estimators.gru import GRUConfig, GRUNet
+    from sabench.estimators.gru import GRUConfig
+    from sabench.estimators.gru_net import GRUNet
 
 _MOVES = torch.tensor(MOVES, dtype=torch.float32)
 
@@ -82,11 +84,14 @@ def train_gru(
 ) -> tuple[GRUNet, dict[str, Any]]:
     """Train a GRU for ``cfg`` and save it (with its sidecar) at ``path`` if given.
 
+    With ``progress``, a bar over the epochs on a terminal, else a plain line now and then
+    (:class:`~sabench.progress.ProgressLines`).
+
     Returns:
         The trained network (best validation epoch) and the training record.
     """
     from sabench import models
-    from sabench.estimators.gru import GRUNet
+    from sabench.estimators.gru_net import GRUNet
 
     torch.manual_seed(cfg.train_seed)
     rng = np.random.default_rng(cfg.train_seed)
@@ -103,6 +108,7 @@ def train_gru(
         unit="epoch",
         disable=not (progress and sys.stderr.isatty()),
     )
+    lines = ProgressLines("train gru", cfg.max_epochs, "epochs", enabled=progress)
     for epoch in bar:
         net.train()
         order = rng.permutation(x_tr.shape[0])
@@ -130,10 +136,17 @@ def train_gru(
             }
         )
         bar.set_postfix(val_loss=f"{val:.4f}", val_acc=f"{acc:.3f}")
+        lines.update(epoch + 1)
         if val < best[0] - 1e-6:
             best = (val, epoch, {k: v.clone() for k, v in net.state_dict().items()})
         elif epoch - best[1] >= cfg.patience:
             break
+    stopped = len(curve) < cfg.max_epochs
+    lines.close(
+        len(curve),
+        f"best validation loss {best[0]:.4f} at epoch {best[1]}"
+        + (f"; stopped early, none better in {cfg.patience} epochs" if stopped else ""),
+    )
     net.load_state_dict(best[2])
     net.eval()
     record = {
