@@ -37,7 +37,7 @@ from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci
 from sabench.report.collect import NEUTRAL_KEYS, episodes_file, find_jobs, job_config
-from sabench.report.render import markdown_table
+from sabench.report.render import ci_text, markdown_table
 from sabench.runner import TIMING_COLUMNS
 
 #: Headline metrics of the paired comparison, in the order shown (those the episodes have).
@@ -322,7 +322,7 @@ def paired_markdown(
         cells = [_cell_text(r[k]) for k in keys] + [str(int(r["pairs"]))]
         for m in metrics:
             d, lo, hi = r[f"{m}_diff"], r[f"{m}_lo"], r[f"{m}_hi"]
-            cells.append("–" if pd.isna(d) else f"{d:+.3g} [{lo:+.3g}, {hi:+.3g}]")
+            cells.append("–" if pd.isna(d) else ci_text(d, lo, hi, sign=True))
         rows.append(cells)
     out.write(markdown_table([*keys, "pairs", *metrics], rows))
     out.write(

@@ -99,3 +99,15 @@ def test_cells_of_one_side_only_are_named(tmp_path, capsys) -> None:
     # Nothing left out: no such line.
     assert main([str(a), str(a), "--out", str(tmp_path / "same"), "--boot", "50"]) == 0
     assert "Left out" not in (tmp_path / "same" / "paired.md").read_text()
+
+
+def test_the_paired_table_writes_plain_signed_decimals() -> None:
+    from pathlib import Path
+
+    from sabench.compare import paired_markdown
+
+    row = {"radius": 3, "pairs": 100, "steps_diff": 0.00004, "steps_lo": -0.00002}
+    row |= {"steps_hi": 0.0001, "decision_cpu_us_per_step_diff": 1234.5}
+    row |= {"decision_cpu_us_per_step_lo": 1100.0, "decision_cpu_us_per_step_hi": 1400.0}
+    text = paired_markdown(pd.DataFrame([row]), {}, Path("A"), Path("B"))
+    assert "| 3 | 100 | +0.00004 [-0.00002, +0.0001] | +1234 [+1100, +1400] |" in text

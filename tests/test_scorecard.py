@@ -68,6 +68,31 @@ def test_collisions_fall(rate, expected: str) -> None:
     assert _verdict(scorecard.collisions_fall(episodes)) == expected
 
 
+def _collisions(means: dict[int, float], n: int = 10) -> pd.DataFrame:
+    """``n`` episodes per size whose collisions average exactly ``means[size]``."""
+    rows = [
+        {"controller": "dqn", "size": size, "radius": 0, "seed": 0, "episode": e, "steps": size}
+        | {"map_id": f"{size}-{e}", "success": True, "collisions": int(e < round(mean * n))}
+        for size, mean in means.items()
+        for e in range(n)
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_the_collisions_check_reads_as_a_fall_per_episode() -> None:
+    falling = scorecard.collisions_fall(_collisions({10: 0.3, 20: 0.2, 30: 0.1}))
+    assert falling[1].measured == (
+        "collisions per episode: 0.300 at L=10, 0.100 at L=30, mean 0.2000 over the 3 sizes "
+        "10, 20, 30; the line fitted to the per-size means falls by 0.2000 [0.2000, 0.2000] "
+        "collisions per episode from L=10 to L=30, 100% [100%, 100%] of that mean (30 episodes)"
+    )
+    rising = scorecard.collisions_fall(_collisions({10: 0.1, 20: 0.2, 30: 0.3}))[1]
+    assert "rises by 0.2000 [0.2000, 0.2000]" in rising.measured
+    assert " -" not in rising.measured and "[-" not in rising.measured
+    assert rising.verdict == "not supported"
+    assert "as a share of their mean over sizes: 95% CI above 10%" in rising.criterion
+
+
 def test_convergence_to_the_shortest_path_is_paired() -> None:
     # The learning controller's detour shrinks with size: 20% at L=15, ~0 at L=60.
     def time_of(c: str, L: int, r: int, e: int, rng: np.random.Generator) -> float:
@@ -79,6 +104,10 @@ def test_convergence_to_the_shortest_path_is_paired() -> None:
     checks = scorecard.converge(episodes)
     assert _verdict(checks) == "supported"
     assert "dqn" in {c.subject for c in checks}
+    measured = next(c.measured for c in checks if c.subject == "dqn")
+    assert measured.startswith("excess over dijkstra 22.5% at L=15, ")
+    assert "percentage points per 10 cells of L (1200 pairs)" in measured
+    assert "e-0" not in measured and "e+0" not in measured
     # A constant detour does not converge.
     flat = _episodes(
         lambda c, L, r, e, rng: (

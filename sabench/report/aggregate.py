@@ -23,11 +23,35 @@ OPTIONAL_KEYS: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class Metric:
-    """A column of the summary and how to read it."""
+    """A column of the summary and how to read it.
+
+    Attributes:
+        column: The column of the episodes (and of the summary, with ``_mean``, ``_lo``...).
+        label: The column's name in tables, with its unit as the column holds it.
+        note: What it counts, for the notes below a table.
+        seconds: For a time, the column's unit in seconds (1.0: s, 1e-6: µs), which the tables
+            may change to one that reads better (:meth:`relabel`); 0.0: not a time.
+    """
 
     column: str
     label: str
     note: str = ""
+    seconds: float = 0.0
+
+    @property
+    def unit(self) -> str:
+        """The time unit the column holds (``s``, ``µs``), '' for a metric that is no time."""
+        return {1.0: "s", 1e-3: "ms", 1e-6: "µs"}.get(self.seconds, "")
+
+    def relabel(self, unit: str) -> str:
+        """The label with the time unit ``unit`` in place of the column's own:
+        ``controller CPU (s/episode)`` -> ``controller CPU (µs/episode)``."""
+        if not self.unit or unit == self.unit:
+            return self.label
+        own = f"({self.unit}/"
+        if own not in self.label:
+            raise ValueError(f"label {self.label!r} of a time names no unit {own!r}")
+        return self.label.replace(own, f"({unit}/")
 
 
 #: The metrics of the summary, in the order of its columns.
@@ -41,9 +65,9 @@ METRICS: tuple[Metric, ...] = (
     Metric("collisions_wall", "wall collisions"),
     Metric("detour", "detour (steps)", "steps minus the static shortest path; successes only"),
     Metric("route_changes", "route changes"),
-    Metric("decision_cpu_us_per_step", "decision CPU (µs/step)", "thread CPU of the o-agent"),
-    Metric("decision_controller_cpu_s", "controller CPU (s/episode)", "inside the flow"),
-    Metric("decision_estimator_cpu_s", "estimator CPU (s/episode)", "observe and predictions"),
+    Metric("decision_cpu_us_per_step", "decision CPU (µs/step)", "thread CPU of the o-agent", 1e-6),
+    Metric("decision_controller_cpu_s", "controller CPU (s/episode)", "inside the flow", 1.0),
+    Metric("decision_estimator_cpu_s", "estimator CPU (s/episode)", "observe and predictions", 1.0),
     Metric("decision_mem_kb", "decision memory (KiB)", "held by the o-agent's components"),
     Metric("rss_peak_mb", "peak RSS (MiB)", "psutil/getrusage, whole process"),
 )

@@ -7,19 +7,75 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from sabench.io import atomic_write_text
-from sabench.report.aggregate import METRICS, cell_keys
+from sabench.report.aggregate import METRICS, Metric, cell_keys
 from sabench.report.collect import Job
 
 
-def _num(x: object, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
+def _num(x: object, digits: int = 3, sign: bool = False, scale: float | None = None) -> str:
+    """A number as a table shows it: ``digits`` significant digits in plain decimals, never in
+    scientific notation (``0.000066``, ``1070``: a whole number from ``10**digits`` up), trailing
+    zeros dropped; ``–`` for None or NaN; ``+`` before a positive number if ``sign``. With
+    ``scale``, the digits are those of a number of that size (a CI bound near 0 written to the
+    decimals of its interval: ``0``, not ``0.00000208``)."""
+    if x is None or (isinstance(x, float | np.floating) and math.isnan(x)):
         return "–"
-    if isinstance(x, float):
-        return f"{x:.{digits}g}" if abs(x) < 1e4 else f"{x:.0f}"
-    return str(x)
+    if not isinstance(x, float | np.floating):
+        return str(x)
+    x = float(x)
+    if math.isinf(x):
+        return ("+" if sign and x > 0 else "") + ("inf" if x > 0 else "-inf")
+    size = abs(scale) if scale is not None and math.isfinite(scale) and scale else abs(x)
+    magnitude = math.floor(math.log10(size)) if size else 0
+    decimals = max(digits - 1 - magnitude, 0)
+    text = f"{x:.{decimals}f}"
+    if "." in text:
+        text = text.rstrip("0").rstrip(".")
+    if text in ("-0", "0"):
+        return "0"
+    return f"+{text}" if sign and x > 0 else text
+
+
+def ci_text(mean: float, lo: float, hi: float, sign: bool = False, factor: float = 1.0) -> str:
+    """``mean [lo, hi]``, all three to the decimals of the largest in size, each times
+    ``factor`` (a change of unit); ``–`` for a missing mean."""
+    if mean is None or math.isnan(mean):
+        return "–"
+    values = [v * factor for v in (mean, lo, hi)]
+    finite = [abs(v) for v in values if math.isfinite(v)]
+    scale = max(finite) if finite else None
+    a, b, c = (_num(v, sign=sign, scale=scale) for v in values)
+    return f"{a} [{b}, {c}]"
+
+
+#: The units a time is shown in, largest first: (name, seconds).
+TIME_UNITS: tuple[tuple[str, float], ...] = (("s", 1.0), ("ms", 1e-3), ("µs", 1e-6))
+
+
+def time_unit(values: object, seconds: float) -> tuple[str, float]:
+    """The unit that shows these times readably, and the factor that converts them to it.
+
+    The largest of s, ms and µs in which the typical value (the median of the nonzero absolute
+    values) is at least 1, so a column reads ``54.6`` µs rather than ``5.46e-05`` s.
+
+    Args:
+        values: The times, each in units of ``seconds`` (1.0 for seconds, 1e-6 for µs).
+        seconds: The unit of ``values``, in seconds.
+
+    Returns:
+        ``(unit name, factor)``: shown value = value x factor.
+    """
+    x = np.abs(np.asarray(values, dtype=float)) * seconds
+    x = x[np.isfinite(x) & (x > 0)]
+    typical = float(np.median(x)) if x.size else seconds
+    for name, size in TIME_UNITS:
+        if typical >= size:
+            return name, seconds / size
+    name, size = TIME_UNITS[-1]
+    return name, seconds / size
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
@@ -29,24 +85,40 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
     return "\n".join(lines) + "\n"
 
 
-def _cell(row: pd.Series, column: str) -> str:
+def _cell(row: pd.Series, column: str, factor: float = 1.0) -> str:
     mean = row.get(f"{column}_mean")
     if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return "–"
-    return f"{_num(mean)} [{_num(row[f'{column}_lo'])}, {_num(row[f'{column}_hi'])}]"
+    lo, hi = row[f"{column}_lo"] * factor, row[f"{column}_hi"] * factor
+    return f"{_num(mean * factor)} [{_num(lo)}, {_num(hi)}]"
+
+
+def shown_metrics(summary: pd.DataFrame) -> list[tuple[Metric, str, float]]:
+    """The metrics of the summary as its tables show them: ``(metric, header, factor)``, a time
+    in the unit that reads best over its column (:func:`time_unit`), the others as they are."""
+    out = []
+    for metric in METRICS:
+        if f"{metric.column}_mean" not in summary.columns:
+            continue
+        if metric.seconds:
+            unit, factor = time_unit(summary[f"{metric.column}_mean"], metric.seconds)
+            out.append((metric, metric.relabel(unit), factor))
+        else:
+            out.append((metric, metric.label, 1.0))
+    return out
 
 
 def _results_table(summary: pd.DataFrame) -> str:
     """One row per cell: its keys, episodes, status and every metric's mean [95% CI]."""
     keys = [k for k in cell_keys(summary) if k in summary.columns]
-    shown = [m for m in METRICS if f"{m.column}_mean" in summary.columns]
-    header = [*keys, "episodes", "status", *[m.label for m in shown]]
+    shown = shown_metrics(summary)
+    header = [*keys, "episodes", "status", *[label for _, label, _ in shown]]
     rows = [
         [
             *[row[k] for k in keys],
             row["episodes"],
             row.get("status", "ok"),
-            *[_cell(row, m.column) for m in shown],
+            *[_cell(row, m.column, factor) for m, _, factor in shown],
         ]
         for _, row in summary.iterrows()
     ]
@@ -98,14 +170,14 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra
             out.write("No complete job: nothing to summarise.\n")
         out.write(extra)
         return out.getvalue()
-    shown = [m for m in METRICS if f"{m.column}_mean" in summary.columns]
     out.write("## Results\n\n")
     out.write("Each cell: mean [95% bootstrap CI] over episodes.\n\n")
     out.write(_results_table(summary))
     out.write("\n## What the columns are\n\n")
-    for metric in shown:
+    for metric, label, _ in shown_metrics(summary):
         note = f": {metric.note}" if metric.note else ""
-        out.write(f"- **{metric.label}** (`{metric.column}`){note}.\n")
+        held = f", in {metric.unit}" if label != metric.label else ""
+        out.write(f"- **{label}** (`{metric.column}`{held}){note}.\n")
     out.write(
         "- Standard deviations and the CI bounds are in `summary.csv` "
         "(`<metric>_std`, `<metric>_lo`, `<metric>_hi`).\n"
@@ -140,19 +212,25 @@ def paired_markdown(pairs: pd.DataFrame, pooled_over: str = "") -> str:
         + (f"; the pairs of every {pooled_over} are pooled" if pooled_over else "")
         + ".\n\n"
     )
+    # (column, label, the column's time unit in seconds: 0 for no time)
     metrics = [
-        ("steps", "steps"),
-        ("collisions_agent", "agent collisions"),
-        ("collisions", "all collisions"),
-        ("decision_cpu_us_per_step", "decision CPU µs/step"),
+        ("steps", "steps", 0.0),
+        ("collisions_agent", "agent collisions", 0.0),
+        ("collisions", "all collisions", 0.0),
+        ("decision_cpu_us_per_step", "decision CPU {unit}/step", 1e-6),
     ]
-    shown = [(m, label) for m, label in metrics if f"{m}_diff" in pairs.columns]
-    header = ["controller", "versus", *keys, "pairs", *[f"Δ {label}" for _, label in shown]]
+    shown = []
+    for column, label, seconds in metrics:
+        if f"{column}_diff" not in pairs.columns:
+            continue
+        unit, factor = time_unit(pairs[f"{column}_diff"], seconds) if seconds else ("", 1.0)
+        shown.append((column, label.format(unit=unit), factor))
+    header = ["controller", "versus", *keys, "pairs", *[f"Δ {label}" for _, label, _ in shown]]
     rows = []
     for _, r in pairs.iterrows():
         cells = [
-            f"{_num(r[f'{m}_diff'])} [{_num(r[f'{m}_diff_lo'])}, {_num(r[f'{m}_diff_hi'])}]"
-            for m, _ in shown
+            ci_text(r[f"{m}_diff"], r[f"{m}_diff_lo"], r[f"{m}_diff_hi"], factor=f)
+            for m, _, f in shown
         ]
         rows.append([r["controller"], r["versus"], *[r[k] for k in keys], r["pairs"], *cells])
     out.write(markdown_table(header, rows))

@@ -13,9 +13,10 @@ time to destination grows linearly with size       per controller, least squares
                                                    quadratic that hardly bends (curvature share
                                                    <= 0.2; not supported: slope <= 0, R^2 < 0.8
                                                    or share > 0.5)
-collisions fall as size grows                      fitted change of the per-size mean over the
-                                                   size range, relative to the mean: 95% CI
-                                                   below -10% (above -10%: not supported)
+collisions fall as size grows                      fall of the line fitted to the per-size means
+                                                   over the size range, as a share of their
+                                                   mean: 95% CI above 10% (below 10%: not
+                                                   supported)
 learning controllers converge to the shortest      the paired excess (t - t_sp) / t_sp shrinks
 path as size grows                                 with size (slope CI below 0) and is within 2%
                                                    at the largest size (not supported: no
@@ -233,8 +234,9 @@ def collisions_fall(
     """Per controller: the fitted relative change of collisions per episode over the sizes."""
     m = FALL_MIN
     criterion = (
-        f"the 95% CI of the fitted change of collisions per episode from the smallest to the "
-        f"largest size, relative to their mean, below -{m:.0%} (above -{m:.0%}: not supported)"
+        f"the fall of the line fitted to the per-size mean collisions per episode, from the "
+        f"smallest to the largest size, as a share of their mean over sizes: 95% CI above "
+        f"{m:.0%} (CI below {m:.0%}: not supported)"
     )
     rows = []
     for controller, group in episodes.groupby("controller", sort=True):
@@ -250,16 +252,43 @@ def collisions_fall(
         else:
             rel = rlo = rhi = float("nan")
             verdict = "inconclusive"  # no collision at any size: nothing to fall
-        measured = (
-            f"fitted change {d:+.4f} [{lo:+.4f}, {hi:+.4f}] collisions per episode over L = "
-            f"{values_label(by_size.index)}, {rel:+.0%} [{rlo:+.0%}, "
-            f"{rhi:+.0%}] of their mean {mean:.4f}; measured {by_size.iloc[0]:.3f} at the "
-            f"smallest size, {by_size.iloc[-1]:.3f} at the largest ({len(group)} episodes)"
-        )
+        measured = _fall_text(by_size, d, lo, hi, rel, rlo, rhi, mean, len(group))
         rows.append(Check(CLAIM_COLLISIONS, str(controller), measured, criterion, verdict, source))
     if not rows:
         return [not_measured(CLAIM_COLLISIONS, "no navigation results over several sizes")]
     return [_summary_row(CLAIM_COLLISIONS, rows, criterion, source), *rows]
+
+
+def _fall_text(
+    by_size: pd.Series,
+    d: float,
+    lo: float,
+    hi: float,
+    rel: float,
+    rlo: float,
+    rhi: float,
+    mean: float,
+    episodes: int,
+) -> str:
+    """The collisions check in words: the measured ends, then the fitted line's fall (or rise)
+    over the size range, per episode and as a share of the mean over sizes."""
+    first, last = int(by_size.index[0]), int(by_size.index[-1])
+    ends = (
+        f"collisions per episode: {by_size.iloc[0]:.3f} at L={first}, {by_size.iloc[-1]:.3f} "
+        f"at L={last}, mean {mean:.4f} over the {by_size.size} sizes {values_label(by_size.index)}"
+    )
+    # The check is on the change; it reads as a fall (a positive number) when it is one.
+    word, s = ("falls", -1.0) if d <= 0 else ("rises", 1.0)
+    lo_, hi_ = sorted((s * lo, s * hi))
+    fitted = (
+        f"the line fitted to the per-size means {word} by {s * d:.4f} [{lo_:.4f}, {hi_:.4f}] "
+        f"collisions per episode from L={first} to L={last}"
+    )
+    if np.isnan(rel):
+        return f"{ends}; {fitted} ({episodes} episodes)"
+    rlo_, rhi_ = sorted((s * rlo, s * rhi))
+    share = f"{s * rel:.0%} [{rlo_:.0%}, {rhi_:.0%}] of that mean"
+    return f"{ends}; {fitted}, {share} ({episodes} episodes)"
 
 
 CLAIM_CONVERGE = "learning controllers converge to the shortest path as size grows"
@@ -299,10 +328,13 @@ def converge(episodes: pd.DataFrame, source: str = "", baseline: str = "dijkstra
             verdict = "not supported"
         else:
             verdict = "inconclusive"
+        # The slope of a fraction per cell, as percentage points per 10 cells of L.
+        pp = [100 * 10 * v for v in (b, lo, hi)]
         measured = (
-            f"slope {b:+.2e} per cell [{lo:+.2e}, {hi:+.2e}]; excess {by_size.iloc[0]:.1%} at "
-            f"L={int(by_size.index[0])}, {by_size.iloc[-1]:.1%} [{end_lo:.1%}, {end_hi:.1%}] at "
-            f"L={int(by_size.index[-1])} ({len(both)} pairs)"
+            f"excess over {baseline} {by_size.iloc[0]:.1%} at L={int(by_size.index[0])}, "
+            f"{by_size.iloc[-1]:.1%} [{end_lo:.1%}, {end_hi:.1%}] at "
+            f"L={int(by_size.index[-1])}; its fitted trend {pp[0]:+.2f} [{pp[1]:+.2f}, "
+            f"{pp[2]:+.2f}] percentage points per 10 cells of L ({len(both)} pairs)"
         )
         rows.append(Check(CLAIM_CONVERGE, str(controller), measured, criterion, verdict, source))
     if not rows:

@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
 from sabench.report.legend import legend_below, line_style
-from sabench.report.render import _num, markdown_table
+from sabench.report.render import ci_text, markdown_table
 
 #: The headline metrics of a sweep: (column of the summary and the episodes, label).
 HEADLINE: tuple[tuple[str, str], ...] = (
@@ -61,14 +61,16 @@ def _as_float(value: object) -> float | None:
 def ordered_values(column: pd.Series) -> list[object]:
     """The column's distinct values in the order of a sweep: by number when all are numbers
     (``0, 3, 7``; config values come as JSON text, ``"0.5"``), else by name, with the shortest
-    path first for controllers."""
+    path first among controllers and ``none`` first among estimators."""
     values = list(pd.unique(column.dropna()))
     if all(_as_float(v) is not None for v in values):
         return sorted(values, key=lambda v: _as_float(v) or 0.0)
     values = sorted(values, key=str)
-    if column.name == CONTROLLER and "dijkstra" in values:
-        values.remove("dijkstra")
-        values.insert(0, "dijkstra")
+    # The reference first: the shortest path among controllers, no estimate among estimators.
+    first = {CONTROLLER: "dijkstra", "estimator": "none"}.get(str(column.name))
+    if first in values:
+        values.remove(first)
+        values.insert(0, first)
     return values
 
 
@@ -194,8 +196,7 @@ def _diff(row: pd.Series, metric: str) -> str:
     mean = row.get(f"{metric}_diff")
     if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return "–"
-    lo, hi = row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"]
-    return f"{_num(mean)} [{_num(lo)}, {_num(hi)}]"
+    return ci_text(mean, row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"])
 
 
 def paired_markdown(pairs: pd.DataFrame, key: str) -> str:
