@@ -13,7 +13,17 @@ import pandas as pd
 
 from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
-from sabench.report import coverage, frontier, horizons, manifest, paper, scorecard, sweep, team
+from sabench.report import (
+    coverage,
+    frontier,
+    horizons,
+    lead,
+    manifest,
+    paper,
+    scorecard,
+    sweep,
+    team,
+)
 from sabench.report import trust as trust_evidence
 from sabench.report.aggregate import (
     CELL_KEYS,
@@ -78,11 +88,14 @@ def mark_incomplete(summary: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
     return summary
 
 
-def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.DataFrame, float]:
-    """Write the estimator CSVs and figures; return the Markdown section ('' if no such job)."""
+def _horizon_section(
+    jobs: list[Job], out_dir: Path, seed: int
+) -> tuple[str, pd.DataFrame, float, str]:
+    """Write the estimator CSVs and figures; return the Markdown section ('' if no such job),
+    the trust horizons, R_max and the lead's part (:func:`lead.horizon_lead`)."""
     done = horizons.horizon_jobs(jobs)
     if not done:
-        return "", pd.DataFrame(), 0.3
+        return "", pd.DataFrame(), 0.3, ""
     table, cov = coverage.split_methods(horizons.load_with_settings(done, "horizons.csv"))
     keys = [*horizons.split_keys(table), "horizon"]
     dup = table.duplicated(subset=keys, keep=False)
@@ -130,7 +143,7 @@ def _horizon_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd
         r_max,
         figs,
     )
-    return text + coverage_text, trust, r_max
+    return text + coverage_text, trust, r_max, lead.horizon_lead(table, trust, r_max)
 
 
 @dataclass
@@ -146,6 +159,8 @@ class SourceResult:
         trust: Its trust horizons (empty unless it holds a horizon study).
         r_max: The R_max of its horizon study.
         markdown: Its sections for README.md.
+        danger: Its danger table by age (:func:`coverage.danger_section`).
+        lead: What it varied and its headline, for the top of README.md (:mod:`lead`).
     """
 
     source: Path
@@ -157,6 +172,13 @@ class SourceResult:
     r_max: float
     markdown: str
     danger: pd.DataFrame = field(default_factory=pd.DataFrame)
+    lead: str = ""
+
+    @property
+    def paper_shaped(self) -> bool:
+        """Whether it has the shape of a paper figure: Fig. 4 (sizes x radii), Fig. 5 (sizes
+        beside the shortest path) or Fig. 6 (a horizon study)."""
+        return paper.is_fig4(self.episodes) or paper.is_fig5(self.episodes) or not self.trust.empty
 
 
 def _compile_source(
@@ -231,7 +253,7 @@ def _compile_source(
     danger_text, danger_ages = coverage.danger_section(jobs, out_dir, seed)
     if danger_text:
         sections.append(danger_text)
-    horizon_text, trust, r_max = _horizon_section(jobs, out_dir, seed)
+    horizon_text, trust, r_max, horizon_lead = _horizon_section(jobs, out_dir, seed)
     sections.append(horizon_text)
     readme.append(horizon_text.replace("](fig_", f"]({prefix}fig_"))
     write_summary(summary, jobs, source, out_dir, extra="".join(sections))
@@ -247,8 +269,26 @@ def _compile_source(
             )
             + "\n",
         )
+    navigation_lead = (
+        lead.navigation_lead(episodes, summary, lead.headline(episodes, seed, n_boot))
+        if not episodes.empty and not summary.empty
+        else ""
+    )
+    if bad:
+        navigation_lead += (
+            f"{len(bad)} job(s) not complete: their cells are marked in the tables below.\n\n"
+        )
     return SourceResult(
-        source, jobs, episodes, figures, fig4, trust, r_max, "".join(readme), danger_ages
+        source,
+        jobs,
+        episodes,
+        figures,
+        fig4,
+        trust,
+        r_max,
+        "".join(readme),
+        danger_ages,
+        lead.source_lead(source, navigation_lead, horizon_lead),
     )
 
 
@@ -271,6 +311,7 @@ def compile_report(
     seed: int = 0,
     n_boot: int = 2000,
     force: bool = False,
+    with_scorecard: bool = False,
 ) -> list[Job]:
     """Read every job under each source and write the report into ``out_dir``.
 
@@ -278,9 +319,11 @@ def compile_report(
     Fig. 4 / Fig. 5 analogues where the source has their shape, else the headline metrics against
     each swept key (:mod:`sabench.report.sweep`), and the estimator tables and figures of
     ``task=horizon`` jobs. A report of several sources puts each in a sub-folder named after it.
-    On top: ``README.md``, the readable document with the paper-claims scorecard
-    (``scorecard.csv``), the figures and the tables, and ``manifest.json``, the list of the files
-    the report wrote (:mod:`sabench.report.manifest`).
+    On top: ``README.md``, the readable document, which opens with what each source varied and
+    its headline (:mod:`sabench.report.lead`), then the paper-claims scorecard
+    (``scorecard.csv``) where a source has the shape of a paper figure (Fig. 4, Fig. 5, a Fig. 6
+    horizon study) or ``with_scorecard``, then the figures and the tables; and
+    ``manifest.json``, the list of the files the report wrote (:mod:`sabench.report.manifest`).
 
     Args:
         source: The run or sweep folder(s).
@@ -290,6 +333,7 @@ def compile_report(
         n_boot: Bootstrap resamples per interval.
         force: Write into a folder that holds files no report wrote (they are kept, or
             overwritten where the report writes a file of the same name).
+        with_scorecard: Write the scorecard even where no source has a paper figure's shape.
 
     Returns:
         The jobs found, complete or not, of every source.
@@ -309,10 +353,12 @@ def compile_report(
         for src, name in zip(sources, names, strict=True):
             prefix = f"{name}/" if name else ""
             results.append(_compile_source(src, folder / name, prefix, seed, n_boot))
-        checks = _scorecard(results, seed)
-        buf = io.StringIO()
-        scorecard.table(checks).to_csv(buf, index=False)
-        atomic_write_text(folder / "scorecard.csv", buf.getvalue())
+        checks = None
+        if with_scorecard or any(r.paper_shaped for r in results):
+            checks = _scorecard(results, seed)
+            buf = io.StringIO()
+            scorecard.table(checks).to_csv(buf, index=False)
+            atomic_write_text(folder / "scorecard.csv", buf.getvalue())
         atomic_write_text(folder / "README.md", readme_markdown(results, checks))
         return [job for r in results for job in r.jobs]
 
@@ -400,14 +446,20 @@ def _scorecard(results: list[SourceResult], seed: int) -> list[scorecard.Check]:
     return checks
 
 
-def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) -> str:
-    """The report's front page: provenance, the scorecard, then every source's sections."""
+def readme_markdown(
+    results: list[SourceResult], checks: list[scorecard.Check] | None = None
+) -> str:
+    """The report's front page: what each source varied and its headline, the provenance, the
+    scorecard (``checks``; None: none), then every source's sections."""
     out = io.StringIO()
     out.write("# sabench report\n\n")
     out.write(
         "Compiled by `python -m sabench.report` from the result folders below; nothing in it is "
         "typed in. Means carry 95% bootstrap confidence intervals.\n\n"
     )
+    out.write("## What was run\n\n")
+    for r in results:
+        out.write(r.lead or f"**`{r.source}`**: no complete job with results.\n\n")
     rows = []
     for r in results:
         complete = [j for j in r.jobs if j.status == "complete"]
@@ -417,10 +469,23 @@ def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) 
         cpus, ram = machine.get("cpu_count_logical", "?"), machine.get("memory_total_gb", "?")
         where = f"{cpus} CPUs, {ram} GB"
         rows.append([f"`{r.source}`", len(complete), len(r.jobs) - len(complete), commit, where])
+    out.write("Where each source's jobs ran:\n\n")
     out.write(
         markdown_table(["source", "complete jobs", "not complete", "commit", "machine"], rows)
     )
-    out.write("\n## Paper-claims scorecard\n\n")
+    out.write("\n")
+    if checks is not None:
+        out.write(_scorecard_markdown(checks))
+    for r in results:
+        out.write(f"# Results of `{r.source}`\n\n")
+        out.write(r.markdown or "No complete job with results here: nothing to show.\n\n")
+    return out.getvalue()
+
+
+def _scorecard_markdown(checks: list[scorecard.Check]) -> str:
+    """The scorecard section of README.md: the table of checks and their criteria."""
+    out = io.StringIO()
+    out.write("## Paper-claims scorecard\n\n")
     out.write(
         "Each claim of the paper's results section as a check on these results (criteria in "
         "`sabench/report/scorecard.py`; the table is `scorecard.csv`).\n\n"
@@ -438,9 +503,6 @@ def readme_markdown(results: list[SourceResult], checks: list[scorecard.Check]) 
             seen.add((c.claim, c.criterion))
             out.write(f"- *{c.claim}*: {c.criterion}.\n")
     out.write("\n")
-    for r in results:
-        out.write(f"# Results of `{r.source}`\n\n")
-        out.write(r.markdown or "No complete job with results here: nothing to show.\n\n")
     return out.getvalue()
 
 

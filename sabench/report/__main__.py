@@ -1,11 +1,15 @@
-"""``python -m sabench.report [PATH ...] [--out DIR] [--force]``: the report of every job under each
-PATH.
+"""``python -m sabench.report [PATH ...] [--out DIR] [--force] [--scorecard]``: the report of every
+job under each PATH.
 
 PATH defaults to the newest run or sweep under ``outputs/``. DIR defaults to ``PATH/report/``, the
 report of a single PATH beside the jobs it reports; a report of several PATHs needs ``--out DIR``:
-each PATH gets a sub-folder of DIR and ``DIR/README.md`` covers them all, with the paper-claims
-scorecard computed over them (``make report`` does this for the paper presets into
-``reports/``).
+each PATH gets a sub-folder of DIR and ``DIR/README.md`` covers them all.
+
+``README.md`` opens with what each PATH varied (keys and values, episodes per cell) and its
+headline result, then its sections. The paper-claims scorecard (``scorecard.csv``) comes only
+where a PATH has the shape of a paper figure (Fig. 4: sizes x radii; Fig. 5: sizes beside the
+shortest path; Fig. 6: a horizon study), as ``make report`` has for the paper presets into
+``reports/``, or with ``--scorecard``.
 
 Every report folder holds ``manifest.json``, the files the report wrote. A report never
 overwrites what it did not write: it refuses (exit status 2, before writing anything) a DIR that
@@ -96,13 +100,25 @@ def main(argv: list[str] | None = None) -> int:
         help="write into a folder holding files no report wrote (they are kept, or overwritten "
         "by a report file of the same name)",
     )
+    parser.add_argument(
+        "--scorecard",
+        action="store_true",
+        help="add the paper-claims scorecard even where no PATH has a paper figure's shape",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     parser.add_argument("--boot", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
     try:
         sources = args.path or [latest_run(Path("outputs"))]
         out = output_folder(sources, args.out)
-        jobs = compile_report(sources, out, seed=args.seed, n_boot=args.boot, force=args.force)
+        jobs = compile_report(
+            sources,
+            out,
+            seed=args.seed,
+            n_boot=args.boot,
+            force=args.force,
+            with_scorecard=args.scorecard,
+        )
     except ResultsError as err:
         print(f"sabench.report: error: {err}", file=sys.stderr)
         return 2
