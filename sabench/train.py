@@ -24,7 +24,6 @@ from sabench import models
 from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ModelError
 from sabench.preflight import CONF_DIR, expand, preflight
-from sabench.runner.job import set_torch_threads
 from sabench.text import plain
 
 
@@ -48,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
         register_configs()
         with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
             cfgs = [to_run_config(compose("config", overrides=p)) for p in points]
+        # Here, once every point is valid: the runner imports pandas (and this, torch).
+        from sabench.runner.job import set_torch_threads
+
         for point, cfg in zip(points, cfgs, strict=True):
             started = time.time()
             # Fixed threads: float sums in torch depend on them, and training must repeat exactly.

@@ -20,12 +20,12 @@ from sabench.bench.cli import CLI_CASES, bench_cli
 #: Modules a config check must not wait for (about 3 s together on a 2-core machine).
 HEAVY = ("torch", "stable_baselines3", "filterpy", "scipy.stats", "pandas", "matplotlib")
 
-#: Runs ``python -m sabench.run`` in this process; at the first write of "error:" to stderr it
+#: Runs ``python -m <argv[2]>`` in this process; at the first write of "error:" to stderr it
 #: notes which of the modules named in argv[1] are loaded, and prints that as JSON at the end.
 PROBE = """
 import json, runpy, sys
 heavy = json.loads(sys.argv[1])
-args = sys.argv[2:]
+module, args = sys.argv[2], sys.argv[3:]
 seen = {}
 
 class Probe:
@@ -39,9 +39,9 @@ class Probe:
         return getattr(self.stream, name)
 
 sys.stderr = Probe(sys.stderr)
-sys.argv = ["sabench.run", *args]
+sys.argv = [module, *args]
 try:
-    runpy.run_module("sabench.run", run_name="__main__", alter_sys=True)
+    runpy.run_module(module, run_name="__main__", alter_sys=True)
 except SystemExit as exc:
     seen["code"] = exc.code
 finally:
@@ -49,10 +49,12 @@ finally:
 """
 
 
-def _probe(args: list[str], cwd: Path) -> tuple[dict[str, object], str]:
+def _probe(
+    args: list[str], cwd: Path, module: str = "sabench.run"
+) -> tuple[dict[str, object], str]:
     env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
     done = subprocess.run(
-        [sys.executable, "-c", PROBE, json.dumps(HEAVY), *args],
+        [sys.executable, "-c", PROBE, json.dumps(HEAVY), module, *args],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -84,6 +86,13 @@ def test_a_bad_key_or_value_is_reported_before_heavy_imports(
     assert line.startswith(message)
     assert seen["loaded"] == [], f"imported before the error line: {seen['loaded']}"
     assert not (tmp_path / "outputs").exists()
+
+
+def test_the_train_command_checks_before_heavy_imports_too(tmp_path: Path) -> None:
+    seen, stderr = _probe(["estimator=kalman", "radius=-1"], tmp_path, "sabench.train")
+    assert seen["code"] == 2
+    assert stderr.strip() == "sabench.train: error: 'radius' must be >= 0 (got -1)"
+    assert seen["loaded"] == [], f"imported before the error line: {seen['loaded']}"
 
 
 def test_importing_sabench_registers_the_env_and_loads_no_world() -> None:
