@@ -30,6 +30,8 @@ def test_the_ground_floor_imports_nothing_above_it() -> None:
     assert _imports(PKG / "io.py") == set()
     assert _imports(PKG / "types.py") <= {"sabench.errors"}
     assert _imports(PKG / "percept.py") <= {"sabench.envs.maps", "sabench.types"}
+    # The trainers of three rooms write their progress through it: the standard library only.
+    assert _imports(PKG / "progress.py") == set()
 
 
 @pytest.mark.parametrize(
