@@ -2,7 +2,7 @@
 
 This module sits on the ground floor of the package (it imports only :mod:`sabench.envs.maps`
 and :mod:`sabench.types`), below the controllers and the estimators, so that a plugin (your own
-controller or estimator, README "Your own method") imports its inputs from one place:
+controller or estimator, docs/guide.md "Your own method") imports its inputs from one place:
 
 - :class:`Briefing`: what the o-agent is told before an episode (the static map, its start, its
   goal, its radius);

@@ -20,7 +20,7 @@ USAGE = """usage: python -m sabench.run [-m] [key=value ...] [group=option ...]
 Runs one job, or with -m (or a preset, experiment=...) a sweep: one job per point of the
 values given comma-separated (radius=0,3,7). Every point is checked before the first job runs.
 Results go to outputs/run/<time>/ (one job) or outputs/multirun/<command line>/ (a sweep);
-`python -m sabench.report` compiles them. README.md documents every key.
+`python -m sabench.report` compiles them. docs/guide.md documents every key.
 """
 
 

@@ -180,7 +180,7 @@ def test_x_agents_are_paired_across_controllers(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Episode i of seed s: the same map and the same x-agent paths whoever drives the o-agent."""
-    import sabench.config
+    import sabench.envs.grid
     from sabench.controllers import DijkstraConfig, DQNConfig, GameConfig
     from sabench.envs import GridWorldEnv
     from sabench.estimators import GRUConfig
@@ -205,7 +205,7 @@ def test_x_agents_are_paired_across_controllers(
             return out
 
     # The env the job builds from its config (EnvConfig.build), as the runner plays it.
-    monkeypatch.setattr(sabench.config, "GridWorldEnv", Logged)
+    monkeypatch.setattr(sabench.envs.grid, "GridWorldEnv", Logged)
     controllers: dict[str, object] = {"dijkstra": DijkstraConfig(), "game": GameConfig()}
     # The committed DQN of radius 2, of the default flow (the GRU live, trust_horizon 7).
     controllers["dqn"] = DQNConfig(train_if_missing=False)

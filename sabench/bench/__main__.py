@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 import sabench.bench
-from sabench.bench.cli import TARGET_S, bench_cli
+from sabench.bench.cli import bench_cli
 from sabench.bench.deciders import (
     GOAL_CASES,
     bench_controllers,
@@ -22,7 +22,7 @@ from sabench.bench.env import (
     bench_runner_parts,
 )
 from sabench.bench.presets import presets_section, train_section
-from sabench.bench.team import POGEMA_STEPS_S, TARGET_FACTOR, TARGET_RATIO, bench_parallel
+from sabench.bench.team import bench_parallel
 from sabench.report.render import markdown_table
 from sabench.text import plain
 
@@ -69,9 +69,9 @@ def _cli(runs: int) -> None:
         )
     )
     print(
-        f"Target: a bad key or value reported within {TARGET_S} s, start-up included (the check "
-        "runs before torch, SB3, filterpy, scipy.stats and pandas are imported). Each command "
-        "runs in a fresh process; 'floor' is Python importing Hydra and numpy, same run.\n"
+        "Start-up included: the check of a command line runs before torch, SB3, filterpy, "
+        "scipy.stats and pandas are imported. Each command runs in a fresh process; 'floor' is "
+        "Python importing Hydra and numpy, same run.\n"
     )
 
 
@@ -112,8 +112,8 @@ def _micro(seconds: float) -> None:
         )
     )
     print(
-        "Target for the first row (the headline case): >= 150,000 steps/s overall and <= 1 ms per "
-        "reset. 'bare grid': a numpy grid step with no x-agent and no line of sight, same run.\n"
+        "The first row is the headline case. 'bare grid': a numpy grid step with no x-agent and "
+        "no line of sight, same run.\n"
     )
 
     print("## Many o-agents: sabench.parallel_env (PettingZoo), random joint actions\n")
@@ -126,7 +126,6 @@ def _micro(seconds: float) -> None:
         f"{t['agent_steps_s']:,.0f}",
         f"{t['reset_ms']:.2f}",
         f"{t['steps_per_episode']:.0f}",
-        f"{t['vs_pogema']:.2f}x",
         f"{t['single_steps_s']:,.0f}",
         f"{t['ratio']:.3f}",
         f"{t['single_x_steps_s']:,.0f}",
@@ -138,7 +137,6 @@ def _micro(seconds: float) -> None:
         "o-agent steps/s",
         "ms/reset",
         "steps/episode",
-        "vs POGEMA 5.4k",
         "single-agent env steps/s (1 x-agent)",
         "ratio",
         f"single-agent env steps/s ({case.n_xagents} x-agents)",
@@ -146,10 +144,8 @@ def _micro(seconds: float) -> None:
     ]
     print(markdown_table(header, [row]))
     print(
-        f"Resets included, line of sight included; the two envs alternate {3} times in this run. "
-        f"Targets: >= {TARGET_FACTOR:.0f}x POGEMA 1.4's {POGEMA_STEPS_S:,.0f} joint steps/s (the "
-        "issue's figure for 8 agents on this grid; POGEMA is not installed to re-measure it) "
-        f"and a ratio >= {TARGET_RATIO} to the single-agent env's headline case.\n"
+        f"Resets included, line of sight included; the two envs alternate {3} times in this run; "
+        "'ratio': joint steps/s over the single-agent env's steps/s.\n"
     )
 
     print("## Maps and shortest-path fields (µs)\n")
@@ -201,7 +197,7 @@ def _micro(seconds: float) -> None:
     print(
         "The same episodes are replayed on the env alone (its reset with the episode's seed, "
         "then the recorded actions); 'runner adds' is the rest of the process CPU, decisions "
-        "excluded. Target: at most the env's own cost per step (ratio <= 1).\n"
+        "excluded.\n"
     )
     print(
         "What the runner keeps, each part timed on its own (µs; per step: per-episode parts "
@@ -244,7 +240,7 @@ def _micro(seconds: float) -> None:
             rows,
         )
     )
-    print("Target: at most 15 µs per DQN decision, actions identical to SB3.\n")
+    print("'same actions': the numpy forward pass picks SB3's action on every observation.\n")
 
     print("## Estimators: one call each (size 15, µs)\n")
     print(
@@ -261,10 +257,7 @@ def _micro(seconds: float) -> None:
             bench_estimators(15, seconds),
         )
     )
-    print(
-        "Targets: a full rollout of H = 10 at most 60 µs for the GRU and the Kalman filter; "
-        "observe at most 10 µs (GRU) and 25 µs (Kalman; filterpy's own update is about 17 µs).\n"
-    )
+    print("observe: one sighting; a full rollout makes all H action and cell distributions.\n")
 
     print("## Goal estimator by grid size (default settings, thread CPU)\n")
     rows = []
@@ -298,9 +291,8 @@ def _micro(seconds: float) -> None:
         )
     )
     print(
-        "Targets at size 100 (density 0.1): reset at most 50 ms, observe at most 1 ms per step "
-        "(mean over 3 tracks of 400 steps, rollouts excluded). With exact hops the first move "
-        "or rollout of an episode builds every goal's field (in observe, first pass). With "
+        "observe: mean over 3 tracks of 400 steps, rollouts excluded. With exact hops the first "
+        "move or rollout of an episode builds every goal's field (in observe, first pass). With "
         "relaxed hops the rollouts' fields enter the updates (second pass).\n"
     )
 
@@ -320,8 +312,8 @@ def _micro(seconds: float) -> None:
         )
     )
     print(
-        "Target: game + gru and game + kalman at most 4x game alone (same run). Decision CPU "
-        "counts the o-agent's reset and every step's decision, whatever branch decided it.\n"
+        "Ratios are of the same run. Decision CPU counts the o-agent's reset and every step's "
+        "decision, whatever branch decided it.\n"
     )
 
 

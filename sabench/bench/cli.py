@@ -1,7 +1,7 @@
 """The command-line table: how long ``python -m sabench.run`` takes to answer a mistake.
 
-A bad key or value must be reported within 1.5 s (issue 21): the check composes the config with
-Hydra and validates it before torch, SB3, filterpy, scipy.stats or pandas is imported. Each
+A bad key or value is reported before torch, SB3, filterpy, scipy.stats or pandas is imported:
+the check composes the config with Hydra and validates it first. Each
 command is run as a user runs it, in a fresh process from an empty folder, and timed from
 outside (interpreter start-up included) to its exit, which follows the error line at once.
 """
@@ -24,8 +24,6 @@ CLI_CASES: tuple[tuple[str, tuple[str, ...], int], ...] = (
 )
 #: The floor every command pays: Python with Hydra, OmegaConf and numpy imported.
 FLOOR: tuple[str, ...] = ("-c", "import hydra, omegaconf, numpy")
-#: Target wall seconds from start to the error line (issue 21).
-TARGET_S = 1.5
 
 
 def _wall(args: Sequence[str], cwd: str) -> tuple[float, int]:

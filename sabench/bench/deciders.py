@@ -141,7 +141,7 @@ def bench_goal(
 
     Each episode is an :class:`~sabench.estimators.data.XAgentSim` track (epsilon 0.1) seen at
     every step. A first pass makes no rollout and times ``reset`` and ``observe`` with
-    :func:`time.thread_time` (what the targets at ``L = 100`` are about). A second pass over the
+    :func:`time.thread_time` (the large-grid case, ``L = 100``). A second pass over the
     same tracks also makes ``rollouts`` full rollouts (all ``H`` horizons) per episode, evenly
     spaced, and times them and, apart, ``observe`` (with relaxed hops the fields the rollouts
     build enter the next updates).

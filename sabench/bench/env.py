@@ -32,7 +32,7 @@ class EnvCase:
     n_xagents: int
 
 
-#: The headline case first (size 64, radius 5, 20% obstacles, 1 x-agent): the env's speed target.
+#: The headline case first (size 64, radius 5, 20% obstacles, 1 x-agent): the env's headline case.
 ENV_CASES: tuple[EnvCase, ...] = (
     EnvCase(64, 5, 0.2, 1),
     EnvCase(15, 3, 0.1, 1),

@@ -96,8 +96,7 @@ def presets_section() -> None:
         )
     )
     print(
-        "Target: paper_fig5 and paper_fig4 each within 10 minutes on a 2-core "
-        "machine. The whole command includes Python and torch start-up, the preflight of every "
+        "The whole command includes Python and torch start-up, the preflight of every "
         "job, Hydra composing each job's config and the workers' start.\n"
     )
 
@@ -113,4 +112,4 @@ def train_section() -> None:
             rows.append([what, f"python -m sabench.train {' '.join(args)}", f"{wall:.1f}"])
     rows.append(["all", "", f"{total:.1f} ({total / 60:.1f} min)"])
     print(markdown_table(["model", "command", "wall s"], rows))
-    print("Target: every model the presets need within 20 minutes on a 2-core machine.\n")
+    print("Each model is trained from scratch, one after another, with one torch thread.\n")

@@ -9,13 +9,7 @@ import numpy as np
 from sabench.bench.env import EnvCase
 from sabench.envs import GridWorldEnv
 
-#: The issue's POGEMA 1.4 figure (8 agents, 64 x 64, density 0.2, radius 5, resets included;
-#: not re-measured here: POGEMA is not a dependency).
-POGEMA_STEPS_S = 5400.0
-#: Targets: joint steps/s of 3x POGEMA's, and at least this share of the single-agent env's.
-TARGET_FACTOR = 3.0
-TARGET_RATIO = 0.12
-#: The issue's case: 64 x 64, radius 5, 20% obstacles, 8 x-agents (and 8 o-agents).
+#: The case: 64 x 64, radius 5, 20% obstacles, 8 x-agents (and 8 o-agents), POGEMA's usual map.
 TEAM_CASE = EnvCase(64, 5, 0.2, 8)
 
 
@@ -105,5 +99,4 @@ def bench_parallel(
         "single_x_steps_s": rate["single_x"],
         "ratio": rate["team"] / rate["single"],
         "ratio_x": rate["team"] / rate["single_x"],
-        "vs_pogema": rate["team"] / POGEMA_STEPS_S,
     }
