@@ -2,10 +2,21 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: /tmp/team_base
+    dir: baselines/team
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
-    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
+    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
+    n_jobs: -1
+    backend: null
+    prefer: processes
+    require: null
+    verbose: 0
+    timeout: null
+    pre_dispatch: 2*n_jobs
+    batch_size: auto
+    temp_folder: null
+    max_nbytes: null
+    mmap_mode: r
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
@@ -113,7 +124,8 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.sweep.dir='/tmp/team_base'
+    - hydra/launcher=joblib
+    - hydra.sweep.dir='baselines/team'
     task:
     - experiment=team
     - compress=true
@@ -164,7 +176,7 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: basic
+      hydra/launcher: joblib
       hydra/output: default
   verbose: false
 task: navigate

@@ -2,21 +2,10 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: /tmp/newsmoke/smoke
+    dir: baselines/smoke/smoke
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
-    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
-    n_jobs: 2
-    backend: null
-    prefer: processes
-    require: null
-    verbose: 0
-    timeout: null
-    pre_dispatch: 2*n_jobs
-    batch_size: auto
-    temp_folder: null
-    max_nbytes: null
-    mmap_mode: r
+    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
@@ -124,9 +113,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra/launcher=joblib
-    - hydra.launcher.n_jobs=2
-    - hydra.sweep.dir='/tmp/newsmoke/smoke'
+    - hydra.sweep.dir='baselines/smoke/smoke'
     task:
     - experiment=smoke
     - compress=true
@@ -177,7 +164,7 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: joblib
+      hydra/launcher: basic
       hydra/output: default
   verbose: false
 task: navigate

@@ -2,21 +2,10 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: /tmp/newsmoke/smoke_horizon
+    dir: baselines/smoke/smoke_horizon
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
-    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
-    n_jobs: 2
-    backend: null
-    prefer: processes
-    require: null
-    verbose: 0
-    timeout: null
-    pre_dispatch: 2*n_jobs
-    batch_size: auto
-    temp_folder: null
-    max_nbytes: null
-    mmap_mode: r
+    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
@@ -122,9 +111,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra/launcher=joblib
-    - hydra.launcher.n_jobs=2
-    - hydra.sweep.dir='/tmp/newsmoke/smoke_horizon'
+    - hydra.sweep.dir='baselines/smoke/smoke_horizon'
     task:
     - experiment=smoke_horizon
     - compress=true
@@ -175,7 +162,7 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: joblib
+      hydra/launcher: basic
       hydra/output: default
   verbose: false
 task: horizon
