@@ -39,6 +39,7 @@ from sabench.report.aggregate import _rng, bootstrap_ci
 from sabench.report.collect import NEUTRAL_KEYS, episodes_file, find_jobs, job_config
 from sabench.report.render import ci_text, markdown_table
 from sabench.runner import TIMING_COLUMNS
+from sabench.text import plain
 
 #: Headline metrics of the paired comparison, in the order shown (those the episodes have).
 HEADLINE: tuple[str, ...] = (
@@ -334,7 +335,11 @@ def paired_markdown(
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m sabench.compare", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m sabench.compare",
+        description=plain(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("baseline", type=Path, help="A: the reference results")
     parser.add_argument("new", type=Path, help="B: the results compared with A")
     parser.add_argument(

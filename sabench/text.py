@@ -14,6 +14,8 @@ import re
 _ROLE = re.compile(r":(?:py:)?(?:mod|func|class|meth|attr|data|obj|exc|ref|doc):`~?([^`]*)`")
 #: ``literal`` (reStructuredText's inline literal).
 _LITERAL = re.compile(r"``([^`]+)``")
+#: **strong** (bold, in reStructuredText and Markdown alike).
+_STRONG = re.compile(r"\*\*([^*\n]+)\*\*")
 
 
 def _role_text(match: re.Match[str]) -> str:
@@ -24,7 +26,7 @@ def _role_text(match: re.Match[str]) -> str:
 
 def plain(doc: str | None) -> str:
     """``doc`` without reStructuredText markup: roles become their target, double backquotes
-    single ones (``"``a``"`` -> ``"`a`"``), and a trailing ``::`` a colon.
+    single ones (``"``a``"`` -> ``"`a`"``), bold its text, and a trailing ``::`` a colon.
 
     Args:
         doc: A docstring (None gives "").
@@ -36,4 +38,5 @@ def plain(doc: str | None) -> str:
         return ""
     text = _ROLE.sub(_role_text, doc)
     text = _LITERAL.sub(r"`\1`", text)
+    text = _STRONG.sub(r"\1", text)
     return re.sub(r"(\S)::$", r"\1:", text, flags=re.MULTILINE)

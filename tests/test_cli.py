@@ -211,11 +211,14 @@ def test_job_labels_leave_out_the_keys_folder_names_leave_out(tmp_path: Path) ->
         ("sabench.watch", "replay one episode of a run config"),
         ("sabench.bench", "python -m sabench.bench --sections micro"),
         ("sabench.cluster.local_slurm", "A real one-node Slurm cluster on this machine"),
+        ("sabench.report", "the report of every"),
+        ("sabench.compare", "how do the results of B differ from A's"),
+        ("sabench.watch.gallery", "GIFs of chosen episodes of a sweep"),
     ],
 )
 def test_help_has_no_restructuredtext_markup(tmp_path: Path, command: str, needle: str) -> None:
     done = _run(command, "--help", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert needle in done.stdout
-    for markup in ("``", ":mod:", ":func:", ":class:", ":meth:"):
+    for markup in ("``", ":mod:", ":func:", ":class:", ":meth:", "**"):
         assert markup not in done.stdout, markup

@@ -171,3 +171,22 @@ def test_the_reference_option_comes_first() -> None:
     )
     changes = lead.headline(estimators, n_boot=50)
     assert set(changes["versus"]) == {"none"} and list(changes["value"]) == ["gru", "kalman"]
+
+
+def test_one_comparison_has_one_interval_in_the_report() -> None:
+    """With no other key swept, the headline's pairs are those of the key's paired table: the
+    same interval in both places (one bootstrap draw per comparison)."""
+    from sabench.report.sweep import paired_over
+
+    episodes = _episodes().query("controller == 'game'").drop(columns="controller")
+    rng = np.random.default_rng(3)
+    episodes = episodes.assign(collisions=rng.integers(0, 3, size=len(episodes)).astype(float))
+    head = lead.headline(episodes, n_boot=200).set_index("key").loc["radius"]
+    table = paired_over(episodes, "radius", n_boot=200)
+    row = table[table["value"] == head["value"]].iloc[0]
+    assert head["pooled"] == ""
+    assert (head["collisions_lo"], head["collisions_hi"]) == (
+        row["collisions_diff_lo"],
+        row["collisions_diff_hi"],
+    )
+    assert head["collisions_lo"] < head["collisions_hi"]

@@ -221,3 +221,25 @@ def test_a_publish_cut_short_leaves_a_folder_the_next_report_rewrites(
     # Every file there is listed by a manifest: the same report goes through without --force.
     assert main([str(sweeps / "a"), "--out", str(out), "--boot", "50"]) == 0
     assert sorted(set(_files(out)) - {MANIFEST}) == _listed(out)
+
+
+def test_the_newest_run_is_found_wherever_the_sweep_dir_put_it(tmp_path: Path) -> None:
+    """A sweep given ``hydra.sweep.dir=outputs/A`` (or a single run's ``hydra.run.dir``) counts
+    as much as one in ``outputs/multirun/``; a report or a model folder is no run."""
+    named = [
+        (tmp_path / "multirun" / "radius=0,3", 1_000_000, "sweep"),
+        (tmp_path / "A", 2_000_000, "sweep"),
+        (tmp_path / "mine" / "single", 3_000_000, "run"),
+    ]
+    for folder, when, kind in named:
+        job = folder / "radius=0" if kind == "sweep" else folder
+        job.mkdir(parents=True)
+        markers = [job / "status.json"] + ([folder / "multirun.yaml"] if kind == "sweep" else [])
+        for marker in markers:
+            marker.write_text("{}")
+            os.utime(marker, (when, when))
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "gru-1.json").write_text("{}")
+    assert latest_run(tmp_path) == tmp_path / "mine" / "single"
+    os.utime(tmp_path / "A" / "multirun.yaml", (4_000_000, 4_000_000))
+    assert latest_run(tmp_path) == tmp_path / "A"  # not its job folder: the sweep

@@ -158,7 +158,8 @@ def test_sweeping_the_perception_group_makes_no_fake_sweeps(tmp_path: Path) -> N
         run_tiny(sweep / name, perception=perception, env={"n_oagents": 2}, episodes=4)
     compile_report(sweep, tmp_path / "rep", n_boot=50)
     text = (tmp_path / "rep" / "README.md").read_text()
-    assert '## Against perception.name ("independent", "shared")' in text
+    assert "## Against perception (independent, shared)" in text
+    assert '"independent"' not in text and '"shared"' not in text  # values as the user typed
     assert "perception.range" not in text and "perception.budget_cells" not in text
     assert not list((tmp_path / "rep").glob("sweep_perception.r*.png"))
 
@@ -175,7 +176,7 @@ def test_a_sweep_whose_keys_have_no_pairs_is_still_reported(tmp_path: Path) -> N
     episodes["radius"] = 2
     summary = summarize(episodes, n_boot=20)
     text, pairs = sweep_section(episodes, summary, tmp_path, "", n_boot=20)
-    assert pairs.empty and "## Against sensing.name (fixed, periodic)" in text
+    assert pairs.empty and "## Against sensing (fixed, periodic)" in text
 
 
 def _summary(cells: int) -> pd.DataFrame:

@@ -1,7 +1,8 @@
 """``python -m sabench.report [PATH ...] [--out DIR] [--force] [--scorecard]``: the report of every
 job under each PATH.
 
-PATH defaults to the newest run or sweep under ``outputs/``. DIR defaults to ``PATH/report/``, the
+PATH defaults to the newest run or sweep under ``outputs/`` (wherever ``hydra.sweep.dir`` or
+``hydra.run.dir`` put it inside ``outputs/``). DIR defaults to ``PATH/report/``, the
 report of a single PATH beside the jobs it reports; a report of several PATHs needs ``--out DIR``:
 each PATH gets a sub-folder of DIR and ``DIR/README.md`` covers them all.
 
@@ -31,6 +32,7 @@ from pathlib import Path
 from sabench.errors import ResultsError
 from sabench.report import compile_report
 from sabench.report.manifest import SHOWN, foreign_files, read_manifest
+from sabench.text import plain
 
 #: The folder of a report written without ``--out``, inside the reported run or sweep folder.
 DEFAULT_SUBFOLDER = "report"
@@ -46,15 +48,31 @@ def _updated(folder: Path) -> float:
     return max(times) if times else folder.stat().st_mtime
 
 
+def run_folders(outputs: Path) -> list[Path]:
+    """Every run or sweep folder under ``outputs``, wherever ``hydra.run.dir`` or
+    ``hydra.sweep.dir`` put it: each folder of ``outputs/multirun/`` and ``outputs/run/`` (the
+    default places), a folder with ``multirun.yaml`` (a sweep elsewhere), and a job folder
+    (``status.json``) in none of those (a single run elsewhere). Reports and models hold
+    neither marker."""
+    if not outputs.is_dir():
+        return []
+    found = {p for kind in ("multirun", "run") for p in (outputs / kind).glob("*") if p.is_dir()}
+    found |= {p.parent for p in outputs.rglob("multirun.yaml")}
+    runs = [
+        p.parent
+        for p in outputs.rglob("status.json")
+        if p.parent not in found and not any(folder in p.parents for folder in found)
+    ]
+    return sorted(found | set(runs))
+
+
 def latest_run(outputs: Path) -> Path:
-    """The run or sweep folder under ``outputs`` whose jobs changed last.
+    """The run or sweep folder under ``outputs`` (:func:`run_folders`) whose jobs changed last.
 
     Raises:
         ResultsError: if there is none.
     """
-    candidates = [
-        p for kind in ("multirun", "run") for p in (outputs / kind).glob("*") if p.is_dir()
-    ]
+    candidates = run_folders(outputs)
     if not candidates:
         raise ResultsError(
             f"no run under {outputs}/ (run `python -m sabench.run` first, or give a PATH)"
@@ -82,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     parser = argparse.ArgumentParser(
         prog="python -m sabench.report",
-        description=__doc__,
+        description=plain(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(

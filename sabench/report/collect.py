@@ -223,13 +223,28 @@ def varying_settings(
     return {name: {k: c.get(k, "-") for k in varying} for name, c in configs.items()}
 
 
+def setting_text(value: str) -> str:
+    """A config value as a table shows it: a JSON string without its quotes (``"shared"`` ->
+    ``shared``); numbers, ``null``, lists and the absent ``-`` as they are."""
+    if value.startswith('"'):
+        try:
+            decoded = json.loads(value)
+        except ValueError:
+            return value
+        if isinstance(decoded, str):
+            return decoded
+    return value
+
+
 def add_settings(table: pd.DataFrame, settings: dict[str, dict[str, str]]) -> pd.DataFrame:
-    """Add the varying config keys as columns (named by their dotted key) to a ``job`` table."""
+    """Add the varying config keys as columns (named by their dotted key) to a ``job`` table,
+    each value as :func:`setting_text` shows it."""
     if table.empty:
         return table
     keys = sorted({k for s in settings.values() for k in s})
     for key in keys:
-        table[key] = table["job"].map(lambda j, key=key: settings.get(j, {}).get(key, "-"))
+        shown = {j: setting_text(s.get(key, "-")) for j, s in settings.items()}
+        table[key] = table["job"].map(lambda j, shown=shown: shown.get(j, "-"))
     return table
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sabench.report.aggregate import CELL_KEYS, _rng
+from sabench.report.aggregate import CELL_KEYS, _rng, bootstrap_ci
 from sabench.report.render import ci_text, time_unit
 from sabench.report.scorecard import values_label
 from sabench.report.sweep import _as_float, ordered_values, swept_keys
@@ -130,7 +130,13 @@ def headline(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.Da
             row["same_world"] = float((both["map_id"] == both["map_id_base"]).mean())
             for metric in metrics:
                 d = (both[metric] - both[f"{metric}_base"]).to_numpy(float)
-                lo, hi = pooled_ci(d, _rng(seed, "lead", key, value, metric), n_boot)
+                if others:
+                    lo, hi = pooled_ci(d, _rng(seed, "lead", key, value, metric), n_boot)
+                else:
+                    # The very pairs of the key's paired table (sweep.paired_over, no other
+                    # key): the same draw, so one comparison has one interval in the report.
+                    rng = _rng(seed, "sweep", key, value, {}, metric)
+                    lo, hi = bootstrap_ci(d, rng, n_boot)
                 row[f"{metric}_diff"] = float(np.nanmean(d)) if np.isfinite(d).any() else math.nan
                 row[f"{metric}_lo"], row[f"{metric}_hi"] = lo, hi
             rows.append(row)

@@ -74,6 +74,12 @@ def ordered_values(column: pd.Series) -> list[object]:
     return values
 
 
+def shown_key(key: str) -> str:
+    """A swept key as a heading names it: a group's option by the group (``perception.name`` ->
+    ``perception``, as the command line chose it: ``-m perception=independent,shared``)."""
+    return key.removesuffix(".name") if "." in key else key
+
+
 def file_name(key: str) -> str:
     """The figure of a swept key: ``sweep_<key>.png`` (``sweep_n_xagents.png``)."""
     return "sweep_" + re.sub(r"[^A-Za-z0-9_.-]", "_", key) + ".png"
@@ -174,12 +180,12 @@ def draw(summary: pd.DataFrame, key: str) -> Figure:
         ax.set_xticks(list(position.values()), [str(v) for v in values])
         if not numeric:
             ax.set_xlim(-0.5, len(values) - 0.5)
-        ax.set_xlabel(key)
+        ax.set_xlabel(shown_key(key))
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     if len(cells) > 1:
         legend_below(fig)
-    fig.suptitle(f"Against {key}: mean with 95% bootstrap CI (error bars)", fontsize=11)
+    fig.suptitle(f"Against {shown_key(key)}: mean with 95% bootstrap CI (error bars)", fontsize=11)
     return fig
 
 
@@ -265,7 +271,7 @@ def sweep_section(
     for key in keys:
         name = file_name(key)
         values = ", ".join(str(v) for v in ordered_values(summary[key]))
-        out.write(f"## Against {key} ({values})\n\n")
+        out.write(f"## Against {shown_key(key)} ({values})\n\n")
         if any(f"{m}_mean" in summary for m, _ in HEADLINE):
             figure(summary, key, out_dir / name)
             out.write(f"![headline metrics against {key}]({prefix}{name})\n\n")
