@@ -33,10 +33,10 @@ endif
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | grep -v '## MAINTAINERS' | \
-	  awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
+	  awk -F':.*## ' '{printf "  make %-16s %s\n", $$1, $$2}'
 	@echo "For maintainers (they overwrite committed files in baselines/ and reports/):"
 	@grep -E '^[a-zA-Z_-]+:.*## MAINTAINERS' $(MAKEFILE_LIST) | \
-	  awk -F':.*## MAINTAINERS: ' '{printf "  make %-14s %s\n", $$1, $$2}'
+	  awk -F':.*## MAINTAINERS: ' '{printf "  make %-16s %s\n", $$1, $$2}'
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "$(PYTHON) not found: set PYTHON=/path/to/python3.11"; exit 1; }

@@ -30,6 +30,7 @@ from sabench.sweeps import (
     expand,
     group_options,
     job_dir_name,
+    job_label,
     job_subdir,
     other_sweep_note,
     sampled_points,
@@ -181,8 +182,12 @@ def _check_keys(
                     f"{group}={base[group].name}; choose that option ({group}={owners[0]} "
                     f"{override.input_line})"
                 )
-            near = [k for k in keys if k.endswith(f".{key}")] or difflib.get_close_matches(
-                key, keys, n=3, cutoff=0.6
+            # A misspelt group (estimater=gru) is nearer a group's name than its keys.
+            near = difflib.get_close_matches(key, list(groups), n=1, cutoff=0.75)
+            near = (
+                near
+                or [k for k in keys if k.endswith(f".{key}")]
+                or difflib.get_close_matches(key, keys, n=3, cutoff=0.6)
             )
             where = f"unknown key '{key}' (in '{override.input_line}')"
             if near:
@@ -503,7 +508,7 @@ def plan(argv: Sequence[str]) -> Plan | None:
                 raise ConfigError(str(err).splitlines()[0]) from None
             except (HydraException, OmegaConfBaseException) as err:
                 raise ConfigError(_describe(err, " ".join(user))) from None
-            where = f" (job {','.join(point)})" if len(points) > 1 else ""
+            where = f" (job {job_label(point, exclude)})" if len(points) > 1 else ""
             try:
                 run_cfg = to_run_config(cfg)
                 _check_models(run_cfg, point)

@@ -226,6 +226,14 @@ def test_a_reused_sweep_folder_is_noted(tmp_path: Path) -> None:
         ),
         (["estimator=mine"], "with myconf/estimator/mine.yaml"),
         (["-m", "controller=game,mine"], "with myconf/controller/mine.yaml"),
+        (
+            ["estimater=gru"],
+            "unknown key 'estimater' (in 'estimater=gru'); did you mean 'estimator'?",
+        ),
+        (
+            ["-m", "radius=0,-3", "episodes=5", "hydra.sweep.dir=/tmp/sabench-never"],
+            "'radius' must be >= 0 (got -3) (job radius=-3,episodes=5)",
+        ),
     ],
 )
 def test_an_unknown_key_or_option_says_where_to_look(argv: list[str], message: str) -> None:
