@@ -128,3 +128,18 @@ def test_make_help_speaks_of_what_targets_run() -> None:
     helps = re.findall(r"^[a-zA-Z_-]+:.*## (.*)$", (ROOT / "Makefile").read_text(), re.MULTILINE)
     hits = [h for h in helps for p in HISTORY if re.search(p, h, re.IGNORECASE)]
     assert not hits, hits
+
+
+def test_what_the_front_page_says_of_make_run_is_the_committed_run() -> None:
+    """`make run`'s 100 episodes are the first 100 of the committed 500 (same seed): the blind
+    mean the front page quotes for them is read from the committed episodes."""
+    episodes = pd.read_csv(
+        ROOT
+        / "baselines"
+        / "controllers"
+        / "controller=game,episodes=500,radius=0"
+        / "episodes.csv.xz"
+    )
+    first = episodes.sort_values("episode").head(100)
+    quoted = f"{first['collisions_agent'].mean():.2g} agent collisions"
+    assert f"blind, its 100 episodes average {quoted}" in " ".join(README.read_text().split())
