@@ -104,3 +104,6 @@ def test_no_table_of_a_report_writes_scientific_notation(tmp_path: Path) -> None
         text = (tmp_path / "rep" / page).read_text()
         assert not SCIENTIFIC.search(text), SCIENTIFIC.search(text)
     assert "controller CPU (µs/episode)" in (tmp_path / "rep" / "README.md").read_text()
+    # A zero-width interval from a handful of episodes is said to be one.
+    for page in ("README.md", "summary.md"):
+        assert "the rule of three" in (tmp_path / "rep" / page).read_text()

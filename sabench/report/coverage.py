@@ -220,7 +220,10 @@ def danger_markdown(table: pd.DataFrame, horizons: pd.DataFrame, r_max: float) -
         "sight; age a: last seen a steps ago) is checked after the move against the true "
         "x-agent. Danger = P(met: same cell or swap) x 1 + P(ended next to it) x the near "
         "severity; *unflagged* counts only what the belief gave less than `risk.flag_prob`. "
-        f"Intervals: 95% bootstrap over episodes; R_max = {r_max}.\n\n"
+        f"Intervals: 95% bootstrap over episodes; R_max = {r_max}. A danger of 0 [0, 0] means "
+        "no belief of that age met the x-agent or ended next to it: with n beliefs the 95% "
+        "upper bound of that chance is about 3/n (the rule of three), so a few dozen beliefs "
+        "say little.\n\n"
     )
     keys = [k for k in horizons.columns if k not in ("danger_trust_age", "ages_seen")]
     rows = [

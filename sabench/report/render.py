@@ -78,6 +78,14 @@ def time_unit(values: object, seconds: float) -> tuple[str, float]:
     return name, seconds / size
 
 
+#: What an interval [0, 0] means: the bootstrap resamples only what was seen.
+ZERO_EVENTS = (
+    "An interval [0, 0] (or [1, 1] for a rate) means no episode differed: resampling cannot "
+    "bound what it never saw; for an event seen in none of n episodes, the 95% upper bound of "
+    "its rate per episode is about 3/n (the rule of three: 0.03 at n = 100)."
+)
+
+
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     """A GitHub-flavoured Markdown table."""
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -136,8 +144,8 @@ def results_markdown(summary: pd.DataFrame, prefix: str = "") -> str:
     out.write("## Results\n\n")
     out.write(
         "Each cell: mean [95% bootstrap CI] over episodes. What each column measures is in "
-        f"`{prefix}summary.md`; standard deviations and the CI bounds in `{prefix}summary.csv`."
-        "\n\n"
+        f"`{prefix}summary.md`; standard deviations and the CI bounds in `{prefix}summary.csv`. "
+        f"{ZERO_EVENTS}\n\n"
     )
     out.write(_results_table(summary))
     out.write("\n")
@@ -171,7 +179,7 @@ def summary_markdown(summary: pd.DataFrame, jobs: list[Job], source: Path, extra
         out.write(extra)
         return out.getvalue()
     out.write("## Results\n\n")
-    out.write("Each cell: mean [95% bootstrap CI] over episodes.\n\n")
+    out.write(f"Each cell: mean [95% bootstrap CI] over episodes. {ZERO_EVENTS}\n\n")
     out.write(_results_table(summary))
     out.write("\n## What the columns are\n\n")
     for metric, label, _ in shown_metrics(summary):
