@@ -162,6 +162,9 @@ def test_sweeping_the_perception_group_makes_no_fake_sweeps(tmp_path: Path) -> N
     assert '"independent"' not in text and '"shared"' not in text  # values as the user typed
     assert "perception.range" not in text and "perception.budget_cells" not in text
     assert not list((tmp_path / "rep").glob("sweep_perception.r*.png"))
+    # One m (2): the team section is a table, with no line against m.
+    assert "## Many o-agents: collisions and time\n" in text
+    assert not (tmp_path / "rep" / "team_collisions.png").exists()
 
 
 def test_a_sweep_whose_keys_have_no_pairs_is_still_reported(tmp_path: Path) -> None:

@@ -242,10 +242,14 @@ def team_section(
     buf = io.StringIO()
     table.to_csv(buf, index=False, float_format="%.6g")
     atomic_write_text(out_dir / "team.csv", buf.getvalue())
-    figure(table, COLLISION_PANELS, "Collisions per episode", out_dir / "team_collisions.png")
-    figure(table, TIME_PANELS, "Makespan and sum of costs", out_dir / "team_time.png")
+    # Against m only when m varies: one value of m is a table, not a line.
+    against_m = table["n_oagents"].nunique() > 1
+    if against_m:
+        figure(table, COLLISION_PANELS, "Collisions per episode", out_dir / "team_collisions.png")
+        figure(table, TIME_PANELS, "Makespan and sum of costs", out_dir / "team_time.png")
     out = io.StringIO()
-    out.write("## Many o-agents: collisions and time against m\n\n")
+    title = "collisions and time against m" if against_m else "collisions and time"
+    out.write(f"## Many o-agents: {title}\n\n")
     out.write(
         "Each point: the mean over episodes of one setting of m o-agents [95% bootstrap CI over "
         "episodes], one line per perception setting. csr: share of episodes where every "
@@ -258,8 +262,9 @@ def team_section(
         "itself (one cell sent to two receivers can be new to both); CPU: decision time per "
         "o-agent step.\n\n"
     )
-    out.write(f"![collisions against m]({prefix}team_collisions.png)\n\n")
-    out.write(f"![makespan and sum of costs against m]({prefix}team_time.png)\n\n")
+    if against_m:
+        out.write(f"![collisions against m]({prefix}team_collisions.png)\n\n")
+        out.write(f"![makespan and sum of costs against m]({prefix}team_time.png)\n\n")
     keys = [k for k in group_keys(table) if k not in ("n_oagents", *PERCEPTION)]
     shown = [k for k in keys if table[k].nunique(dropna=False) > 1]
     metrics = [(m, label) for m, label in TEAM_METRICS if m != "cost_per_oagent"]
