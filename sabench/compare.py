@@ -51,6 +51,16 @@ HEADLINE: tuple[str, ...] = (
     "decision_cpu_us_per_step",
     "sensing_cells",
 )
+#: How the paired table names each headline metric (with its unit).
+HEADLINE_LABELS: dict[str, str] = {
+    "success": "Δ success rate",
+    "steps": "Δ steps",
+    "collisions_agent": "Δ agent collisions",
+    "collisions": "Δ collisions (all kinds)",
+    "detour": "Δ detour (steps)",
+    "decision_cpu_us_per_step": "Δ decision CPU (µs/step)",
+    "sensing_cells": "Δ cells sensed per episode",
+}
 #: Config keys that set the world an episode is played in: sides that differ in one of them
 #: cannot be paired.
 WORLD_PREFIXES: tuple[str, ...] = ("env.", "size", "seed")
@@ -325,10 +335,12 @@ def paired_markdown(
             d, lo, hi = r[f"{m}_diff"], r[f"{m}_lo"], r[f"{m}_hi"]
             cells.append("–" if pd.isna(d) else ci_text(d, lo, hi, sign=True))
         rows.append(cells)
-    out.write(markdown_table([*keys, "pairs", *metrics], rows))
+    header = [*keys, "pairs", *(HEADLINE_LABELS.get(m, m) for m in metrics)]
+    out.write(markdown_table(header, rows))
     out.write(
-        "\nEach entry: mean of B minus A over the paired episodes [95% bootstrap CI]; "
-        "decision CPU is thread time of the o-agent.\n"
+        "\nEach entry: mean of B minus A over the paired episodes [95% bootstrap CI], per "
+        "episode; decision CPU is thread time of the o-agent; cells sensed: the window cells and "
+        "line-of-sight cells its sensing policy paid for (`sensing_cells`).\n"
     )
     return out.getvalue()
 

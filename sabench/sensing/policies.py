@@ -11,7 +11,7 @@ Cost of a step (``sensing_cells``): the window's cells (``(2r + 1)**2`` for a sq
 crosses (what the scan checks for obstacles). The window is the o-agent's decision and timed as
 such; the cost is counted by the runner from the true x-agents, never shown to the o-agent.
 
-- ``fixed``: the square of radius ``r_max`` every step (today's runs, exactly).
+- ``fixed``: the square of radius ``r_max`` every step (the paper's sensing).
 - ``periodic``: that square every ``k`` steps (steps ``0, k, 2k, ...``), blind in between.
 - ``risk``: a window whose radius is chosen each step in ``[r_min, r_max]`` (rule in
   :class:`RiskSensing`).
