@@ -111,7 +111,7 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 	$(VENV)/bin/ruff check --fix sabench tests
 	$(VENV)/bin/ruff format sabench tests
 
-bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tables; ~17 min)
+bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tables; about 25 min)
 	$(PY) -m sabench.bench $(BENCH_ARGS)
 
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)

@@ -5,10 +5,10 @@ gives a ratio to a reference measured in the same run (a bare numpy grid step wi
 and no line of sight, the floor any grid env in Python pays).
 
 Examples:
-    python -m sabench.bench                     # every section, about 17 minutes on 2 cores
+    python -m sabench.bench                     # every section, about 25 minutes on 2 cores
     python -m sabench.bench --sections micro    # the CLI, env, runner, controller tables (1.5 min)
-    python -m sabench.bench --sections presets  # the paper presets end to end (about 5 min)
-    python -m sabench.bench --sections train    # training every model they need (about 11 min)
+    python -m sabench.bench --sections presets  # the paper presets end to end (about 8 min)
+    python -m sabench.bench --sections train    # training every model they need (about 15 min)
     python -m sabench.bench --quick             # shorter micro runs, for a smoke check
 
 The ``micro`` section opens with the command line's table: how long ``python -m sabench.run``
