@@ -36,7 +36,13 @@ import pandas as pd
 from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
 from sabench.report.aggregate import _rng, bootstrap_ci
-from sabench.report.collect import NEUTRAL_KEYS, episodes_file, find_jobs, job_config
+from sabench.report.collect import (
+    NEUTRAL_KEYS,
+    episodes_file,
+    find_jobs,
+    job_config,
+    varying_keys,
+)
 from sabench.report.render import ci_text, markdown_table
 from sabench.runner import TIMING_COLUMNS
 from sabench.text import plain
@@ -170,13 +176,12 @@ def _navigation_jobs(root: Path) -> dict[str, dict[str, str]]:
 
 
 def _varying(configs: dict[str, dict[str, str]]) -> set[str]:
-    keys = {k for c in configs.values() for k in c}
+    """The keys that vary within one side: an option's own keys only within that option
+    (``-m estimator=gru,kalman`` varies ``estimator.name``, not the GRU's ``hidden``)."""
     return {
         k
-        for k in keys
-        if k not in NEUTRAL_KEYS
-        and not k.startswith("hydra")
-        and len({c.get(k, "-") for c in configs.values()}) > 1
+        for k in varying_keys(configs.values())
+        if k not in NEUTRAL_KEYS and not k.startswith("hydra")
     }
 
 

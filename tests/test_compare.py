@@ -111,3 +111,28 @@ def test_the_paired_table_writes_plain_signed_decimals() -> None:
     row |= {"decision_cpu_us_per_step_lo": 1100.0, "decision_cpu_us_per_step_hi": 1400.0}
     text = paired_markdown(pd.DataFrame([row]), {}, Path("A"), Path("B"))
     assert "| 3 | 100 | +0.00004 [-0.00002, +0.0001] | +1234 [+1100, +1400] |" in text
+
+
+def test_sweeping_an_option_pairs_cells_by_the_option_alone(tmp_path) -> None:
+    """Each side sweeps the estimator (last_action, kalman): the cells are the options, not
+    every key that one option has and the other lacks."""
+    from sabench.compare import main, paired
+    from sabench.controllers import GameConfig
+    from sabench.estimators import KalmanConfig, LastActionConfig
+    from tests.helpers import run_tiny
+
+    for side, radius in (("A", 2), ("B", 3)):
+        for name, estimator in (("last_action", LastActionConfig()), ("kalman", KalmanConfig())):
+            run_tiny(
+                tmp_path / side / f"estimator={name}",
+                controller=GameConfig(),
+                estimator=estimator,
+                radius=radius,
+            )
+    table = paired(tmp_path / "A", tmp_path / "B", n_boot=50)
+    keys = [c for c in table.columns if c == "pairs" or not c.endswith(("_a", "_b", "_diff"))]
+    keys = [k for k in keys if not k.endswith(("_lo", "_hi"))]
+    assert keys == ["estimator.name", "pairs"]
+    assert sorted(table["estimator.name"]) == ["kalman", "last_action"]
+    assert main([str(tmp_path / "A"), str(tmp_path / "B"), "--out", str(tmp_path / "c")]) == 0
+    assert "estimator.process_var" not in (tmp_path / "c" / "paired.md").read_text()

@@ -203,24 +203,34 @@ def varying_settings(
     ``perception.range`` that only ``shared`` has.
     """
     configs = {job.name: job_config(job) for job in jobs}
-    keys = sorted({k for c in configs.values() for k in c})
-    groups = option_groups(configs.values())
+    varying = [
+        k
+        for k in varying_keys(configs.values())
+        if k not in neutral and k not in COLUMN_KEYS and not k.startswith("hydra")
+    ]
+    return {name: {k: c.get(k, "-") for k in varying} for name, c in configs.items()}
+
+
+def varying_keys(configs: Iterable[dict[str, str]]) -> list[str]:
+    """The flat config keys whose values differ between ``configs``, sorted; an option's own
+    keys (:func:`option_groups`) count only when they differ between configs of that option.
+
+    What the report (:func:`varying_settings`) and ``sabench.compare`` split cells by.
+    """
+    configs = list(configs)
+    keys = sorted({k for c in configs for k in c})
+    groups = option_groups(configs)
 
     def varies(key: str) -> bool:
         group = key.split(".", 1)[0]
         if group in groups and key != f"{group}.name":
             by_option: dict[str, set[str]] = {}
-            for c in configs.values():
+            for c in configs:
                 by_option.setdefault(c.get(f"{group}.name", ""), set()).add(c.get(key, "-"))
             return any(len(values) > 1 for values in by_option.values())
-        return len({c.get(key, "-") for c in configs.values()}) > 1
+        return len({c.get(key, "-") for c in configs}) > 1
 
-    varying = [
-        k
-        for k in keys
-        if k not in neutral and k not in COLUMN_KEYS and not k.startswith("hydra") and varies(k)
-    ]
-    return {name: {k: c.get(k, "-") for k in varying} for name, c in configs.items()}
+    return [k for k in keys if varies(k)]
 
 
 def setting_text(value: str) -> str:
