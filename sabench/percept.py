@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import NamedTuple
 
 from sabench.envs.maps import GridMap
@@ -45,20 +46,33 @@ class Briefing:
         return self.map.size
 
 
+#: No sighting is late: every one was sensed at the step it is handed over.
+CURRENT: Mapping[int, int] = MappingProxyType({})
+
+
 class Percept(NamedTuple):
     """What the o-agent perceives at one step (immutable; a named tuple, cheap to make per step).
 
     Attributes:
         t: Steps taken so far in the episode.
-        obs: The observation vector ``((2r+1)**2 + 2,)`` of the env.
+        obs: The observation vector ``((2r+1)**2 + 2,)`` of the env (its window marks only the
+            x-agents sensed at this step).
         pos: The o-agent's own cell.
-        visible: The x-agents observed now: index -> cell.
+        visible: The x-agents reported now: index -> the cell they were sensed in.
+        ages: Per reported x-agent, the steps since it was sensed (0, or absent: sensed now; a
+            late detection, ``env.sensing_delay``, is a sighting of that age, which the
+            decision flow hands the controller as an estimate, never as a current cell).
     """
 
     t: int
     obs: ObsArray
     pos: Cell
     visible: Mapping[int, Cell]
+    ages: Mapping[int, int] = CURRENT
+
+    def sensed_at(self, index: int) -> int:
+        """The step at which x-agent ``index``'s reported cell was sensed."""
+        return self.t - self.ages.get(index, 0)
 
 
 class XAgentBelief(NamedTuple):

@@ -91,3 +91,109 @@ def test_estimators_take_a_reported_jump(name: str) -> None:
     dist = est.predict(0, 2, 1)
     assert dist and abs(sum(dist.values()) - 1.0) < 1e-6
     assert est.rollout(0, 2).origin == (7, 7)
+
+
+# --- Sightings keep their time -----------------------------------------------------------------
+
+
+def test_a_late_detection_says_how_old_it_is_and_is_no_current_occupancy() -> None:
+    """With sensing_delay = 2 the env reports at t what it sensed at t - 2, with age 2, and its
+    window marks none of it: it is the perfect env's window without its x-agents."""
+    kwargs = {"size": 12, "radius": 5, "n_xagents": 3, "obstacle_density": 0.1}
+    env, perfect = GridWorldEnv(**kwargs, sensing_delay=2), GridWorldEnv(**kwargs)
+
+    def without_xagents(obs: np.ndarray) -> np.ndarray:
+        out = obs.copy()
+        (r, c), w = perfect.agent_pos, 2 * 5 + 1
+        for xr, xc in perfect.observed_cells().values():
+            out[(xr - r + 5) * w + xc - c + 5] = 0.0
+        return out
+
+    obs, _ = env.reset(seed=1)
+    clear, _ = perfect.reset(seed=1)
+    assert env.observed_ages() == {} and np.array_equal(obs, without_xagents(clear))
+    rng = np.random.default_rng(1)
+    late_steps = marked_steps = 0
+    for _ in range(30):
+        a = int(rng.integers(4))
+        obs, _, term, trunc, _ = env.step(a)
+        clear, *_ = perfect.step(a)
+        ages = env.observed_ages()
+        assert set(ages) == set(env.observed_cells())
+        assert all(age == 2 for age in ages.values())
+        late_steps += bool(ages)
+        marked_steps += not np.array_equal(clear, without_xagents(clear))
+        assert np.array_equal(obs, without_xagents(clear))
+        assert perfect.observed_ages() == dict.fromkeys(perfect.observed_cells(), 0)
+        if term or trunc:
+            break
+    assert late_steps >= 3 and marked_steps >= 3  # the check saw x-agents in both envs
+
+
+def test_an_x_agent_remembers_the_goal_it_held_at_each_step() -> None:
+    env = GridWorldEnv(size=8, radius=0, obstacle_density=0.0, epsilon=0.0)
+    env.reset(seed=3)
+    policy = env.xagent_policies[0]
+    goals = [policy.goal]
+    for _ in range(40):
+        env.step(0)
+        goals.append(policy.goal)
+    assert len(set(goals)) > 2, "the x-agent should reach and redraw its goal"
+    assert policy.moves == 40
+    assert [policy.goal_after(m) for m in range(41)] == goals
+
+
+def _flow(estimator: str, trust_horizon: int = 7):
+    from sabench.controllers import GameConfig, SituationalAgent
+
+    env = GridWorldEnv(size=12, radius=3, obstacle_density=0.0)
+    env.reset(seed=0)
+    agent = SituationalAgent(GameConfig().build(3, None), ESTIMATORS[estimator]().build(), 7)
+    agent.reset(Briefing(env.grid_map, (0, 0), (11, 11), 3), env)
+    return env, agent
+
+
+@pytest.mark.parametrize("name", ["last_action", "kalman", "gru", "goal", "oracle"])
+def test_a_late_sighting_is_handed_over_as_an_estimate_from_its_own_step(name: str) -> None:
+    """A sighting of age 2 at step 6 is folded in as a sighting of step 4 and handed to the
+    controller as an estimate (no current cell, age 2): the prediction two steps ahead of it."""
+    from sabench.controllers import Branch, Percept
+
+    env, agent = _flow(name)
+    window = np.zeros(51, dtype=np.float32)
+    for t, cell in ((2, (2, 2)), (3, (2, 3))):
+        agent.prepare(Percept(t + 2, window, (0, 0), {0: cell}, {0: 2}))
+    branch, beliefs, _ = agent.prepare(Percept(6, window, (0, 0), {0: (2, 4)}, {0: 2}))
+    assert branch == Branch.ESTIMATING
+    (belief,) = beliefs
+    assert belief.cell is None and belief.steps_since_seen == 2
+    track = agent.estimator.tracks[0]
+    assert (track.cell, track.t, track.length) == ((2, 4), 4, 3)  # a track of steps 2, 3, 4
+    reference = ESTIMATORS[name]().build()
+    reference.reset(Briefing(env.grid_map, (0, 0), (11, 11), 3), env)
+    for t, cell in ((2, (2, 2)), (3, (2, 3)), (4, (2, 4))):
+        reference.observe(t, {0: cell})
+    assert dict(belief.cells) == pytest.approx(dict(reference.predict(0, 6, 0)))
+    assert dict(belief.next_cells) == pytest.approx(dict(reference.predict(0, 6, 1)))
+
+
+def test_a_late_sighting_older_than_the_trust_horizon_is_not_acted_on() -> None:
+    from sabench.controllers import Branch, Percept
+
+    _, agent = _flow("last_action")
+    agent.trust_horizon = 1
+    window = np.zeros(51, dtype=np.float32)
+    branch, beliefs, _ = agent.prepare(Percept(5, window, (0, 0), {0: (2, 4)}, {0: 2}))
+    assert branch == Branch.SHORTEST and not beliefs
+
+
+def test_without_an_estimator_a_late_sighting_is_not_a_current_one() -> None:
+    """`none` predicts nothing: a late detection tells it nothing about now."""
+    from sabench.controllers import Branch, Percept
+
+    _, agent = _flow("none")
+    window = np.zeros(51, dtype=np.float32)
+    branch, beliefs, _ = agent.prepare(Percept(5, window, (0, 0), {0: (2, 4)}, {0: 1}))
+    assert branch == Branch.SHORTEST and not beliefs
+    branch, beliefs, _ = agent.prepare(Percept(6, window, (0, 0), {0: (2, 5)}))
+    assert branch == Branch.OBSERVED and beliefs[0].cell == (2, 5)

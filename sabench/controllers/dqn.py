@@ -203,7 +203,9 @@ class FlowTrainingEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         env = self.env
         agent = self.agent
         while True:
-            percept = Percept(self._t, obs, env.agent_pos, env.observed_cells())
+            cells = env.observed_cells()
+            ages = env.observed_ages() if env.sensing_delay else {}
+            percept = Percept(self._t, obs, env.agent_pos, cells, ages)
             branch, beliefs, planned = agent.prepare(percept)
             if branch != Branch.SHORTEST or env.radius == 0:
                 # Blind (radius 0): the flow never hands the DQN a decision, so the model of

@@ -5,6 +5,8 @@ Per step, in this order:
 1. an x-agent is observed -> the learning controller decides (branch ``observed``);
 2. none is observed, but one was seen within the last ``trust_horizon`` steps and the estimator
    is active -> the controller decides on the estimator's prediction (branch ``estimating``);
+   a late detection (``env.sensing_delay``) counts as a sighting of the step it was sensed at,
+   so it is handed over as an estimate of where the x-agent is now;
 3. otherwise -> the shortest path on the static map (branch ``shortest``).
 
 Every decision's branch is returned and counted, so results can say who decided each step.
@@ -37,6 +39,16 @@ class Branch(IntEnum):
 
 #: Column-friendly names of the branches, in :class:`Branch` order.
 BRANCH_NAMES: tuple[str, ...] = ("observed", "estimating", "shortest")
+
+
+def _by_sensing_step(
+    tracked: Mapping[int, tuple[int, int]], ages: Mapping[int, int], t: int
+) -> list[tuple[int, dict[int, tuple[int, int]]]]:
+    """The sightings grouped by the step they were sensed at, oldest first."""
+    groups: dict[int, dict[int, tuple[int, int]]] = {}
+    for index, cell in tracked.items():
+        groups.setdefault(t - ages.get(index, 0), {})[index] = cell
+    return sorted(groups.items())
 
 
 class SituationalAgent:
@@ -125,6 +137,11 @@ class SituationalAgent:
         r, c = percept.pos
         planned = path.next_action(r * self._size + c)
         visible = percept.visible
+        ages = percept.ages
+        # A late detection (env.sensing_delay) is a sighting of the step it was sensed at: the
+        # estimator folds it in at that step and predicts forward from it, and the controller
+        # gets it as an estimate, never as the x-agent's cell now.
+        current = {i: c for i, c in visible.items() if not ages.get(i)} if ages else visible
         tracked = visible
         if self.untracked and visible:
             tracked = {i: c for i, c in visible.items() if i not in self.untracked}
@@ -134,14 +151,21 @@ class SituationalAgent:
         clock = time.thread_time
         if active:
             t0 = clock()
-            estimator.observe(t, tracked)
+            if ages:
+                for sensed, part in _by_sensing_step(tracked, ages, t):
+                    estimator.observe(sensed, part)
+            else:
+                estimator.observe(t, tracked)
             self.estimator_cpu_s += clock() - t0
         if visible:
+            last_seen = self._last_seen
             for index in tracked:
-                self._last_seen[index] = t
+                sensed = t - ages.get(index, 0) if ages else t
+                if last_seen.get(index, -1) < sensed:
+                    last_seen[index] = sensed
             if self.regions is not None:
                 for index, cell in tracked.items():
-                    self.regions.seen(index, t, cell)
+                    self.regions.seen(index, t - ages.get(index, 0) if ages else t, cell)
         elif not active or not self._last_seen:
             return Branch.SHORTEST, [], planned  # nothing in sight, nothing to estimate
         beliefs: list[XAgentBelief] = []
@@ -151,13 +175,13 @@ class SituationalAgent:
             if 0 < t - seen <= self.trust_horizon
         ]
         t0 = clock()
-        if visible:
+        if current:
             branch = Branch.OBSERVED
-            beliefs = [self._observed(i, cell, t) for i, cell in visible.items()]
+            beliefs = [self._observed(i, cell, t) for i, cell in current.items()]
             if active:
                 # Hidden but recently seen x-agents stay in the picture while others are seen.
                 beliefs += [self._estimated(i, age, t) for i, age in recent]
-        elif recent:
+        elif recent and active:
             branch = Branch.ESTIMATING
             beliefs = [self._estimated(i, age, t) for i, age in recent]
         else:

@@ -87,7 +87,10 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
     paper writes the dimension as ``r**2 + 1``; its own matrix (eq. 3-5) has ``(2r+1)**2`` entries
     plus ``d_rel``, which is the reading taken here. An x-agent is observed when it is inside the
     window and the Bresenham line from the o-agent to it crosses no obstacle. With ``r = 0`` the
-    window is the o-agent's own cell and nothing is ever observed (docs/model.md).
+    window is the o-agent's own cell and nothing is ever observed (docs/model.md). With imperfect
+    sensors the window marks the detections sensed at this step only: a late one
+    (``sensing_delay``) is no current occupancy, and reaches the o-agent through
+    :meth:`observed_cells` with its age (:meth:`observed_ages`).
 
     ## Action space
     ``Discrete(4)``: 0 up, 1 left, 2 down, 3 right (paper, Sec. III-C). There is no wait action.
@@ -132,6 +135,10 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         reward_step: Cost of every step.
         reward_collision: Cost of every collision (``chi``).
         reward_goal: Bonus for reaching the goal.
+        detect_prob: Probability that a visible x-agent is detected at a step.
+        position_noise: Probability that a detection is reported in a random free neighbour.
+        sensing_delay: Steps by which detections arrive late: a detection sensed at step ``s``
+            is reported at ``s + sensing_delay``, with its age (:meth:`observed_ages`).
 
     Raises:
         ConfigError: if an argument is out of range (before anything is built).
@@ -183,8 +190,10 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         self.sensing_delay = int(sensing_delay)
         self._imperfect = detect_prob < 1.0 or position_noise > 0.0 or sensing_delay > 0
         self._noise: np.random.Generator | None = None
-        self._pending: deque[dict[int, Cell]] = deque()
+        self._pending: deque[tuple[int, dict[int, Cell]]] = deque()
         self._reported: dict[int, Cell] = {}
+        #: The step at which the detections reported now were sensed.
+        self._reported_t = 0
         w = 2 * self.radius + 1
         self._window = w
         self._obs_len = w * w + 2
@@ -263,6 +272,14 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         if self._imperfect:
             return dict(self._reported)
         return {i: self._xpos[i] for i in self._visible}
+
+    def observed_ages(self) -> dict[int, int]:
+        """Per x-agent reported this step (:meth:`observed_cells`), the steps since it was
+        sensed: 0 for a detection of this step, ``sensing_delay`` for a late one."""
+        if self._imperfect:
+            age = self._t - self._reported_t
+            return dict.fromkeys(self._reported, age)
+        return dict.fromkeys(self._visible, 0)
 
     @property
     def steps(self) -> int:
@@ -405,11 +422,13 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
                 if free:
                     cell = free[int(noise.integers(len(free)))]
             now[i] = cell
-        self._pending.append(now)
+        self._pending.append((self._t, now))
         if len(self._pending) > self.sensing_delay:
-            self._reported = self._pending.popleft()
+            self._reported_t, self._reported = self._pending.popleft()
         else:
-            self._reported = {}
+            self._reported_t, self._reported = self._t, {}
+        if self._reported_t != self._t:
+            return  # late detections are no current occupancy: the window shows none of them
         r, c = self._pos
         rad, w = self.radius, self._window
         for xr, xc in self._reported.values():

@@ -53,11 +53,28 @@ class XAgentPolicy(ABC):
         self.start = start
         self.goal = goal
         self.path = path
+        #: Moves made so far (the env's step count: x-agents move once a step).
+        self.moves = 0
+        #: Each goal change: (the moves after which it took effect, the goal held before it).
+        self._changes: list[tuple[int, int]] = []
         self._width = world.size + 2
         # Flat offsets of the four moves in the padded ``blocked`` layout, in action order.
         w = self._width
         self._pad_offsets = (-w, -1, w, 1)
         self._flat_offsets = (-world.size, -1, world.size, 1)
+
+    def goal_after(self, moves: int) -> int:
+        """The goal the x-agent held after ``moves`` moves: what the ``oracle`` reads for a
+        sighting sensed at that step (a late detection's goal may since have been redrawn)."""
+        for changed, before in self._changes:
+            if changed > moves:
+                return before
+        return self.goal
+
+    def _set_goal(self, goal: int, path: NextHopField) -> None:
+        """Take ``goal`` as the new goal at this move, remembering the one it replaces."""
+        self._changes.append((self.moves + 1, self.goal))
+        self.goal, self.path = goal, path
 
     def next_goals(self, arrived: int) -> npt.NDArray[np.int64]:
         """Flat goals, equally likely, that the policy may draw on arriving at flat ``arrived``.
@@ -122,6 +139,7 @@ class EpsilonShortest(XAgentPolicy):
         nxt = self.random_move(cell) if self.stream() < self.epsilon else int(self.path.pred[cell])
         if nxt == self.goal:
             self._new_goal(nxt)
+        self.moves += 1
         return nxt
 
     def _new_goal(self, cell: int) -> None:
@@ -133,7 +151,7 @@ class EpsilonShortest(XAgentPolicy):
                 continue
             path = self.world.field_to(goal)
             if path.reachable(cell):
-                self.goal, self.path = goal, path
+                self._set_goal(goal, path)
                 return
 
 
@@ -162,7 +180,7 @@ class Patrol(EpsilonShortest):
         goal, self._other = self._other, self.goal
         if goal not in self._fields:
             self._fields[goal] = self.world.field_to(goal)
-        self.goal, self.path = goal, self._fields[goal]
+        self._set_goal(goal, self._fields[goal])
 
 
 class RandomWalk(XAgentPolicy):
@@ -172,6 +190,7 @@ class RandomWalk(XAgentPolicy):
     goal_free = True
 
     def move(self, cell: int) -> int:
+        self.moves += 1
         return self.random_move(cell)
 
     def transition(self, cell: int) -> dict[int, float]:

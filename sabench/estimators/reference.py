@@ -102,8 +102,9 @@ class OracleEstimator(Estimator):
         self._hops = np.zeros((0, 0), dtype=np.int8)
 
     def _update(self, index: int, track: Track, new_track: bool) -> None:
-        """Remember the x-agent's goal as it is at this observation."""
-        track.extra["goal"] = self._policies[index].goal
+        """Remember the x-agent's goal as it was when this sighting was sensed (a late
+        detection's goal may since have been redrawn)."""
+        track.extra["goal"] = self._policies[index].goal_after(track.t)
 
     def _rollout(self, index: int, track: Track) -> Rollout:
         policy = self._policies[index]

@@ -193,6 +193,7 @@ def run_episode(
         sensing.reset()
     cost = SensingCost(env)
     last_sensed: int | None = None
+    late = env.sensing_delay > 0
     while not (terminated or truncated):
         # Only the observed x-agents reach the o-agent; the others stay hidden from it.
         visible = observed_cells()
@@ -208,7 +209,11 @@ def run_episode(
             window = Window.square(env.radius)
         if visible:
             last_sensed = t
-        percept = Percept(t, obs, pos, visible)
+        if late:  # late detections keep their age: sightings of the step they were sensed at
+            ages = env.observed_ages()
+            percept = Percept(t, obs, pos, visible, {i: ages[i] for i in visible})
+        else:
+            percept = Percept(t, obs, pos, visible)
         action, branch = act(percept)
         decision_s += clock() - t0
         cost.add(window, pos)
