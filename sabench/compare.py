@@ -42,6 +42,7 @@ from sabench.report.collect import (
     find_jobs,
     job_config,
     varying_keys,
+    with_added_columns,
 )
 from sabench.report.render import ci_text, markdown_table
 from sabench.runner import TIMING_COLUMNS
@@ -80,7 +81,8 @@ def _tables(job_dir: Path, ignore: tuple[str, ...] = ()) -> dict[str, pd.DataFra
     file = episodes_file(job_dir)
     if file is not None:
         drop = [*TIMING_COLUMNS, *ignore]
-        out["episodes"] = pd.read_csv(file).drop(columns=drop, errors="ignore")
+        table = with_added_columns(pd.read_csv(file))
+        out["episodes"] = table.drop(columns=drop, errors="ignore")
     for name in ("horizons.csv", "horizon_episodes.csv"):
         if (job_dir / name).exists():
             table = pd.read_csv(job_dir / name)

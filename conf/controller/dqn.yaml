@@ -1,7 +1,7 @@
 # stable-baselines3 DQN (MlpPolicy, two hidden layers of 128; paper Sec. IV-A) inside the flow.
 # Schema: sabench.controllers.dqn.DQNConfig. One model per radius, found by a hash of the keys
-# below (all but model_dir, train_if_missing, model and belief) and the radius, in baselines/models, then
-# outputs/models; a missing one is trained on demand.
+# below (all but model_dir, train_if_missing, model, belief and max_risk) and the radius, in
+# baselines/models, then outputs/models; a missing one is trained on demand.
 defaults:
   - base_dqn
 
@@ -69,3 +69,6 @@ model: null
 # or region (every cell of its calibrated region, and each x-agent's next-move region). Not
 # part of the model's key.
 belief: distribution
+# Risk budget delta: the argmax over the moves whose predicted collision probability is within
+# it (the least risky move when none is). null: no budget. Not part of the model's key.
+max_risk: null

@@ -10,3 +10,6 @@ chi: 10.0
 # What phi_col weighs: distribution (the estimator's prediction) or region (every cell of its
 # calibrated prediction region counted as occupied; conformal.alpha sets the level).
 belief: distribution
+# Risk budget delta: a move whose predicted collision probability (phi_col) exceeds it is
+# excluded; when every move does, the least risky is taken (a forced step). null: no budget.
+max_risk: null

@@ -3,6 +3,11 @@
 It ignores x-agents entirely: what the flow hands it, observed or estimated, changes nothing.
 The path comes from one breadth-first search per episode (on a unit-cost grid BFS gives the same
 distances as Dijkstra's algorithm at a fraction of the cost).
+
+With a risk budget (``controller.max_risk``, :mod:`sabench.controllers.shield`) it is the
+shortest path behind a shield: when its move's predicted collision probability exceeds the
+budget, it takes the allowed move nearest the goal (ties: action order), or, when none is
+allowed, the least risky move.
 """
 
 from __future__ import annotations
@@ -17,7 +22,9 @@ from sabench.controllers.base import (
     Percept,
     XAgentBelief,
 )
-from sabench.envs.maps import NextHopField
+from sabench.controllers.shield import RiskShield, check_max_risk, collision_probs
+from sabench.envs.maps import GridMap, NextHopField
+from sabench.types import MOVES
 
 
 class DijkstraController(Controller):
@@ -25,21 +32,44 @@ class DijkstraController(Controller):
 
     name = "dijkstra"
 
-    def __init__(self) -> None:
+    def __init__(self, max_risk: float | None = None) -> None:
+        self.shield = RiskShield(max_risk)
         self._path: NextHopField | None = None
+        self._world: GridMap | None = None
         self._size = 0
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
         """Keep the shortest-path field of this episode."""
         self._path = path
+        self._world = briefing.map
         self._size = briefing.size
+        self.shield.reset()
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
-        """The shortest-path move from the o-agent's cell."""
-        if self._path is None:
+        """The shortest-path move from the o-agent's cell (behind the shield, if any)."""
+        path, world = self._path, self._world
+        if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
         r, c = percept.pos
-        return self._path.next_action(r * self._size + c)
+        planned = path.next_action(r * self._size + c)
+        if not self.shield.active or not beliefs:
+            return planned
+        allowed = self.shield.allowed(collision_probs(world, percept.pos, beliefs), planned)
+        if planned in allowed:
+            return planned
+
+        def distance(action: int) -> int:
+            dr, dc = MOVES[action]
+            target = (r + dr, c + dc)
+            cell = target if world.is_free(target) else percept.pos
+            return path.distance(cell[0] * self._size + cell[1])
+
+        return min(allowed, key=lambda a: (distance(a), a))
+
+    @property
+    def forced_steps(self) -> int:
+        """Steps of this episode at which every move exceeded the risk budget."""
+        return self.shield.forced_steps
 
     def memory_bytes(self) -> int:
         """Nothing of its own: 0 bytes.
@@ -61,10 +91,13 @@ class DijkstraConfig:
 
     #: Registry key.
     name: str = "dijkstra"
+    #: The risk budget delta (sabench.controllers.shield); null: none (the plain shortest path).
+    max_risk: float | None = None
 
     def validate(self) -> None:
-        """Nothing to check."""
+        """``max_risk`` must be null or in [0, 1]."""
+        check_max_risk(self.max_risk)
 
     def build(self, radius: int, flow: FlowSettings | None = None) -> DijkstraController:
         """A :class:`DijkstraController` (the radius does not matter to it)."""
-        return DijkstraController()
+        return DijkstraController(self.max_risk)

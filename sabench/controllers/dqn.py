@@ -42,7 +42,8 @@ from sabench.controllers.base import (
     XAgentBelief,
 )
 from sabench.controllers.flow import Branch
-from sabench.envs.maps import NextHopField
+from sabench.controllers.shield import RiskShield, collision_probs
+from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError, ModelError
 from sabench.progress import ProgressLines
 
@@ -134,18 +135,44 @@ class DQNController(Controller):
 
     name = "dqn"
 
-    def __init__(self, net: NumpyQNet, radius: int, belief: str = "distribution") -> None:
+    def __init__(
+        self,
+        net: NumpyQNet,
+        radius: int,
+        belief: str = "distribution",
+        max_risk: float | None = None,
+    ) -> None:
         self.net = net
         self.radius = radius
         self.region = belief == "region"
+        self.shield = RiskShield(max_risk)
+        self._world: GridMap | None = None
+        self._path: NextHopField | None = None
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
-        """Nothing to plan: the network decides from the observation."""
+        """Nothing to plan: the network decides from the observation (the map and the path are
+        kept for the risk budget's moves)."""
+        self._world, self._path = briefing.map, path
+        self.shield.reset()
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
-        """argmax of the q-values of the (belief-marked) observation."""
+        """argmax of the q-values of the (belief-marked) observation, over the moves within the
+        risk budget when there is one."""
         obs = mark_beliefs(percept.obs, percept.pos, self.radius, beliefs, self.region)
-        return self.net.act(obs)
+        if not self.shield.active or not beliefs:
+            return self.net.act(obs)
+        world, path = self._world, self._path
+        if world is None or path is None:
+            raise RuntimeError("reset() the controller before act()")
+        planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
+        allowed = self.shield.allowed(collision_probs(world, percept.pos, beliefs), planned)
+        q = self.net.q_values(obs)
+        return max(allowed, key=lambda a: (q[a], -a))
+
+    @property
+    def forced_steps(self) -> int:
+        """Steps of this episode at which every move exceeded the risk budget."""
+        return self.shield.forced_steps
 
     def memory_bytes(self) -> int:
         """Bytes of the q-network's weights."""
@@ -336,15 +363,19 @@ class DQNConfig:
     #: cell of its calibrated region (and of each x-agent's next-move region). Not part of the
     #: model's key: the model trained on the flow's marked modes is used either way.
     belief: str = "distribution"
+    #: The risk budget delta (sabench.controllers.shield): the argmax over the moves within it;
+    #: null: none. Not part of the model's key (a shield at decision time only).
+    max_risk: float | None = None
 
     def validate(self) -> None:
         """Check ranges."""
         from sabench.controllers.base import check_belief
+        from sabench.controllers.shield import check_max_risk
         from sabench.envs import check_env_args
         from sabench.estimators.settings import check_int, check_positive
 
         check_belief(self.belief)
-
+        check_max_risk(self.max_risk)
         check_int("controller.train_seed", self.train_seed, 0)
         if not self.net_arch or any(
             isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in self.net_arch
@@ -444,7 +475,9 @@ class DQNConfig:
                 flush=True,
             )
             train_dqn(self, radius, path, flow=flow)
-        return DQNController(load_qnet(self, radius, path, flow), radius, self.belief)
+        return DQNController(
+            load_qnet(self, radius, path, flow), radius, self.belief, self.max_risk
+        )
 
 
 def load_qnet(

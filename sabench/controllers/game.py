@@ -13,13 +13,15 @@ For each of its four moves ``a`` the o-agent scores ``u_o(a) = -delta_d(a) - chi
 The x-agent's next-cell distribution is the estimator's prediction; with no estimator
 (``estimator=none``) an observed x-agent is assumed to take any legal move with equal chance.
 The move with the highest utility wins; ties go to the shortest-path move (docs/model.md).
+With a risk budget (``controller.max_risk``, :mod:`sabench.controllers.shield`) the moves whose
+``phi_col`` exceeds it are excluded first.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from sabench.controllers.base import (
@@ -30,17 +32,10 @@ from sabench.controllers.base import (
     XAgentBelief,
     check_belief,
 )
+from sabench.controllers.shield import RiskShield, check_max_risk, collision_probs
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError
 from sabench.types import MOVES, Cell
-
-
-def uniform_next(world: GridMap, cell: Cell) -> dict[Cell, float]:
-    """Any legal move from ``cell`` with equal chance (no model of the x-agent)."""
-    moves = world.legal_moves(cell)
-    if not moves:
-        return {cell: 1.0}
-    return {nxt: 1.0 / len(moves) for _, nxt in moves}
 
 
 class GameController(Controller):
@@ -48,60 +43,64 @@ class GameController(Controller):
 
     name = "game"
 
-    def __init__(self, chi: float = 10.0) -> None:
+    def __init__(self, chi: float = 10.0, max_risk: float | None = None) -> None:
         self.chi = chi
+        self.shield = RiskShield(max_risk)
         self._path: NextHopField | None = None
         self._world: GridMap | None = None
         self.last_utilities: list[float] = []
+        self.last_risks: list[float] = []
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
         """Keep the map and the shortest-path field of this episode."""
         self._path = path
         self._world = briefing.map
         self.last_utilities = []
+        self.last_risks = []
+        self.shield.reset()
 
     def utilities(self, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
         """``u_o(a)`` for the actions 0..3 (eq. 9)."""
         path, world = self._path, self._world
         if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
+        risks = collision_probs(world, pos, beliefs)
+        self.last_risks = risks
         size = world.size
         here = path.distance(pos[0] * size + pos[1])
-        # Per belief: its cell distributions now and next, and P(next at the o-agent's cell).
-        beliefs_now: list[tuple[Mapping[Cell, float], Mapping[Cell, float], float]] = []
-        for b in beliefs:
-            now = b.cells if b.cells else ({b.cell: 1.0} if b.cell is not None else {})
-            nxt = b.next_cells
-            if not nxt and b.cell is not None:
-                nxt = uniform_next(world, b.cell)
-            beliefs_now.append((now, nxt, nxt.get(pos, 0.0)))
         out = []
-        for dr, dc in MOVES:
+        for (dr, dc), phi in zip(MOVES, risks, strict=True):
             target = (pos[0] + dr, pos[1] + dc)
-            if world.is_free(target):
-                delta = path.distance(target[0] * size + target[1]) - here
-                phi = 0.0
-            else:
-                target, delta, phi = pos, 0, 1.0
-            for now, nxt, next_here in beliefs_now:
-                phi += nxt.get(target, 0.0)
-                if target != pos:
-                    phi += min(now.get(target, 0.0), next_here)
+            delta = (
+                path.distance(target[0] * size + target[1]) - here if world.is_free(target) else 0
+            )
             out.append(-delta - self.chi * phi)
         return out
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
-        """The move of highest utility; ties go to the shortest-path move."""
+        """The move of highest utility (within the risk budget, if any); ties go to the
+        shortest-path move."""
         u = self.utilities(percept.pos, beliefs)
         self.last_utilities = u
         path, world = self._path, self._world
         if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
         planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
+        allowed = self.shield.allowed(self.last_risks, planned) if self.shield.active else None
+        if allowed is not None and len(allowed) < 4:
+            best = max(u[a] for a in allowed)
+            if planned in allowed and u[planned] >= best - 1e-12:
+                return planned
+            return next(a for a in allowed if u[a] >= best - 1e-12)
         best = max(u)
         if u[planned] >= best - 1e-12:
             return planned
         return u.index(best)
+
+    @property
+    def forced_steps(self) -> int:
+        """Steps of this episode at which every move exceeded the risk budget."""
+        return self.shield.forced_steps
 
     def memory_bytes(self) -> int:
         """Bytes this controller allocated itself: the last step's four utilities.
@@ -129,13 +128,17 @@ class GameConfig:
     #: What phi_col weighs: the predicted distribution, or the calibrated region (each of its
     #: cells counted as occupied with probability 1).
     belief: str = "distribution"
+    #: The risk budget delta (sabench.controllers.shield): moves whose predicted collision
+    #: probability exceeds it are excluded; null: none (eq. 9 exactly).
+    max_risk: float | None = None
 
     def validate(self) -> None:
-        """``chi`` must be >= 0; ``belief`` one of :data:`BELIEFS`."""
+        """``chi`` must be >= 0; ``belief`` one of :data:`BELIEFS`; ``max_risk`` in [0, 1]."""
         check_belief(self.belief)
+        check_max_risk(self.max_risk)
         if isinstance(self.chi, bool) or not (self.chi >= 0 and math.isfinite(self.chi)):
             raise ConfigError(f"'controller.chi' must be a finite number >= 0 (got {self.chi!r})")
 
     def build(self, radius: int, flow: FlowSettings | None = None) -> GameController:
         """A :class:`GameController` (the radius does not change it)."""
-        return GameController(self.chi)
+        return GameController(self.chi, self.max_risk)

@@ -258,6 +258,23 @@ def add_settings(table: pd.DataFrame, settings: dict[str, dict[str, str]]) -> pd
     return table
 
 
+#: Columns of episodes.csv added since results were first written: (column, the column it
+#: follows, its value in a result written before it existed). Older results are read with it,
+#: so a sweep resumed across the addition reports as one.
+ADDED_COLUMNS: tuple[tuple[str, str, object], ...] = (
+    # No risk budget before controller.max_risk: no step was forced.
+    ("forced_steps", "estimate_hits", 0),
+)
+
+
+def with_added_columns(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with each column of :data:`ADDED_COLUMNS` it lacks, at its place."""
+    for column, after, value in ADDED_COLUMNS:
+        if column not in table and after in table:
+            table.insert(table.columns.get_loc(after) + 1, column, value)
+    return table
+
+
 def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     """The episodes of every complete job as one table, with a ``job`` column.
 
@@ -273,7 +290,7 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
         if file is None:
             continue  # another task's job (task=horizon)
         meta = json.loads((job.path / "metadata.json").read_text())
-        table = pd.read_csv(file)
+        table = with_added_columns(pd.read_csv(file))
         signature = (str(meta.get("schema")), tuple(table.columns))
         schemas.setdefault(signature, []).append(job.name)
         table.insert(0, "job", job.name)

@@ -315,6 +315,9 @@ def run_episode(
         "estimator_calls": agent.estimator_calls,
         "estimate_checks": est_checks,
         "estimate_hits": est_hits,
+        # Steps at which every move exceeded the risk budget (controller.max_risk); a controller
+        # without a budget (a plugin's) forces none.
+        "forced_steps": getattr(agent.controller, "forced_steps", 0),
         "decision_mem_kb": agent.memory_bytes() / 1024,
         "decision_cpu_s": decision_s,
         "decision_controller_cpu_s": agent.controller_cpu_s,

@@ -1,0 +1,119 @@
+"""The risk budget (``controller.max_risk``): how much collision risk a move may carry.
+
+Data sheet:
+
+- **Risk of a move** ``phi_col(a)``: the predicted probability of a collision if the o-agent
+  takes move ``a`` (paper eq. 9, as the game controller weighs it), summed over the x-agents it
+  is handed (a union bound on "any collision"): the x-agent's next cell is the o-agent's next
+  cell, or the two swap (``min(P(x now at n_a), P(x next at the o-agent's cell))``, the largest
+  joint probability those two marginals allow). A move into a wall or an obstacle is a certain
+  collision (1). An observed x-agent of which the estimator predicts nothing
+  (``estimator=none``) takes any legal move with equal chance. With ``controller.belief=region``
+  every cell of a calibrated region counts as occupied with probability 1, so the budget is a
+  conformal shield.
+- **Budget** ``delta = controller.max_risk``: a move whose risk exceeds ``delta`` is excluded
+  before the controller chooses (the game controller's best utility, the shortest path's move,
+  the DQN's argmax). When every move exceeds it, the least risky move is taken (ties: the
+  shortest-path move, then action order) and the step is counted as *forced*
+  (``episodes.csv``'s ``forced_steps``).
+- **Off by default** (``max_risk: null``): every move is allowed, and each controller decides
+  exactly as without the budget (eq. 9 for ``game``).
+- **Cost**: one pass over the handed beliefs per decided step (four moves), the same pass the
+  game controller makes for its utilities.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from sabench.envs.maps import GridMap
+from sabench.errors import ConfigError
+from sabench.percept import XAgentBelief
+from sabench.types import MOVES, Cell
+
+
+def uniform_next(world: GridMap, cell: Cell) -> dict[Cell, float]:
+    """Any legal move from ``cell`` with equal chance (no model of the x-agent)."""
+    moves = world.legal_moves(cell)
+    if not moves:
+        return {cell: 1.0}
+    return {nxt: 1.0 / len(moves) for _, nxt in moves}
+
+
+def collision_probs(world: GridMap, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
+    """``phi_col(a)`` for the actions 0..3 from ``pos`` (see the module's data sheet).
+
+    Returns:
+        Four risks; a blocked move (wall or obstacle) starts at 1.
+    """
+    per_belief: list[tuple[Mapping[Cell, float], Mapping[Cell, float], float]] = []
+    for b in beliefs:
+        now = b.cells if b.cells else ({b.cell: 1.0} if b.cell is not None else {})
+        nxt = b.next_cells
+        if not nxt and b.cell is not None:
+            nxt = uniform_next(world, b.cell)
+        per_belief.append((now, nxt, nxt.get(pos, 0.0)))
+    out = []
+    for dr, dc in MOVES:
+        target = (pos[0] + dr, pos[1] + dc)
+        if world.is_free(target):
+            phi = 0.0
+        else:
+            target, phi = pos, 1.0
+        for now, nxt, next_here in per_belief:
+            phi += nxt.get(target, 0.0)
+            if target != pos:
+                phi += min(now.get(target, 0.0), next_here)
+        out.append(phi)
+    return out
+
+
+def check_max_risk(value: object) -> None:
+    """Raise :class:`~sabench.errors.ConfigError` unless ``value`` is null or in [0, 1]."""
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(
+            f"'controller.max_risk' must be null or a number in [0, 1] (got {value!r})"
+        )
+    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+        raise ConfigError(f"'controller.max_risk' must be null or in [0, 1] (got {value!r})")
+
+
+class RiskShield:
+    """The moves a budget allows, and the count of steps it forced.
+
+    Args:
+        max_risk: ``delta``; None allows every move (no budget).
+
+    Attributes:
+        forced_steps: Steps of this episode at which every move exceeded the budget.
+    """
+
+    def __init__(self, max_risk: float | None) -> None:
+        self.max_risk = max_risk
+        self.forced_steps = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether there is a budget at all."""
+        return self.max_risk is not None
+
+    def reset(self) -> None:
+        """A new episode: no forced step yet."""
+        self.forced_steps = 0
+
+    def allowed(self, risks: Sequence[float], planned: int) -> list[int]:
+        """The actions within the budget, in action order; when none is, the least risky one
+        alone (ties: ``planned``, then action order), and the step counts as forced."""
+        assert self.max_risk is not None  # callers ask only when active
+        budget = self.max_risk + 1e-12
+        ok = [a for a in range(4) if risks[a] <= budget]
+        if ok:
+            return ok
+        self.forced_steps += 1
+        least = min(risks)
+        if risks[planned] <= least + 1e-12:
+            return [planned]
+        return [risks.index(least)]
