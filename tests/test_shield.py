@@ -101,10 +101,29 @@ def test_the_dqn_takes_its_best_allowed_move() -> None:
     assert shielded.act(_percept(), [AHEAD]) == 2 and shielded.forced_steps == 0
 
 
-def test_a_shield_with_no_budget_allows_every_move() -> None:
-    shield = RiskShield(None)
-    assert not shield.active
-    assert RiskShield(0.0).allowed([0.0, 0.5, 0.0, 1.0], 3) == [0, 2]
+def test_no_budget_holds_no_shield_and_counts_no_more_memory() -> None:
+    from tests.test_memory import SLACK_BYTES, held_bytes
+
+    assert RiskShield.of(None) is None
+    assert RiskShield.of(0.0).allowed([0.0, 0.5, 0.0, 1.0], 3) == [0, 2]
+    for budget in (None, 0.1):
+        for controller in (
+            _reset(GameController(chi=10.0, max_risk=budget)),
+            _reset(DijkstraController(max_risk=budget)),
+        ):
+            controller.act(_percept(), [AHEAD])
+            counted = controller.memory_bytes()
+            held = held_bytes(
+                controller, borrowed=(controller._path,)
+            ).total  # the plan: the flow's
+            assert abs(counted - held) <= SLACK_BYTES, (controller, counted, held)
+            if budget is None:
+                assert controller.shield is None and controller.forced_steps == 0
+    plain = _reset(GameController(chi=10.0))
+    plain.act(_percept(), [AHEAD])
+    shielded = _reset(GameController(chi=10.0, max_risk=0.1))
+    shielded.act(_percept(), [AHEAD])
+    assert shielded.memory_bytes() > plain.memory_bytes()
 
 
 @pytest.mark.parametrize("value", [1.5, -0.1, float("nan"), "high", True])

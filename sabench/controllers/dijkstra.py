@@ -33,7 +33,7 @@ class DijkstraController(Controller):
     name = "dijkstra"
 
     def __init__(self, max_risk: float | None = None) -> None:
-        self.shield = RiskShield(max_risk)
+        self.shield = RiskShield.of(max_risk)
         self._path: NextHopField | None = None
         self._world: GridMap | None = None
         self._size = 0
@@ -43,7 +43,8 @@ class DijkstraController(Controller):
         self._path = path
         self._world = briefing.map
         self._size = briefing.size
-        self.shield.reset()
+        if self.shield is not None:
+            self.shield.reset()
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
         """The shortest-path move from the o-agent's cell (behind the shield, if any)."""
@@ -52,7 +53,7 @@ class DijkstraController(Controller):
             raise RuntimeError("reset() the controller before act()")
         r, c = percept.pos
         planned = path.next_action(r * self._size + c)
-        if not self.shield.active or not beliefs:
+        if self.shield is None or not beliefs:
             return planned
         allowed = self.shield.allowed(collision_probs(world, percept.pos, beliefs), planned)
         if planned in allowed:
@@ -69,20 +70,20 @@ class DijkstraController(Controller):
     @property
     def forced_steps(self) -> int:
         """Steps of this episode at which every move exceeded the risk budget."""
-        return self.shield.forced_steps
+        return 0 if self.shield is None else self.shield.forced_steps
 
     def memory_bytes(self) -> int:
-        """Nothing of its own: 0 bytes.
+        """Nothing of its own but the shield of a risk budget.
 
-        The only state is the shortest-path field handed in at reset, which is the decision
+        The other state is the shortest-path field handed in at reset, which is the decision
         flow's plan and counted there
-        (:meth:`~sabench.controllers.flow.SituationalAgent.memory_bytes`),
-        and the grid side.
+        (:meth:`~sabench.controllers.flow.SituationalAgent.memory_bytes`), the briefing's map
+        (borrowed) and the grid side.
 
         Returns:
-            0.
+            0 without a budget; the shield's bytes with one.
         """
-        return 0
+        return 0 if self.shield is None else self.shield.memory_bytes()
 
 
 @dataclass

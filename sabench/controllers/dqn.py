@@ -145,7 +145,7 @@ class DQNController(Controller):
         self.net = net
         self.radius = radius
         self.region = belief == "region"
-        self.shield = RiskShield(max_risk)
+        self.shield = RiskShield.of(max_risk)
         self._world: GridMap | None = None
         self._path: NextHopField | None = None
 
@@ -153,13 +153,14 @@ class DQNController(Controller):
         """Nothing to plan: the network decides from the observation (the map and the path are
         kept for the risk budget's moves)."""
         self._world, self._path = briefing.map, path
-        self.shield.reset()
+        if self.shield is not None:
+            self.shield.reset()
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
         """argmax of the q-values of the (belief-marked) observation, over the moves within the
         risk budget when there is one."""
         obs = mark_beliefs(percept.obs, percept.pos, self.radius, beliefs, self.region)
-        if not self.shield.active or not beliefs:
+        if self.shield is None or not beliefs:
             return self.net.act(obs)
         world, path = self._world, self._path
         if world is None or path is None:
@@ -172,11 +173,13 @@ class DQNController(Controller):
     @property
     def forced_steps(self) -> int:
         """Steps of this episode at which every move exceeded the risk budget."""
-        return self.shield.forced_steps
+        return 0 if self.shield is None else self.shield.forced_steps
 
     def memory_bytes(self) -> int:
-        """Bytes of the q-network's weights."""
-        return self.net.nbytes()
+        """Bytes of the q-network's weights (and of the shield of a risk budget). The map and
+        the plan kept at reset are borrowed (the world's and the flow's)."""
+        shield = 0 if self.shield is None else self.shield.memory_bytes()
+        return self.net.nbytes() + shield
 
 
 class FlowTrainingEnv(gym.Env[npt.NDArray[np.float32], np.int64]):

@@ -45,19 +45,21 @@ class GameController(Controller):
 
     def __init__(self, chi: float = 10.0, max_risk: float | None = None) -> None:
         self.chi = chi
-        self.shield = RiskShield(max_risk)
+        self.shield = RiskShield.of(max_risk)
         self._path: NextHopField | None = None
         self._world: GridMap | None = None
         self.last_utilities: list[float] = []
-        self.last_risks: list[float] = []
+        #: The last step's risk per move (kept, and counted, only under a budget).
+        self.last_risks: list[float] | None = None
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
         """Keep the map and the shortest-path field of this episode."""
         self._path = path
         self._world = briefing.map
         self.last_utilities = []
-        self.last_risks = []
-        self.shield.reset()
+        if self.shield is not None:
+            self.last_risks = []
+            self.shield.reset()
 
     def utilities(self, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
         """``u_o(a)`` for the actions 0..3 (eq. 9)."""
@@ -65,7 +67,8 @@ class GameController(Controller):
         if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
         risks = collision_probs(world, pos, beliefs)
-        self.last_risks = risks
+        if self.shield is not None:
+            self.last_risks = risks
         size = world.size
         here = path.distance(pos[0] * size + pos[1])
         out = []
@@ -86,7 +89,8 @@ class GameController(Controller):
         if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
         planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
-        allowed = self.shield.allowed(self.last_risks, planned) if self.shield.active else None
+        shield, risks = self.shield, self.last_risks
+        allowed = shield.allowed(risks, planned) if shield is not None and risks else None
         if allowed is not None and len(allowed) < 4:
             best = max(u[a] for a in allowed)
             if planned in allowed and u[planned] >= best - 1e-12:
@@ -100,10 +104,11 @@ class GameController(Controller):
     @property
     def forced_steps(self) -> int:
         """Steps of this episode at which every move exceeded the risk budget."""
-        return self.shield.forced_steps
+        return 0 if self.shield is None else self.shield.forced_steps
 
     def memory_bytes(self) -> int:
-        """Bytes this controller allocated itself: the last step's four utilities.
+        """Bytes this controller allocated itself: the last step's four utilities (and, under a
+        risk budget, its four risks and the shield).
 
         The controller builds no field of its own. Not counted: the shortest-path field it is
         handed at reset, which is the decision flow's plan and counted there
@@ -111,10 +116,15 @@ class GameController(Controller):
         and the briefing's map, borrowed from the world (with the legal moves it memoises).
 
         Returns:
-            Bytes: the list by ``sys.getsizeof`` and its floats (24 B each).
+            Bytes: the lists by ``sys.getsizeof`` and their floats (24 B each).
         """
-        u = self.last_utilities
-        return sys.getsizeof(u) + sum(sys.getsizeof(x) for x in u)
+        held = [self.last_utilities]
+        if self.last_risks is not None:
+            held.append(self.last_risks)
+        total = sum(sys.getsizeof(v) + sum(sys.getsizeof(x) for x in v) for v in held)
+        if self.shield is not None:
+            total += self.shield.memory_bytes()
+        return total
 
 
 @dataclass

@@ -25,6 +25,7 @@ Data sheet:
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 
 from sabench.envs.maps import GridMap
@@ -82,23 +83,31 @@ def check_max_risk(value: object) -> None:
 
 
 class RiskShield:
-    """The moves a budget allows, and the count of steps it forced.
+    """The moves a budget allows, and the count of steps it forced (:meth:`of` makes none for
+    no budget).
 
     Args:
-        max_risk: ``delta``; None allows every move (no budget).
+        max_risk: ``delta``.
 
     Attributes:
         forced_steps: Steps of this episode at which every move exceeded the budget.
     """
 
-    def __init__(self, max_risk: float | None) -> None:
+    __slots__ = ("forced_steps", "max_risk")
+
+    def __init__(self, max_risk: float) -> None:
         self.max_risk = max_risk
         self.forced_steps = 0
 
-    @property
-    def active(self) -> bool:
-        """Whether there is a budget at all."""
-        return self.max_risk is not None
+    @classmethod
+    def of(cls, max_risk: float | None) -> RiskShield | None:
+        """The shield of a budget; None for no budget, so that a controller without one holds
+        (and counts, in ``decision_mem_kb``) nothing more than before budgets existed."""
+        return None if max_risk is None else cls(float(max_risk))
+
+    def memory_bytes(self) -> int:
+        """Bytes of the shield: its object and its budget's float (ints are not counted)."""
+        return sys.getsizeof(self) + sys.getsizeof(self.max_risk)
 
     def reset(self) -> None:
         """A new episode: no forced step yet."""
@@ -107,7 +116,6 @@ class RiskShield:
     def allowed(self, risks: Sequence[float], planned: int) -> list[int]:
         """The actions within the budget, in action order; when none is, the least risky one
         alone (ties: ``planned``, then action order), and the step counts as forced."""
-        assert self.max_risk is not None  # callers ask only when active
         budget = self.max_risk + 1e-12
         ok = [a for a in range(4) if risks[a] <= budget]
         if ok:
