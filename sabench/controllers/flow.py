@@ -159,10 +159,14 @@ class SituationalAgent:
             self.estimator_cpu_s += clock() - t0
         if visible:
             last_seen = self._last_seen
-            for index in tracked:
-                sensed = t - ages.get(index, 0) if ages else t
-                if last_seen.get(index, -1) < sensed:
-                    last_seen[index] = sensed
+            if ages:  # a late sighting never moves the last sighting back
+                for index in tracked:
+                    sensed = t - ages.get(index, 0)
+                    if last_seen.get(index, -1) < sensed:
+                        last_seen[index] = sensed
+            else:
+                for index in tracked:
+                    last_seen[index] = t
             if self.regions is not None:
                 for index, cell in tracked.items():
                     self.regions.seen(index, t - ages.get(index, 0) if ages else t, cell)

@@ -165,32 +165,32 @@ def _change(row: pd.Series, units: dict[str, tuple[str, float]]) -> str:
     else:
         where = f"{world:.0%} on the same world"
     pooled = f", pooled over {row['pooled']}" if row["pooled"] else ""
-    parts = []
-    for metric, name, *_ in METRICS:
-        d = row.get(f"{metric}_diff")
-        if d is None or (isinstance(d, float) and math.isnan(d)):
-            continue
-        unit, f = units[metric]
-        ci = ci_text(d, row[f"{metric}_lo"], row[f"{metric}_hi"], sign=True, factor=f)
-        mean, bounds = ci.split(" ", 1)
-        parts.append(f"{name} {mean} {unit} {bounds}")
+    parts = _figures(row, units, "_diff", sign=True)
     change = f"**{row['key']} {shown(row['versus'])} → {shown(row['value'])}**"
     return f"- {change} ({int(row['pairs'])} pairs, {where}{pooled}): " + "; ".join(parts)
+
+
+def _figures(
+    row: pd.Series, units: dict[str, tuple[str, float]], column: str, sign: bool = False
+) -> list[str]:
+    """Each metric of ``row`` as ``name value unit [lo, hi]``, from ``<metric><column>`` and
+    its ``_lo``/``_hi`` bounds; a metric without a value is left out."""
+    parts = []
+    for metric, name, *_ in METRICS:
+        value = row.get(f"{metric}{column}")
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            continue
+        unit, f = units[metric]
+        ci = ci_text(value, row[f"{metric}_lo"], row[f"{metric}_hi"], sign=sign, factor=f)
+        shown_value, bounds = ci.split(" ", 1)
+        parts.append(f"{name} {shown_value} {unit} {bounds}")
+    return parts
 
 
 def _single(summary: pd.DataFrame) -> str:
     """The figures of a source of one cell: each metric's mean [95% CI]."""
     row = summary.iloc[0]
-    units = _units(summary, "_mean")
-    parts = []
-    for metric, name, *_ in METRICS:
-        mean = row.get(f"{metric}_mean")
-        if mean is None or (isinstance(mean, float) and math.isnan(mean)):
-            continue
-        unit, f = units[metric]
-        ci = ci_text(mean, row[f"{metric}_lo"], row[f"{metric}_hi"], factor=f)
-        value, bounds = ci.split(" ", 1)
-        parts.append(f"{name} {value} {unit} {bounds}")
+    parts = _figures(row, _units(summary, "_mean"), "_mean")
     return "- " + "; ".join(parts) + " (mean [95% bootstrap CI] over its episodes)"
 
 
