@@ -11,13 +11,19 @@ import pytest
 
 from sabench.conformal.adaptive import AdaptiveLevels
 from sabench.conformal.calibration import (
-    Q_GRID,
+    CALIBRATION_VERSION,
     Calibration,
     calibration_key,
     load,
     save,
 )
-from sabench.conformal.scores import MAX_SCORE, Ranking, conformal_quantile, min_calibration
+from sabench.conformal.scores import (
+    MAX_SCORE,
+    Ranking,
+    SizeTally,
+    conformal_quantile,
+    min_calibration,
+)
 from sabench.envs.maps import GridMap
 from sabench.errors import ModelError
 from sabench.estimators.propagation import GridDist
@@ -144,18 +150,20 @@ def test_adaptive_levels_recover_coverage_under_shift() -> None:
 
 def _calibration(horizon: int = 3, n: int = 200) -> Calibration:
     rng = np.random.default_rng(3)
-    spec = {"version": 1, "estimator": {"name": "stationary", "horizon": horizon}, "model": None}
+    spec = {
+        "version": CALIBRATION_VERSION,
+        "estimator": {"name": "stationary", "horizon": horizon},
+        "model": None,
+    }
     # Manhattan errors: 0 at h = 1, 0/1 at h = 2, 2 at h = 3.
     manhattan = np.zeros((n, horizon), dtype=np.int64)
     manhattan[:, 1] = rng.integers(0, 2, n)
     manhattan[:, 2] = 2
+    scores = rng.random((n, horizon))
+    # Mean region sizes of 25 cells per unit of threshold; every cell (50) at MAX_SCORE.
+    sizes = np.vstack([25.0 * scores, np.full((1, horizon), 50.0)])
     return Calibration(
-        calibration_key(spec),
-        spec,
-        rng.random((n, horizon)),
-        manhattan,
-        np.tile(np.linspace(0, 50, len(Q_GRID)), (horizon, 1)),
-        np.array([5.0, 12.0, 20.0]),
+        calibration_key(spec), spec, scores, manhattan, sizes, np.array([5.0, 12.0, 20.0])
     )
 
 
@@ -166,7 +174,9 @@ def test_auto_horizons_from_a_calibration() -> None:
     # R(1) = 0 <= 0.3, R(2) ~ 0.25 <= 0.3, R(3) = 1: h* = 2, so age 1 is the last trusted.
     assert cal.trust_distribution(model) == 1
     assert cal.trust_distribution(replace(model, threshold=0.1)) == 0
-    # Regions at alpha = 0.1 hold ~22.5 cells (the curve at q ~ 0.9): never below 5, 12, 20.
+    # Regions at alpha = 0.1 hold ~22.5 cells (25 q at q ~ 0.9): never below 5, 12, 20.
+    assert cal.region_cells(0.1) == pytest.approx(25.0 * cal.thresholds(0.1))
+    assert cal.region_cells(0.001).tolist() == [50.0] * 3  # past the largest score: every cell
     assert cal.trust_region(0.1) == 0
     cal.reachable = np.array([50.0, 50.0, 10.0])
     assert cal.trust_region(0.1) == 1
@@ -176,7 +186,8 @@ def test_store_round_trip_and_refusals(tmp_path: Path) -> None:
     cal = _calibration()
     path = save(cal, tmp_path)
     back = load(path, cal.spec)
-    np.testing.assert_allclose(back.scores, cal.scores.astype(np.float32))
+    np.testing.assert_array_equal(back.scores, cal.scores)
+    np.testing.assert_array_equal(back.region_sizes, cal.region_sizes)
     assert back.key == cal.key and back.path == path
     other = {**cal.spec, "model": "gru-000000000000"}
     with pytest.raises(ModelError, match=r"another model or config.*model"):
@@ -196,7 +207,7 @@ def test_a_calibration_made_now_equals_the_one_loaded(tmp_path: Path) -> None:
     from sabench.estimators import StationaryConfig
 
     spec = {
-        "version": 1,
+        "version": CALIBRATION_VERSION,
         "estimator": {"name": "stationary", "horizon": 3},
         "model": None,
         "world": {
@@ -213,5 +224,105 @@ def test_a_calibration_made_now_equals_the_one_loaded(tmp_path: Path) -> None:
     made = calibrate(StationaryConfig(horizon=3).build(), spec)
     back = load(save(made, tmp_path), spec)
     np.testing.assert_array_equal(made.scores, back.scores)
-    np.testing.assert_array_equal(made.region_curve, back.region_curve)
+    np.testing.assert_array_equal(made.region_sizes, back.region_sizes)
     assert made.thresholds(0.1).tolist() == back.thresholds(0.1).tolist()
+
+
+def _calibration_spec(episodes: int = 40) -> dict:
+    return {
+        "version": CALIBRATION_VERSION,
+        "estimator": {"name": "kalman", "horizon": 4},
+        "model": None,
+        "world": {
+            "size": 8,
+            "obstacle_density": 0.1,
+            "epsilon": 0.1,
+            "xagent_policy": "epsilon_shortest",
+        },
+        "episodes": episodes,
+        "seed": 0,
+        "length": 32,
+        "min_history": 4,
+    }
+
+
+def test_region_cells_are_the_exact_mean_size_of_the_calibration_regions(monkeypatch) -> None:
+    """Every ranking the calibration scores is recorded with its draw ``u``: the calibration's
+    region size at each level is the mean of those rankings' sizes at its threshold (what
+    ``horizons.csv``'s ``region_cells`` counts), not a grid point below it; and the scores are
+    kept as computed, in float64."""
+    from sabench.conformal.calibration import calibrate
+    from sabench.estimators import KalmanConfig
+
+    seen: list[tuple[Ranking, float, float]] = []
+    score = Ranking.score
+
+    def recording(self: Ranking, cell: tuple[int, int], u: float) -> float:
+        s = score(self, cell, u)
+        seen.append((self, u, s))
+        return s
+
+    monkeypatch.setattr(Ranking, "score", recording)
+    n, H = 40, 4
+    cal = calibrate(KalmanConfig(horizon=H).build(), _calibration_spec(n), progress=False)
+    assert len(seen) == n * H  # update_every = 1: every anchor scores every horizon, in order
+    by = np.array(seen, dtype=object).reshape(n, H, 3)
+    assert cal.scores.dtype == np.float64
+    assert cal.scores.tolist() == by[:, :, 2].astype(float).tolist()  # not rounded to float32
+    for alpha in (0.05, 0.1, 0.3, 0.6):
+        q = cal.thresholds(alpha)
+        exact = [np.mean([r.size(q[h], u) for r, u, _ in by[:, h]]) for h in range(H)]
+        np.testing.assert_allclose(cal.region_cells(alpha), exact, rtol=1e-12)
+    # The tally is the mean of Ranking.sizes at any thresholds, in any order.
+    tally = SizeTally()
+    for r, u, _ in by[:, 2]:
+        tally.add(r, u)
+    qs = np.array([1.7, -0.5, 0.0, 0.31, 0.999, 1.0, 1.02, MAX_SCORE])
+    want = np.mean([r.sizes(np.sort(qs), u) for r, u, _ in by[:, 2]], axis=0)
+    np.testing.assert_allclose(tally.mean(np.sort(qs)), want, rtol=1e-12)
+    np.testing.assert_allclose(tally.mean(qs), want[np.argsort(np.argsort(qs))], rtol=1e-12)
+
+
+def test_scores_near_one_keep_their_float64_value_in_the_file(tmp_path: Path) -> None:
+    """Scores just below 1 (a true cell of tiny probability) are distinct calibration scores:
+    in float32 they round to 1.0 and tie with each other and the thresholds move."""
+    cal = _calibration(n=40)
+    near = 1.0 - np.arange(1, 41) * 1e-9
+    cal.scores[:, 0] = near
+    cal.region_sizes[:-1, 0] = np.arange(40.0)
+    back = load(save(cal, tmp_path), cal.spec)
+    assert back.scores.dtype == np.float64
+    np.testing.assert_array_equal(back.scores[:, 0], near)
+    assert back.thresholds(0.1)[0] == near[3] < 1.0  # the 37th smallest of 40
+    assert back.region_cells(0.1)[0] == 3.0
+
+
+def test_calibration_files_of_an_older_format_are_refused(tmp_path: Path) -> None:
+    import io
+
+    from sabench.io import sha256
+
+    cal = _calibration()
+    path = save(cal, tmp_path)
+    sidecar = path.with_suffix(".json")
+    data = json.loads(sidecar.read_text())
+    # A float32 file under the current version (arrays rewritten, checksum updated) ...
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        scores=cal.scores.astype(np.float32),
+        manhattan=cal.manhattan.astype(np.int16),
+        region_sizes=cal.region_sizes,
+        reachable=cal.reachable,
+    )
+    path.write_bytes(buf.getvalue())
+    sidecar.write_text(json.dumps({**data, "sha256": sha256(path)}))
+    with pytest.raises(ModelError, match=r"'scores' is float32.*stores float64.*sabench\.train"):
+        load(path, cal.spec)
+    # ... and a version-1 sidecar (float32 scores, sizes on a grid): one line, what to do.
+    old = {**data, "spec": {**data["spec"], "version": 1}}
+    sidecar.write_text(json.dumps(old))
+    needle = rf"of version 1 .*reads version {CALIBRATION_VERSION}: remake it"
+    with pytest.raises(ModelError, match=needle) as err:
+        load(path, cal.spec)
+    assert "\n" not in str(err.value)

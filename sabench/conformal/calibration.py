@@ -12,16 +12,24 @@ horizon it keeps:
 - the randomized score of the true cell (:mod:`sabench.conformal.scores`);
 - the Manhattan error of the distribution's mode (the prediction risk ``R(h)`` of
   ``trust_horizon=auto``);
-- the region size at every threshold of :data:`Q_GRID` (averaged over anchors), and the size of
+- the mean region size over the anchors at every threshold a run can use: each calibration
+  score of the horizon (every threshold of the split and adaptive methods is one of them) and
+  :data:`~sabench.conformal.scores.MAX_SCORE` (every free cell), counted exactly
+  (:class:`~sabench.conformal.scores.SizeTally`, the same draws ``u`` as the scores, so it is
+  what ``horizons.csv``'s ``region_cells`` measures on the test trajectories); and the size of
   the x-agent's reachable set (free cells within ``h`` steps of the same parity), for the
   region reading of ``trust_horizon=auto``.
 
-Files: ``<dir>/<key>.npz`` (the arrays) and ``<dir>/<key>.json`` (the key, the spec that made it,
-the code version and the SHA-256 of the arrays). The key (``calib-<12 hex>``) hashes the
-estimator's settings (and its model's key, if it has a model), the calibration world, the number
-of trajectories, their seed and length: loading refuses a file made for another model or config.
-A GRU's calibration is saved beside its model; every estimator's is looked for in the model
-folders (``estimator.model_dir``, ``baselines/models``, ``outputs/models``).
+Files: ``<dir>/<key>.npz`` (the arrays, scores and sizes in float64: a score of ``1 - 1e-9``
+must not round to 1 and tie with the zero-probability tail) and ``<dir>/<key>.json`` (the key,
+the spec that made it, the code version and the SHA-256 of the arrays). A file of an older
+calibration version (float32 scores, sizes on a grid of thresholds) is refused with a line
+that says to remake it; its key differs anyway (the version is part of the spec). The key
+(``calib-<12 hex>``) hashes the estimator's settings (and its model's key, if it has a model),
+the calibration world, the number of trajectories, their seed and length: loading refuses a
+file made for another model or config. A GRU's calibration is saved beside its model; every
+estimator's is looked for in the model folders (``estimator.model_dir``, ``baselines/models``,
+``outputs/models``).
 """
 
 from __future__ import annotations
@@ -39,7 +47,7 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from sabench import models
-from sabench.conformal.scores import Ranking, conformal_quantile
+from sabench.conformal.scores import MAX_SCORE, Ranking, SizeTally, conformal_quantile
 from sabench.conformal.settings import ConformalConfig
 from sabench.errors import ModelError
 from sabench.estimators.base import Estimator
@@ -50,10 +58,20 @@ from sabench.progress import ProgressLines
 from sabench.risk import RiskModel, classify, risk, trust_horizon
 from sabench.types import KEY_NEUTRAL_KEYS
 
-#: Thresholds at which each horizon's mean region size is kept (scores lie in [0, 2]).
+#: The threshold grid of version-1 calibrations, whose region sizes were read at the grid point
+#: at or below the threshold (an under-count). Nothing here uses it any more; kept only so that
+#: code importing it still imports.
 Q_GRID = np.linspace(0.0, 2.0, 201)
-#: Bump when what a calibration holds or how it is made changes.
-CALIBRATION_VERSION = 1
+#: Bump when what a calibration holds or how it is made changes (2: float64 scores, exact
+#: region sizes at every calibration score).
+CALIBRATION_VERSION = 2
+#: Arrays of a calibration file and the dtype each must have.
+_ARRAYS: dict[str, type] = {
+    "scores": np.float64,
+    "manhattan": np.int16,
+    "region_sizes": np.float64,
+    "reachable": np.float64,
+}
 #: Salt of the uniform draws of the calibration anchors and scores (beside the split's own).
 _DRAWS = 4041
 
@@ -65,10 +83,12 @@ class Calibration:
     Attributes:
         key: ``calib-<12 hex>``.
         spec: What made it.
-        scores: ``(n, H)`` randomized scores of the true cell (NaN where not predicted).
+        scores: ``(n, H)`` randomized scores of the true cell (NaN where not predicted), float64.
         manhattan: ``(n, H)`` Manhattan error of the mode (-1 where not predicted).
-        region_curve: ``(H, len(Q_GRID))`` mean region size at each threshold of ``Q_GRID``.
-        reachable: ``(H,)`` mean size of the x-agent's reachable set.
+        region_sizes: ``(n + 1, H)`` mean region size in cells over the anchors of horizon
+            ``h``: row ``i < n`` at the threshold ``scores[i, h]`` (NaN where that is NaN), row
+            ``n`` at :data:`~sabench.conformal.scores.MAX_SCORE` (every free cell).
+        reachable: ``(H,)`` mean size of the x-agent's reachable set (cells).
         info: Provenance (code version, when made, how long it took).
     """
 
@@ -76,7 +96,7 @@ class Calibration:
     spec: dict[str, Any]
     scores: npt.NDArray[np.float64]
     manhattan: npt.NDArray[np.int64]
-    region_curve: npt.NDArray[np.float64]
+    region_sizes: npt.NDArray[np.float64]
     reachable: npt.NDArray[np.float64]
     info: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
@@ -91,10 +111,26 @@ class Calibration:
         return np.array([conformal_quantile(col, alpha) for col in self.scores.T])
 
     def region_cells(self, alpha: float) -> npt.NDArray[np.float64]:
-        """Mean region size per horizon at level ``1 - alpha`` (on the calibration anchors)."""
-        q = self.thresholds(alpha)
-        idx = np.clip(np.searchsorted(Q_GRID, q, side="right") - 1, 0, len(Q_GRID) - 1)
-        return self.region_curve[np.arange(self.horizon), idx]
+        """Mean region size per horizon at level ``1 - alpha`` on the calibration anchors, in
+        cells, ``(H,)``: exact, since every threshold is a calibration score (or no cell, or
+        every cell) and the size at each score is kept."""
+        return np.array([self.cells_at(h, q) for h, q in enumerate(self.thresholds(alpha), 1)])
+
+    def cells_at(self, h: int, q: float) -> float:
+        """Mean region size (cells) of horizon ``h`` (``1..H``) at threshold ``q``, one of the
+        thresholds a run can use: a score of that horizon, ``MAX_SCORE`` or below 0.
+
+        Raises:
+            ValueError: if ``q`` is none of them (a threshold from another calibration).
+        """
+        if q < 0.0:
+            return 0.0
+        if q >= MAX_SCORE:
+            return float(self.region_sizes[-1, h - 1])
+        hit = np.flatnonzero(self.scores[:, h - 1] == q)
+        if not hit.size:
+            raise ValueError(f"threshold {q!r} is no calibration score of horizon {h}")
+        return float(self.region_sizes[hit[0], h - 1])
 
     def risk(self, model: RiskModel) -> npt.NDArray[np.float64]:
         """The prediction risk ``R(h)`` per horizon on the calibration anchors, ``(H,)``."""
@@ -165,8 +201,7 @@ def calibrate(estimator: Estimator, spec: dict[str, Any], progress: bool = True)
     every = estimator.update_every
     scores = np.full((n, H), np.nan)
     manhattan = np.full((n, H), -1, dtype=np.int64)
-    curve = np.zeros((H, len(Q_GRID)))
-    counted = np.zeros(H)
+    tallies = [SizeTally() for _ in range(H)]
     reachable = np.zeros(H)
     started = time.time()
     bar = tqdm(
@@ -218,24 +253,22 @@ def calibrate(estimator: Estimator, spec: dict[str, Any], progress: bool = True)
             scores[i, h - 1] = ranking.score(true, us)
             guess = rollout.mode(h + lag)
             manhattan[i, h - 1] = abs(guess[0] - true[0]) + abs(guess[1] - true[1])
-            curve[h - 1] += ranking.sizes(Q_GRID, us)
-            counted[h - 1] += 1
+            tallies[h - 1].add(ranking, us)
         bar.update(1)
         lines.update(i + 1)
     bar.close()
     lines.close(n)
-    curve /= np.maximum(counted, 1)[:, None]
-    # Kept as the file keeps them (float32), so a calibration just made and one loaded give the
-    # same thresholds, regions and trust horizons to the last bit.
-    scores = scores.astype(np.float32).astype(np.float64)
-    curve = curve.astype(np.float32).astype(np.float64)
+    sizes = np.full((n + 1, H), np.nan)
+    for h, tally in enumerate(tallies):
+        scored = ~np.isnan(scores[:, h])
+        sizes[np.append(scored, True), h] = tally.mean(np.append(scores[scored, h], MAX_SCORE))
     info = {
         "made": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "seconds": round(time.time() - started, 2),
         "code": {"sabench": _version(), "git": _git()},
         "estimator": estimator.name,
     }
-    return Calibration(calibration_key(spec), spec, scores, manhattan, curve, reachable / n, info)
+    return Calibration(calibration_key(spec), spec, scores, manhattan, sizes, reachable / n, info)
 
 
 def save(calibration: Calibration, folder: Path) -> Path:
@@ -244,10 +277,10 @@ def save(calibration: Calibration, folder: Path) -> Path:
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
-        scores=calibration.scores.astype(np.float32),
+        scores=calibration.scores.astype(np.float64),
         manhattan=calibration.manhattan.astype(np.int16),
-        region_curve=calibration.region_curve.astype(np.float32),
-        reachable=calibration.reachable,
+        region_sizes=calibration.region_sizes.astype(np.float64),
+        reachable=calibration.reachable.astype(np.float64),
     )
     atomic_write_bytes(path, buf.getvalue())
     sidecar = {
@@ -266,8 +299,9 @@ def load(path: Path, spec: dict[str, Any]) -> Calibration:
     """The calibration at ``path`` (``.npz``), after checking it was made for ``spec``.
 
     Raises:
-        ModelError: if the sidecar is missing or unreadable, names another model or config, or
-            the arrays are missing, changed since they were saved, or do not fit the horizon.
+        ModelError: if the sidecar is missing or unreadable, was made by an older calibration
+            version, names another model or config, or the arrays are missing, changed since
+            they were saved, stored in another dtype (float32 scores) or do not fit the horizon.
     """
     path = Path(path)
     sidecar_path = path.with_suffix(".json")
@@ -278,6 +312,13 @@ def load(path: Path, spec: dict[str, Any]) -> Calibration:
     except (OSError, json.JSONDecodeError) as err:
         raise ModelError(f"{sidecar_path}: unreadable sidecar ({err}); delete both files") from None
     want = calibration_key(spec)
+    made = sidecar.get("spec", {}).get("version")
+    if made != CALIBRATION_VERSION:
+        raise ModelError(
+            f"{path}: a calibration of version {made} (float32 scores, region sizes on a grid); "
+            f"this sabench reads version {CALIBRATION_VERSION}: remake it with `python -m "
+            "sabench.train estimator=NAME` (or delete both files to have it made on demand)"
+        )
     if sidecar.get("key") != want or calibration_key(sidecar.get("spec", {})) != want:
         theirs = sidecar.get("spec", {})
         differ = sorted(k for k in set(spec) | set(theirs) if spec.get(k) != theirs.get(k))
@@ -289,17 +330,27 @@ def load(path: Path, spec: dict[str, Any]) -> Calibration:
     if not path.exists() or sha256(path) != sidecar.get("sha256"):
         raise ModelError(f"{path}: missing or changed since it was saved; delete both files")
     with np.load(path) as arrays:
-        scores = arrays["scores"].astype(np.float64)
+        for name, dtype in _ARRAYS.items():
+            if name not in arrays.files or arrays[name].dtype != dtype:
+                got = arrays[name].dtype if name in arrays.files else "missing"
+                raise ModelError(
+                    f"{path}: array {name!r} is {got}, a calibration of version "
+                    f"{CALIBRATION_VERSION} stores {np.dtype(dtype)}; remake it with `python -m "
+                    "sabench.train estimator=NAME`"
+                )
+        scores = arrays["scores"]
         out = Calibration(
             want,
             spec,
             scores,
             arrays["manhattan"].astype(np.int64),
-            arrays["region_curve"].astype(np.float64),
-            arrays["reachable"].astype(np.float64),
+            arrays["region_sizes"],
+            arrays["reachable"],
             {k: v for k, v in sidecar.items() if k not in ("key", "kind", "spec", "sha256")},
             path,
         )
+    if out.region_sizes.shape != (scores.shape[0] + 1, scores.shape[1]):
+        raise ModelError(f"{path}: region sizes of shape {out.region_sizes.shape} do not fit")
     if scores.shape[1] != int(spec["estimator"].get("horizon", scores.shape[1])):
         raise ModelError(f"{path}: holds {scores.shape[1]} horizons, the estimator has another H")
     return out

@@ -148,6 +148,54 @@ class Ranking:
         return [divmod(int(f), size) for f in flat[order]]
 
 
+class SizeTally:
+    """Mean region sizes over many rankings, exact at thresholds known only later.
+
+    The size of one ranking's region at threshold ``q`` with draw ``u`` (:meth:`Ranking.sizes`)
+    counts its positive cells whose ``above + u p`` is at most ``q`` (``q < 1``), or all of them
+    plus ``clip(floor((q - 1) N0 - u) + 1, 0, N0)`` zero cells (``q >= 1``). The positive cells'
+    breakpoints of every ranking added are pooled, so the mean over rankings at any threshold is
+    one sorted search plus a sum over their zero tails: exactly the mean of :meth:`Ranking.sizes`.
+    """
+
+    __slots__ = ("_breaks", "_n0", "_positive", "_u")
+
+    def __init__(self) -> None:
+        self._breaks: list[npt.NDArray[np.float64]] = []
+        self._positive: list[int] = []
+        self._n0: list[int] = []
+        self._u: list[float] = []
+
+    def __len__(self) -> int:
+        return len(self._u)
+
+    def add(self, ranking: Ranking, u: float) -> None:
+        """Count ``ranking``'s region (drawn with ``u``) in the mean."""
+        self._breaks.append(ranking.above + u * ranking.p)
+        self._positive.append(int(ranking.p.shape[0]))
+        self._n0.append(int(ranking.n_zero))
+        self._u.append(float(u))
+
+    def mean(self, qs: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Mean region size (cells) at every threshold of ``qs`` (any order), ``(len(qs),)``;
+        NaN when no ranking was added."""
+        qs = np.asarray(qs, dtype=np.float64)
+        n = len(self._u)
+        if n == 0:
+            return np.full(qs.shape, np.nan)
+        pooled = np.sort(np.concatenate(self._breaks)) if self._breaks else np.zeros(0)
+        total = np.searchsorted(pooled, qs, side="right").astype(np.float64)
+        high = qs >= 1.0
+        if high.any():
+            n0 = np.asarray(self._n0, dtype=np.float64)[:, None]
+            u = np.asarray(self._u, dtype=np.float64)[:, None]
+            # The same expression as Ranking.sizes, so each term is that ranking's count.
+            tail = np.clip(np.floor((qs[high][None, :] - 1.0) * n0 - u) + 1, 0, np.maximum(n0, 0))
+            total[high] = float(sum(self._positive)) + tail.sum(axis=0)
+        total[qs < 0.0] = 0.0
+        return total / n
+
+
 def conformal_quantile(scores: npt.ArrayLike, alpha: float) -> float:
     """The split-conformal threshold: the ``ceil((n + 1)(1 - alpha))``-th smallest score.
 
