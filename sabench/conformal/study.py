@@ -12,7 +12,19 @@ four thresholds:
   union bound (Lindemann et al., RA-L 2023): an anchor is jointly covered when every horizon's
   region at that level holds the true cell.
 
-The region size at each threshold is counted with the same ``u``.
+The region size at each of the four thresholds is counted with the same ``u``, and beside it the
+map's free cells, so that a report can tell how many regions are the whole map.
+
+Tables (:meth:`CoverageScorer.tables`), from the samples alone:
+
+- per method and horizon (``horizons.csv``'s conformal columns): ``coverage`` (share of samples
+  whose region holds the true cell), ``coverage_lo``/``coverage_hi`` (95%, test and calibration
+  draws both, :mod:`sabench.conformal.intervals`), ``region_cells`` (mean size, cells) and
+  ``region_whole_map`` (share of regions that hold every free cell);
+- per method, the joint regions (``coverage_joint.csv``): ``level``, ``per_horizon_level``,
+  ``horizons``, ``anchors`` (those scored at every horizon), ``coverage`` and its interval as
+  above (an anchor is covered when all its horizons are), ``region_cells`` and
+  ``region_whole_map`` over all the regions of those anchors.
 """
 
 from __future__ import annotations
@@ -20,9 +32,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 
 from sabench.conformal.adaptive import AdaptiveLevels
+from sabench.conformal.intervals import Stream, coverage_intervals
 from sabench.conformal.scores import Ranking
+from sabench.conformal.settings import METHODS
 from sabench.envs.maps import GridMap
 from sabench.estimators.base import Rollout
 from sabench.types import Cell
@@ -39,6 +54,9 @@ COLUMNS: tuple[str, ...] = (
     "region_adaptive",
     "covered_joint_split",
     "covered_joint_adaptive",
+    "region_joint_split",
+    "region_joint_adaptive",
+    "free_cells",
 )
 #: Salt of the study's uniform draws.
 _DRAWS = 5051
@@ -58,6 +76,7 @@ class CoverageScorer:
         H = calibration.horizon
         self.calibration = calibration
         self.alpha = alpha
+        self.gamma = gamma
         self.split = calibration.thresholds(alpha)
         self.joint = calibration.thresholds(alpha / H)
         self.adaptive = AdaptiveLevels(calibration.scores, alpha, gamma)
@@ -90,9 +109,74 @@ class CoverageScorer:
             float(ranking.size(q_adapt, u)),
             float(s <= q_joint),
             float(covered_joint_adapt),
+            float(ranking.size(q_joint, u)),
+            float(ranking.size(q_joint_adapt, u)),
+            float(world.free.shape[0]),
         )
 
     def reveal(self, now: int | None) -> None:
         """Feed the adaptive levels the errors revealed by step ``now`` (all: ``None``)."""
         self.adaptive.reveal(now)
         self.adaptive_joint.reveal(now)
+
+    def tables(
+        self, samples: pd.DataFrame, seed: int, n_boot: int = 1000
+    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The per-horizon and the joint tables of the module docstring.
+
+        Args:
+            samples: The study's samples (``episode, anchor, horizon`` and :data:`COLUMNS`, in
+                the order they were scored).
+            seed: The run's seed (the bootstrap's draws).
+            n_boot: Bootstrap replicates.
+
+        Returns:
+            ``(per_horizon, joint)``: one row per method and horizon (``method, horizon,
+            coverage, coverage_lo, coverage_hi, region_cells, region_whole_map``), and one
+            row per method (``method, level, per_horizon_level, horizons, anchors, coverage,
+            coverage_lo, coverage_hi, region_cells, region_whole_map``).
+        """
+        H = self.calibration.horizon
+        marginal, joint = coverage_intervals(
+            Stream.of(samples, H), self.calibration.scores, self.alpha, self.gamma, seed, n_boot
+        )
+        whole = samples["free_cells"]
+        rows = []
+        for method in METHODS:
+            for h, g in samples.groupby("horizon", sort=True):
+                lo, hi = marginal[(method, int(h))]
+                rows.append(
+                    {
+                        "method": method,
+                        "horizon": int(h),
+                        "coverage": float(g[f"covered_{method}"].mean()),
+                        "coverage_lo": lo,
+                        "coverage_hi": hi,
+                        "region_cells": float(g[f"region_{method}"].mean()),
+                        "region_whole_map": float((g[f"region_{method}"] >= whole[g.index]).mean()),
+                    }
+                )
+        keys = ["episode", "anchor"]
+        full = samples[samples.groupby(keys)["horizon"].transform("size") == H]
+        joint_rows = []
+        for method in METHODS:
+            covered = full.groupby(keys)[f"covered_joint_{method}"].min()
+            region = full[f"region_joint_{method}"]
+            lo, hi = joint.get(method, (float("nan"), float("nan")))
+            joint_rows.append(
+                {
+                    "method": method,
+                    "level": 1.0 - self.alpha,
+                    "per_horizon_level": 1.0 - self.alpha / H,
+                    "horizons": H,
+                    "anchors": len(covered),
+                    "coverage": float(covered.mean()) if len(covered) else float("nan"),
+                    "coverage_lo": lo,
+                    "coverage_hi": hi,
+                    "region_cells": float(region.mean()) if len(region) else float("nan"),
+                    "region_whole_map": float((region >= full["free_cells"]).mean())
+                    if len(region)
+                    else float("nan"),
+                }
+            )
+        return pd.DataFrame(rows), pd.DataFrame(joint_rows)

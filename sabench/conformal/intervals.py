@@ -1,0 +1,289 @@
+"""Coverage intervals of calibrated regions that include the calibration draw.
+
+What: the 95% interval of a region's coverage on the test trajectories of the horizon study
+(``horizons.csv``'s ``coverage_lo``/``coverage_hi`` per method and horizon, the same columns of
+``coverage_joint.csv``), as a share of test samples (0..1).
+
+Why: a measured coverage varies with the test trajectories played *and* with the calibration
+trajectories that set the thresholds. Given ``n`` calibration scores and exchangeable data, the
+coverage of a split-conformal region is ``Beta(k, n + 1 - k)`` with ``k = ceil((n + 1)(1 -
+alpha))`` (Vovk 2012, "Conditional validity of inductive conformal predictors"; Angelopoulos &
+Bates, "A gentle introduction to conformal prediction", the section on the size of the
+calibration set): its standard deviation is about ``sqrt(alpha (1 - alpha) / n)``, 0.0067 at
+``n = 2000`` and ``alpha = 0.1`` (+-0.013 at 95%), as large as the test draw of a few hundred
+trajectories. An interval over test trajectories alone leaves it out.
+
+How: a two-sample bootstrap. Replicate ``b`` draws the test trajectories with replacement (whole
+trajectories, whose samples are correlated) and, independently, the calibration trajectories
+(rows of :attr:`Calibration.scores <sabench.conformal.calibration.Calibration.scores>`: every
+horizon of one anchor together, so that the joint thresholds keep their dependence). The
+thresholds are recomputed from the drawn calibration scores as the run computes them, and the
+test samples' stored scores (``score``, drawn with the run's ``u``) are compared with them:
+
+- ``split``: per horizon the ``ceil((n + 1)(1 - alpha))``-th smallest drawn score;
+- ``adaptive``: the online levels (:class:`~sabench.conformal.adaptive.AdaptiveLevels`) replayed
+  over the test stream in the order it was scored, each error revealed ``h`` steps later and
+  every error revealed at the end of its trajectory;
+- ``joint``: both at ``1 - alpha / H``, an anchor covered when every horizon ``1..H`` is.
+
+The interval is the percentile interval of the replicates' pooled coverage (covered samples of
+the drawn trajectories over their samples); the point estimate stays the run's own coverage.
+This needs no exchangeability between calibration and test: under a shift the bootstrap moves
+the thresholds through the test scores' own distribution. Replayed with the calibration itself,
+the thresholds are the run's and the covered flags the scorer's, to the bit.
+
+Cost: :data:`CALIBRATION_DRAWS` calibration draws, each replayed once over the stream (test draw
+``b`` is paired with calibration draw ``b mod CALIBRATION_DRAWS``); their sorted scores take
+``8 * draws * H * n`` bytes (32 MB at ``H = 10``, ``n = 2000``).
+
+Where the test scores are not kept (regions in the loop), :func:`beta_deviations` gives the
+calibration term from the Beta law instead, to add to a test-set bootstrap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from sabench.conformal.scores import MAX_SCORE
+
+#: Calibration draws of the bootstrap (each is one replay of the test stream).
+CALIBRATION_DRAWS = 200
+
+
+@dataclass(frozen=True)
+class Stream:
+    """The scored test samples of a horizon study, in the order they were scored.
+
+    Attributes:
+        cluster: ``(m,)`` index of each sample's trajectory, ``0..C-1``.
+        anchor: ``(m,)`` step of the anchor.
+        horizon: ``(m,)`` horizon ``1..H``.
+        score: ``(m,)`` score of the true cell (float64).
+        starts: ``(A + 1,)`` first sample of each anchor, then ``m``.
+        horizons: ``H``.
+    """
+
+    cluster: npt.NDArray[np.int64]
+    anchor: npt.NDArray[np.int64]
+    horizon: npt.NDArray[np.int64]
+    score: npt.NDArray[np.float64]
+    starts: npt.NDArray[np.int64]
+    horizons: int
+
+    @property
+    def clusters(self) -> int:
+        """``C``, the trajectories."""
+        return int(self.cluster.max()) + 1 if self.cluster.size else 0
+
+    @classmethod
+    def of(cls, samples: pd.DataFrame, horizons: int) -> Stream:
+        """The stream of the study's samples (columns ``episode, anchor, horizon, score``, in
+        the order of :func:`~sabench.runner.horizon.evaluate`)."""
+        episode = samples["episode"].to_numpy(np.int64)
+        anchor = samples["anchor"].to_numpy(np.int64)
+        _, cluster = np.unique(episode, return_inverse=True)
+        new = np.ones(len(samples), dtype=bool)
+        new[1:] = (episode[1:] != episode[:-1]) | (anchor[1:] != anchor[:-1])
+        starts = np.append(np.flatnonzero(new), len(samples))
+        return cls(
+            cluster.astype(np.int64),
+            anchor,
+            samples["horizon"].to_numpy(np.int64),
+            samples["score"].to_numpy(np.float64),
+            starts,
+            horizons,
+        )
+
+
+def calibration_draws(
+    scores: npt.NDArray[np.float64], draws: int, rng: np.random.Generator | None
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Calibration scores drawn by rows with replacement, sorted per horizon.
+
+    Args:
+        scores: ``(n, H)`` calibration scores (NaN where not predicted).
+        draws: Number of draws ``B``.
+        rng: The draws' generator; None: one draw, the calibration itself.
+
+    Returns:
+        ``(sorted, counts)``: ``(B, H, n)`` each draw's scores per horizon in ascending order
+        (NaN last) and ``(B, H)`` how many are not NaN.
+    """
+    n = scores.shape[0]
+    rows = np.arange(n)[None, :] if rng is None else rng.integers(0, n, size=(draws, n))
+    drawn = np.sort(np.transpose(scores[rows], (0, 2, 1)), axis=-1)
+    return drawn, (~np.isnan(drawn)).sum(axis=-1)
+
+
+def _thresholds(
+    drawn: npt.NDArray[np.float64],
+    counts: npt.NDArray[np.int64],
+    hs: npt.NDArray[np.int64],
+    alpha: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """:func:`~sabench.conformal.scores.conformal_quantile` of every draw at horizons ``hs``
+    (0-based) and levels ``alpha`` (``(B, g)``), the same arithmetic: ``(B, g)``."""
+    n = counts[:, hs]
+    k = np.ceil((n + 1) * (1.0 - alpha))
+    idx = np.clip(k - 1, 0, drawn.shape[-1] - 1).astype(np.int64)
+    q = drawn[np.arange(drawn.shape[0])[:, None], hs[None, :], idx]
+    q = np.where(k > n, MAX_SCORE, q)
+    return np.where((k < 1) | (alpha >= 1.0), -1.0, q)
+
+
+def replay(
+    stream: Stream,
+    drawn: npt.NDArray[np.float64],
+    counts: npt.NDArray[np.int64],
+    target: float,
+    gamma: float,
+) -> npt.NDArray[np.bool_]:
+    """The covered flag of every test sample under every calibration draw, ``(B, m)``.
+
+    ``gamma = 0`` keeps each horizon's level at ``target``: the split thresholds. Otherwise the
+    levels move as :class:`~sabench.conformal.adaptive.AdaptiveLevels` moves them in the study:
+    before an anchor's samples every error due by its step is applied, oldest first, each as
+    ``alpha(h) += gamma * (target - miss)``, and at a trajectory's end every pending one.
+    """
+    B, H = drawn.shape[0], stream.horizons
+    alpha = np.full((B, H), target, dtype=np.float64)
+    out = np.zeros((B, stream.score.shape[0]), dtype=bool)
+    pending: list[tuple[int, int, npt.NDArray[np.bool_]]] = []
+
+    def reveal(now: int | None) -> None:
+        keep = []
+        for item in pending:
+            at, h, miss = item
+            if now is not None and at > now:
+                keep.append(item)
+                continue
+            alpha[:, h] += gamma * (target - miss.astype(np.float64))
+        pending[:] = keep
+
+    starts = stream.starts
+    for a in range(starts.shape[0] - 1):
+        lo, hi = int(starts[a]), int(starts[a + 1])
+        t = int(stream.anchor[lo])
+        if gamma and a and stream.cluster[lo] != stream.cluster[lo - 1]:
+            reveal(None)  # the previous trajectory is over
+        if gamma:
+            reveal(t)
+        hs = stream.horizon[lo:hi] - 1
+        covered = stream.score[None, lo:hi] <= _thresholds(drawn, counts, hs, alpha[:, hs])
+        out[:, lo:hi] = covered
+        if gamma:
+            pending.extend((t + int(h) + 1, int(h), ~covered[:, j]) for j, h in enumerate(hs))
+    return out
+
+
+def _sums(
+    flags: npt.NDArray[np.bool_], keys: npt.NDArray[np.int64], n_keys: int
+) -> npt.NDArray[np.float64]:
+    """Per draw, the covered flags summed per key (0..n_keys-1): ``(B, n_keys)``."""
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = keys[order]
+    out = np.zeros((flags.shape[0], n_keys))
+    if not sorted_keys.size:
+        return out
+    first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    out[:, sorted_keys[first]] = np.add.reduceat(flags[:, order].astype(np.float64), first, axis=1)
+    return out
+
+
+def _interval(
+    covered: npt.NDArray[np.float64],
+    total: npt.NDArray[np.float64],
+    rng: np.random.Generator,
+    n_boot: int,
+    level: float,
+) -> tuple[float, float]:
+    """Percentile interval of ``sum_c w_c covered[j, c] / sum_c w_c total[c]`` over test draws
+    ``w`` (whole clusters) paired with calibration draws ``j`` (``covered``: ``(B, C)``)."""
+    C = total.shape[0]
+    if C == 0 or total.sum() == 0:
+        return float("nan"), float("nan")
+    draw = rng.integers(0, C, size=(n_boot, C))
+    weights = np.zeros((n_boot, C))
+    np.add.at(weights, (np.repeat(np.arange(n_boot), C), draw.ravel()), 1.0)
+    j = np.arange(n_boot) % covered.shape[0]
+    share = (weights * covered[j]).sum(axis=1) / np.maximum(weights @ total, 1.0)
+    tail = (1.0 - level) / 2.0
+    lo, hi = np.quantile(share, [tail, 1.0 - tail])
+    return float(lo), float(hi)
+
+
+def coverage_intervals(
+    stream: Stream,
+    scores: npt.NDArray[np.float64],
+    alpha: float,
+    gamma: float,
+    seed: int,
+    n_boot: int = 1000,
+    draws: int = CALIBRATION_DRAWS,
+    level: float = 0.95,
+) -> tuple[dict[tuple[str, int], tuple[float, float]], dict[str, tuple[float, float]]]:
+    """The intervals of the module docstring for every method.
+
+    Args:
+        stream: The scored test samples.
+        scores: ``(n, H)`` the calibration's scores.
+        alpha: Miscoverage per horizon (the joint regions use ``alpha / H``).
+        gamma: Step size of the adaptive method.
+        seed: Seed of the draws (the run's).
+        n_boot: Bootstrap replicates.
+        draws: Calibration draws.
+        level: Coverage of the interval.
+
+    Returns:
+        ``({(method, h): (lo, hi)}, {method: (lo, hi)})``: per method (``split``,
+        ``adaptive``) and horizon with samples, and of the joint regions over the anchors
+        scored at every horizon (NaN where there are none).
+    """
+    if not stream.score.size:
+        return {}, {}
+    H, C = stream.horizons, stream.clusters
+    drawn, counts = calibration_draws(scores, draws, np.random.default_rng([seed, 2, 1]))
+    rng = np.random.default_rng([seed, 2, 2])
+    keys = (stream.horizon - 1) * C + stream.cluster
+    total = np.bincount(keys, minlength=H * C).astype(np.float64).reshape(H, C)
+    full = np.flatnonzero(np.diff(stream.starts) == H)
+    full_cluster = stream.cluster[stream.starts[full]]
+    full_total = np.bincount(full_cluster, minlength=C).astype(np.float64)
+    marginal: dict[tuple[str, int], tuple[float, float]] = {}
+    joint: dict[str, tuple[float, float]] = {}
+    for method, g in (("split", 0.0), ("adaptive", gamma)):
+        sums = _sums(replay(stream, drawn, counts, alpha, g), keys, H * C).reshape(-1, H, C)
+        for h in range(H):
+            if total[h].sum() > 0:
+                marginal[(method, h + 1)] = _interval(sums[:, h], total[h], rng, n_boot, level)
+        flags = replay(stream, drawn, counts, alpha / H, g)
+        every = np.logical_and.reduceat(flags, stream.starts[:-1], axis=1)[:, full]
+        joint[method] = _interval(_sums(every, full_cluster, C), full_total, rng, n_boot, level)
+    return marginal, joint
+
+
+def beta_law(n: int, alpha: float) -> tuple[int, int] | None:
+    """``(k, n + 1 - k)`` of the Beta law of a split-conformal region's coverage given ``n``
+    calibration scores; None where the region is every cell (``k > n``: coverage 1) or none."""
+    if alpha >= 1.0:
+        return None
+    k = math.ceil((n + 1) * (1.0 - alpha))
+    return (k, n + 1 - k) if 1 <= k <= n else None
+
+
+def beta_deviations(
+    n: int, alpha: float, size: int, rng: np.random.Generator
+) -> npt.NDArray[np.float64]:
+    """``size`` draws of the calibration draw's effect on coverage under exchangeability: the
+    Beta law of :func:`beta_law` less its mean (zeros where it has none), to add to the
+    replicates of a test-set bootstrap."""
+    law = beta_law(n, alpha)
+    if law is None:
+        return np.zeros(size)
+    a, b = law
+    return rng.beta(a, b, size) - a / (a + b)
