@@ -249,3 +249,51 @@ def test_exactly_three_radii_are_measured() -> None:
     assert growth["game: CPU, the o-agent's decision CPU per step"] == "supported"
     constant = next(c for c in checks if c.subject == "game: time to destination")
     assert "relative mean by radius 0, 3, 7:" in constant.measured
+
+
+def _danger_ages(trust_horizons: tuple[int, ...], dangerous_age: int | None) -> pd.DataFrame:
+    """Per-cell danger ages from a tally of 40 episodes: beliefs of every age up to each cell's
+    trust horizon; in sight (age 0) some meet the x-agent, hidden ones never do (r = 3), except
+    at ``dangerous_age`` where every belief does."""
+    from sabench.report import coverage
+
+    rows = []
+    for th in trust_horizons:
+        for episode in range(40):
+            for age in range(th + 1):
+                met = int(age == 0 and episode % 8 == 0) + 2 * int(age == dangerous_age)
+                rows.append(
+                    {
+                        "estimator": "gru",
+                        "controller": "game",
+                        "size": 15,
+                        "radius": 3,
+                        "trust_horizon": th,
+                        "episode": episode,
+                        "age": age,
+                        "beliefs": 2,
+                        "met": min(met, 2),
+                        "near": 0,
+                        "met_flagged": 0,
+                        "near_flagged": 0,
+                        "flagged": 0,
+                    }
+                )
+    table = coverage.danger_table(pd.DataFrame(rows), near_severity=0.5, r_max=0.3, seed=0)
+    return coverage.danger_horizon(table)
+
+
+def test_a_danger_reading_that_cannot_fail_is_not_a_test() -> None:
+    """At r = 3 every cell's danger holds at every age it acted on, up to its configured
+    trust_horizon: the seven steps read off it are the configuration's (the reading said
+    "supported" for trust_horizon >= 6, whatever the estimate)."""
+    ages = _danger_ages((7, 9), dangerous_age=None)
+    assert ages["danger_trust_age"].tolist() == ages["trust_horizon"].tolist() == [7, 9]
+    why = scorecard.bound_by_config(ages)
+    assert why is not None and "all 2 cells" in why and "trust_horizon in 2 of them" in why
+    assert scorecard.NOT_A_TEST in scorecard.VERDICTS
+    # A cell whose danger fails at an age it acted on measures something: a test again.
+    failing = pd.concat([ages, _danger_ages((9,), dangerous_age=8)], ignore_index=True)
+    assert failing["danger_trust_age"].tolist() == [7, 9, 7]
+    assert scorecard.bound_by_config(failing) is None
+    assert scorecard.bound_by_config(ages.iloc[0:0]) is None
