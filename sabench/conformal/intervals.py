@@ -153,6 +153,12 @@ def replay(
     B, H = drawn.shape[0], stream.horizons
     alpha = np.full((B, H), target, dtype=np.float64)
     out = np.zeros((B, stream.score.shape[0]), dtype=bool)
+    if not gamma:  # fixed levels: each horizon's samples at once
+        q = _thresholds(drawn, counts, np.arange(H), alpha)
+        for h in range(H):
+            at = np.flatnonzero(stream.horizon == h + 1)
+            out[:, at] = stream.score[None, at] <= q[:, h : h + 1]
+        return out
     pending: list[tuple[int, int, npt.NDArray[np.bool_]]] = []
 
     def reveal(now: int | None) -> None:
@@ -191,7 +197,9 @@ def _sums(
     if not sorted_keys.size:
         return out
     first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
-    out[:, sorted_keys[first]] = np.add.reduceat(flags[:, order].astype(np.float64), first, axis=1)
+    for lo in range(0, flags.shape[0], 16):  # a few draws at a time: (16, m) counts in memory
+        chunk = flags[lo : lo + 16][:, order].astype(np.int32)
+        out[lo : lo + 16, sorted_keys[first]] = np.add.reduceat(chunk, first, axis=1)
     return out
 
 
