@@ -52,6 +52,11 @@ horizon_study:
   anchor_every: 1
   # Observations before the first rollout request (and the first anchor).
   min_history: 4
+  # Gaps as the loop makes them: the x-agent is sensed every scan_every steps, each time
+  # seen with detect_prob; the rollout is then requested at the sightings and every later
+  # step is scored, seen or not (1 and 1.0: every step seen).
+  scan_every: 1
+  detect_prob: 1.0
 
 # Risk R(h) = sum_i P(E_i) S(E_i) over the events hit / near / miss (docs/model.md "Risk").
 risk:

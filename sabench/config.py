@@ -102,6 +102,12 @@ class HorizonSettings:
     anchor_every: int = 1
     #: Observations before the first rollout request (and the first anchor).
     min_history: int = 4
+    #: Gaps, drawn as the loop makes them (sabench.estimators.data.GapModel): the x-agent is
+    #: sensed every scan_every steps (sensing=periodic's k), each time seen with detect_prob
+    #: (env.detect_prob). With gaps the rollout is requested at the sightings and every later
+    #: step is scored against the true cell, seen or not. 1 and 1.0: every step seen.
+    scan_every: int = 1
+    detect_prob: float = 1.0
 
 
 @dataclass
@@ -272,6 +278,10 @@ def validate(cfg: RunConfig) -> None:
     _int("horizon_study.episodes", hs.episodes, 1)
     _int("horizon_study.anchor_every", hs.anchor_every, 1)
     _int("horizon_study.min_history", hs.min_history, 1)
+    _int("horizon_study.scan_every", hs.scan_every, 1)
+    p = hs.detect_prob
+    if isinstance(p, bool) or not isinstance(p, int | float) or not 0.0 < p <= 1.0:
+        raise ConfigError(f"'horizon_study.detect_prob' must be in (0, 1] (got {p!r})")
     if hs.length is not None:
         _int("horizon_study.length", hs.length, 1)
     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 from collections.abc import Iterator
@@ -213,12 +214,49 @@ def test_last_action_before_two_consecutive_sightings_is_stationary() -> None:
     est = LastActionEstimator(horizon=3)
     est.reset(briefing(open_map(6)))
     est.observe(0, {0: (3, 3)})
-    est.observe(2, {0: (3, 4)})  # a gap: a new track with no known move
-    assert est.tracks[0].last_action == -1 and est.tracks[0].length == 1
+    est.observe(2, {0: (3, 4)})  # one unseen step: the track goes on, its move is unknown
+    track = est.tracks[0]
+    assert (track.last_action, track.length, track.gap) == (-1, 2, 1)
     rollout = est.rollout(0, 2)
     assert rollout is not None
     assert rollout.cells == ({(3, 4): 1.0},) * 3
     assert rollout.action_probs.tolist() == [[0.25] * 4] * 3
+
+
+def test_a_gap_keeps_the_move_only_where_the_displacement_says_it() -> None:
+    """Across g unseen steps the last move is m where the x-agent went (g + 1) m, else unknown;
+    a gap longer than max_gap starts a new track."""
+    est = LastActionEstimator(horizon=3)
+    est.reset(briefing(open_map(8)))
+    est.observe(0, {0: (4, 1)})
+    est.observe(3, {0: (4, 4)})  # right three times: nothing else takes (0, 3) in 3 steps
+    assert (est.tracks[0].last_action, est.tracks[0].length, est.tracks[0].gap) == (3, 2, 2)
+    assert est.predict(0, 3, 1) == {(4, 5): 1.0}
+    est.observe(5, {0: (2, 4)})  # up twice in two steps
+    assert est.tracks[0].last_action == 0
+    est.observe(7, {0: (1, 5)})  # (-1, +1) in 2 steps: no single move
+    assert est.tracks[0].last_action == -1
+    est.observe(11, {0: (1, 5)})  # 3 unseen steps = max_gap: still one track
+    assert est.tracks[0].length == 5
+    est.observe(16, {0: (1, 5)})  # 4 unseen steps: too long, a new track
+    assert (est.tracks[0].length, est.tracks[0].gap) == (1, 0)
+    est.max_gap = 0
+    est.observe(18, {0: (1, 7)})  # max_gap 0: every gap starts a new track
+    assert est.tracks[0].length == 1
+
+
+def test_kalman_coasts_within_max_gap_and_restarts_beyond() -> None:
+    est = KalmanEstimator(horizon=4)
+    est.reset(briefing(open_map(12)))
+    feed(est, [(5, c) for c in range(4)])
+    est.observe(6, {0: (5, 6)})  # 2 unseen steps: the filter coasts, its velocity kept
+    kf, _ = est.filters[0]
+    assert kf.x[3] > 0.5
+    est.observe(11, {0: (5, 6)})  # 4 unseen steps = H: still coasting
+    assert est.filters[0][0] is kf
+    est.observe(17, {0: (5, 6)})  # 5 unseen steps, more than H: a new filter at rest
+    kf, _ = est.filters[0]
+    assert kf.x[2:].tolist() == [0.0, 0.0]
 
 
 def test_stationary_stays() -> None:
@@ -357,28 +395,36 @@ def test_gru_hidden_state_resets_between_episodes(trained: Trained) -> None:
     assert again.cells == fresh.cells
 
 
-def test_gru_gap_starts_a_new_track(trained: Trained) -> None:
+def test_gru_steps_through_a_gap_and_restarts_beyond_max_gap(trained: Trained) -> None:
+    """Within max_gap the hidden state goes through one unseen-flag step per unseen step (the
+    sequence the network was trained on); beyond it, a new track from the zero state."""
+    import torch
+
     world, cells = trajectory()
     est = GRUEstimator(trained.net, horizon=6)
     est.reset(Briefing(world, (0, 0), (1, 1), 2))
     feed(est, cells[:6])
-    carried = est.hidden[0].copy()
     est.observe(8, {0: cells[8]})  # not seen at steps 6 and 7
-    assert est.tracks[0].length == 1 and est.tracks[0].last_action == -1
+    assert (est.tracks[0].length, est.tracks[0].gap) == (7, 2)
+    # The same sequence through torch's GRU: six sightings, two unseen steps, the sighting.
+    from sabench.estimators.data import occupancy8, sighted_moves, state_features
+
+    seen = np.array([True] * 6 + [False, False, True])
+    track = np.array(cells[:9])
+    moves = np.array(
+        [-1] + [MOVES.index((b[0] - a[0], b[1] - a[1])) for a, b in itertools.pairwise(cells[:9])]
+    )
+    x = state_features(occupancy8(world), track, sighted_moves(track, moves, seen), seen)
+    with torch.no_grad():
+        out, _ = trained.net.gru(torch.from_numpy(x)[None])
+    np.testing.assert_allclose(est.hidden[0], out[0, -1].numpy(), atol=1e-5)
+    # A gap beyond max_gap: the state of a first sighting.
+    est.observe(20, {0: cells[20]})
     alone = GRUEstimator(trained.net, horizon=6)
     alone.reset(Briefing(world, (0, 0), (1, 1), 2))
-    alone.observe(8, {0: cells[8]})
+    alone.observe(20, {0: cells[20]})
+    assert est.tracks[0].length == 1
     assert np.array_equal(est.hidden[0], alone.hidden[0])
-    assert not np.array_equal(est.hidden[0], carried)
-    a, b = est.rollout(0, 8), alone.rollout(0, 8)
-    assert a is not None and b is not None
-    np.testing.assert_array_equal(a.action_probs, b.action_probs)
-    # without the gap the history counts: a different hidden state
-    cont = GRUEstimator(trained.net, horizon=6)
-    cont.reset(Briefing(world, (0, 0), (1, 1), 2))
-    feed(cont, cells[:9])
-    assert cont.tracks[0].length == 9
-    assert not np.array_equal(cont.hidden[0], alone.hidden[0])
 
 
 def test_gru_save_load_identical(trained: Trained, tmp_path: Path) -> None:

@@ -92,6 +92,46 @@ class Brute:
             walk(0, goal, 1.0 / len(first))
         return out
 
+    def joint_gaps(self, track: list[Cell | None], eps: float) -> tuple[dict[int, float], float]:
+        """As :meth:`joint`, with ``None`` for an unseen step: forward over (cell, goal).
+
+        Returns:
+            ``P(goal after the track, track)`` per goal, and the part of that probability of
+            paths on which the x-agent reached a goal at an unseen step.
+        """
+        flat = [None if c is None else c[0] * self.size + c[1] for c in track]
+        assert flat[0] is not None and flat[-1] is not None
+        first = self.goals_from(flat[0])
+        # (cell, goal, arrived unseen) -> probability
+        state: dict[tuple[int, int, bool], float] = {
+            (flat[0], g, False): 1.0 / len(first) for g in first
+        }
+        for t in range(1, len(flat)):
+            seen = flat[t]
+            nxt: dict[tuple[int, int, bool], float] = {}
+            for (here, goal, mark), p in state.items():
+                for to in self.legal(here):
+                    if seen is not None and to != seen:
+                        continue
+                    q = p * self.move(here, goal, to, eps)
+                    if q == 0.0:
+                        continue
+                    if to == goal:
+                        redraws = self.goals_from(to)
+                        for g in redraws:
+                            key = (to, g, mark or seen is None)
+                            nxt[key] = nxt.get(key, 0.0) + q / len(redraws)
+                    else:
+                        key = (to, goal, mark)
+                        nxt[key] = nxt.get(key, 0.0) + q
+            state = nxt
+        out: dict[int, float] = {}
+        arrived = 0.0
+        for (_, goal, mark), p in state.items():
+            out[goal] = out.get(goal, 0.0) + p
+            arrived += p if mark else 0.0
+        return out, arrived
+
     def predictive(
         self, cell: Cell, posterior: dict[int, float], eps: float, horizon: int
     ) -> tuple[list[dict[Cell, float]], np.ndarray]:
@@ -189,21 +229,110 @@ def test_far_goals_are_merged_and_near_goals_kept() -> None:
     assert len(steps.near) < rows < n_goals  # type: ignore[union-attr]
 
 
-def test_tracks_of_two_x_agents_and_a_gap_are_separate() -> None:
-    """A gap starts a new track (the prior again); another x-agent's track does not interfere."""
+@pytest.mark.parametrize("max_gap", [1, 2])
+def test_tracks_of_two_x_agents_and_a_gap(max_gap: int) -> None:
+    """A gap longer than max_gap starts a new track (the prior again), a shorter one continues
+    it; another x-agent's track does not interfere."""
     world = SMALL
     brute = Brute(world)
     est = GoalEstimator(horizon=2, epsilon=0.2, hops="exact")
+    est.max_gap = max_gap
     est.reset(Briefing(world, (0, 0), (0, 0), 2))
     first, second = [(0, 0), (0, 1), (0, 2)], [(4, 4), (4, 3), (4, 2), (3, 2)]
     for t in range(3):
         est.observe(t, {0: first[t], 1: second[t]})
     est.observe(3, {1: second[3]})
-    est.observe(5, {0: (1, 2)})  # x-agent 0 re-acquired after a gap
-    for index, track in ((0, [(1, 2)]), (1, second)):
-        ref = _normalised(brute.joint(track, 0.2))
+    est.observe(5, {0: (1, 2)})  # x-agent 0 re-sighted after 2 unseen steps
+    again: list[Cell | None] = [(1, 2)] if max_gap < 2 else [*first, None, None, (1, 2)]
+    for index, track in ((0, again), (1, second)):
+        ref = _normalised(brute.joint_gaps(track, 0.2)[0])
         mine = est.posterior(index)
         assert _max_diff(mine, {divmod(g, world.size): p for g, p in ref.items()}) < 1e-9
+    assert est.tracks[0].length == (1 if max_gap < 2 else 4)
+
+
+#: Tracks with unseen steps (None): gaps of 1, 2 and 3 steps, one at the start of a track,
+#: several in one track, a displacement that takes every step of the gap.
+GAP_TRACKS = [
+    (SMALL, [(0, 0), None, (0, 2), (1, 2)]),
+    (SMALL, [(4, 4), (3, 4), None, None, (2, 2), (2, 1)]),
+    (SMALL, [(2, 2), None, None, None, (2, 0)]),
+    (SMALL, [(0, 0), (0, 1), None, (0, 3), None, None, (2, 4)]),
+    (MEDIUM, [(3, 3), (3, 2), None, None, None, (2, 1)]),
+    (MEDIUM, [(6, 0), None, None, (5, 2), (5, 3), None, (4, 4)]),
+]
+
+
+def _observe_gaps(est: GoalEstimator, world: GridMap, track: list[Cell | None]) -> None:
+    first = track[0]
+    assert first is not None
+    est.reset(Briefing(world, first, first, 2))
+    for t, cell in enumerate(track):
+        if cell is not None:
+            est.observe(t, {0: cell})
+
+
+@pytest.mark.parametrize(("world", "track"), GAP_TRACKS)
+def test_gaps_are_exact_bayes(world: GridMap, track: list[Cell | None]) -> None:
+    """Across unseen steps the posterior and predictive are the model's, enumerated."""
+    H, eps = 3, 0.2
+    brute = Brute(world)
+    joint, _ = brute.joint_gaps(track, eps)
+    posterior = _normalised(joint)
+    assert joint, "a track the x-agent can make"
+    est = GoalEstimator(horizon=H, epsilon=eps, hops="exact")
+    _observe_gaps(est, world, track)
+    assert est.tracks[0].length == sum(c is not None for c in track)
+    ref = {divmod(g, world.size): p for g, p in posterior.items()}
+    assert _max_diff(est.posterior(0), ref) < 1e-9
+    last = track[-1]
+    assert last is not None
+    rollout = est.rollout(0, len(track) - 1)
+    assert rollout is not None
+    cells, actions = brute.predictive(last, posterior, eps, H)
+    for h in range(1, H + 1):
+        assert _max_diff(dict(rollout.cell_dist(h).items()), cells[h - 1]) < 1e-9, h
+    np.testing.assert_allclose(rollout.action_probs, actions, atol=1e-9)
+
+
+def test_a_goal_reached_inside_a_gap_is_redrawn() -> None:
+    """The x-agent may reach its goal at an unseen step and draw the next one there: a tenth
+    of the track's probability comes from such paths here, and the posterior is still exact."""
+    world = SMALL
+    track: list[Cell | None] = [(0, 0), (0, 1), None, None, (0, 2), None, (0, 4)]
+    brute = Brute(world)
+    joint, arrived = brute.joint_gaps(track, 0.2)
+    assert arrived / sum(joint.values()) > 0.05
+    est = GoalEstimator(horizon=3, epsilon=0.2, hops="exact")
+    _observe_gaps(est, world, track)
+    ref = {divmod(g, world.size): p for g, p in _normalised(joint).items()}
+    assert _max_diff(est.posterior(0), ref) < 1e-9
+
+
+def test_unknown_epsilon_across_gaps_matches_brute_force() -> None:
+    """The weights of eps multiply by each sighting's likelihood, gaps included."""
+    world, track = GAP_TRACKS[3]
+    grid, (a0, b0) = 3, (1.0, 9.0)
+    values = np.linspace(0.0, 1.0, grid)
+    edges = np.clip(np.append(values - 0.25, 1.0), 0.0, 1.0)
+    prior = np.diff(betainc(a0, b0, edges))
+    brute = Brute(world)
+    joints = [brute.joint_gaps(track, float(e))[0] for e in values]
+    evidence = np.array([sum(j.values()) for j in joints]) * prior
+    weights = evidence / evidence.sum()
+    est = GoalEstimator(horizon=2, epsilon=None, epsilon_prior=(a0, b0), epsilon_grid=grid)
+    _observe_gaps(est, world, track)
+    np.testing.assert_allclose(est.eps_posterior(), weights, atol=1e-12)
+
+
+def test_a_re_sighting_too_far_for_the_gap_starts_afresh() -> None:
+    """A cell no path of gap + 1 moves reaches (the env makes no such jump) is the prior."""
+    world = SMALL
+    est = GoalEstimator(horizon=3, epsilon=0.2, hops="exact")
+    _observe_gaps(est, world, [(0, 0), (0, 1), None, (4, 4)])
+    ref = _normalised(Brute(world).joint([(4, 4)], 0.2))
+    mine = est.posterior(0)
+    assert _max_diff(mine, {divmod(g, world.size): p for g, p in ref.items()}) < 1e-9
 
 
 def test_unknown_epsilon_posterior_matches_brute_force() -> None:

@@ -12,6 +12,9 @@ update_every: 1
 # With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
 # when hidden).
 track_oagents: true
+# Most unseen steps between two sightings of one track (null: horizon); a longer gap
+# starts a new track.
+max_gap: null
 # The x-agents' probability of a random legal move, in [0, 1] (known; never read from the env),
 # or null: inferred per episode with the goal (a posterior over a grid of values).
 epsilon: null

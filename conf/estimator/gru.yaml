@@ -1,6 +1,6 @@
 # A torch GRU over the x-agent's observed states, trained on simulated trajectories.
 # Schema: sabench.estimators.gru.GRUConfig. The model is found by a hash of the keys below
-# (all but horizon, update_every, track_oagents, model_dir, train_if_missing) in
+# (all but horizon, update_every, track_oagents, max_gap, model_dir, train_if_missing) in
 # baselines/models, then outputs/models; a missing one is trained on demand.
 defaults:
   - base_gru
@@ -14,6 +14,9 @@ update_every: 1
 # With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
 # when hidden).
 track_oagents: true
+# Most unseen steps between two sightings of one track (null: horizon); a longer gap
+# starts a new track.
+max_gap: null
 # Hidden units of the GRU.
 hidden: 64
 # k: states per training sequence (paper eq. 10).
@@ -45,11 +48,18 @@ data:
   # x-agent behaviour of the training trajectories.
   xagent_policy: epsilon_shortest
   # Training trajectories.
-  n_train: 400
+  n_train: 2000
   # Validation trajectories (early stopping).
-  n_val: 100
+  n_val: 300
   # Steps per trajectory.
   length: 96
+  # The gap model: each trajectory is seen through one pair (scan_every, detect_prob)
+  # drawn uniformly from these lists, with hidden runs of 1..hide_max steps after a
+  # sighting with hide_prob ([1], [1.0] and 0: every step seen).
+  scan_every: [1, 2, 3]
+  detect_prob: [1.0, 0.8, 0.5]
+  hide_prob: 0.05
+  hide_max: 10
 # Extra folder searched first for the model (then baselines/models, outputs/models).
 model_dir: null
 # Train the model when no file has its key (false: refuse instead).

@@ -12,3 +12,5 @@ update_every: 1
 # With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
 # when hidden).
 track_oagents: true
+# Unused by none.
+max_gap: null

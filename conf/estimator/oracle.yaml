@@ -12,3 +12,6 @@ update_every: 1
 # With env.n_oagents > 1: track the other o-agents too (false: seen in sight, forgotten
 # when hidden).
 track_oagents: true
+# Most unseen steps between two sightings of one track (null: horizon); a longer gap
+# starts a new track.
+max_gap: null

@@ -4,7 +4,8 @@ All estimators share one life cycle:
 
 - :meth:`Estimator.reset` per episode, with the static map;
 - :meth:`Estimator.observe` once per step with the x-agents observed at that step (possibly
-  none); an estimator updates its state for each observed one, recurrently and in O(1);
+  none); an estimator updates its state for each observed one, recurrently and in O(1) (O(g)
+  after ``g`` unseen steps);
 - :meth:`Estimator.predict` when the decision flow needs a belief: the distribution of the
   x-agent's cell ``h`` steps after its last observation. Predictions come from a
   :class:`Rollout` of horizons ``1..H`` made at once and refreshed only every ``update_every``
@@ -152,25 +153,42 @@ class LazySteps(Protocol):
 class Track:
     """What an estimator remembers of one x-agent: its last observations.
 
+    A track survives gaps: a sighting at most :attr:`Estimator.max_gap` unseen steps after the
+    previous one continues it; a later one (or the first) starts a new track.
+
     Attributes:
         cell: Last observed cell.
-        t: Step of that observation.
-        last_action: The move between the last two consecutive observations, or -1.
-        length: Consecutive observations in the current track (1 = just (re)acquired).
+        t: Step of that observation (the step it was sensed at).
+        last_action: The move into :attr:`cell`: between two consecutive sightings, the move
+            between them (-1 if not one 4-neighbour step); across ``gap`` unseen steps, the move
+            ``m`` if the displacement is ``(gap + 1) * m`` (the x-agent can only have repeated
+            it), else -1 (unknown); -1 at the first sighting.
+        length: Sightings in the current track (1 = just (re)acquired).
+        gap: Unseen steps between the last two sightings (0: consecutive, or a new track).
     """
 
     cell: Cell
     t: int
     last_action: int = -1
     length: int = 1
+    gap: int = 0
     extra: dict[str, object] = field(default_factory=dict)
 
 
-def move_action(a: Cell, b: Cell) -> int:
-    """The action id of the move ``a -> b``, or -1 if it is not one 4-neighbour step."""
-    delta = (b[0] - a[0], b[1] - a[1])
+def move_action(a: Cell, b: Cell, steps: int = 1) -> int:
+    """The action id ``m`` with ``b - a = steps * m``, or -1 if there is none.
+
+    With ``steps = 1``: the move ``a -> b``, or -1 if it is not one 4-neighbour step. With
+    ``steps = g + 1`` after ``g`` unseen steps: the move the x-agent must have repeated at each
+    step (the only path of that displacement in that many steps), or -1.
+    """
+    dr, dc = b[0] - a[0], b[1] - a[1]
+    if steps != 1:
+        if dr % steps or dc % steps:
+            return -1
+        dr, dc = dr // steps, dc // steps
     try:
-        return MOVES.index(delta)
+        return MOVES.index((dr, dc))
     except ValueError:
         return -1
 
@@ -244,6 +262,10 @@ class Estimator(ABC):
     Args:
         horizon: ``H``, the horizons ``1..H`` of a rollout.
         update_every: Steps between two rollouts of the same x-agent (``n``).
+
+    Attributes:
+        max_gap: The most unseen steps between two sightings of one track (default ``H``;
+            ``estimator.max_gap``); a sighting after a longer gap starts a new track.
     """
 
     name: ClassVar[str]
@@ -255,6 +277,7 @@ class Estimator(ABC):
     def __init__(self, horizon: int = 10, update_every: int = 1) -> None:
         self.horizon = horizon
         self.update_every = update_every
+        self.max_gap = horizon
         self.tracks: dict[int, Track] = {}
         self._rollouts: dict[int, tuple[int, Rollout]] = {}
         self._world: GridMap | None = None
@@ -286,6 +309,10 @@ class Estimator(ABC):
     def observe(self, t: int, visible: Mapping[int, Cell]) -> None:
         """Record step ``t``'s observations (x-agent index -> observed cell).
 
+        A sighting at most :attr:`max_gap` unseen steps after the track's last one continues the
+        track (:class:`Track` says what its fields then hold); the estimator folds the unseen
+        steps in at :meth:`_update` (``track.gap``).
+
         Raises:
             ValueError: if an observed cell is NaN, infinite, fractional or off the grid.
         """
@@ -293,9 +320,11 @@ class Estimator(ABC):
         for index, raw in visible.items():
             cell = check_cell(world, index, raw)
             track = self.tracks.get(index)
-            if track is not None and track.t == t - 1:
-                track.last_action = move_action(track.cell, cell)
+            gap = t - track.t - 1 if track is not None else -1
+            if track is not None and 0 <= gap <= self.max_gap:
+                track.last_action = move_action(track.cell, cell, gap + 1)
                 track.length += 1
+                track.gap = gap
                 track.cell, track.t = cell, t
                 new_track = False
             else:
@@ -305,7 +334,11 @@ class Estimator(ABC):
 
     @abstractmethod
     def _update(self, index: int, track: Track, new_track: bool) -> None:
-        """Fold the observation now in ``track`` into the estimator's state (O(1))."""
+        """Fold the observation now in ``track`` into the estimator's state.
+
+        O(1) after a consecutive sighting; a continued track's ``track.gap`` unseen steps come
+        first (O(gap)).
+        """
 
     @abstractmethod
     def _rollout(self, index: int, track: Track) -> Rollout:

@@ -4,7 +4,14 @@ A trajectory is simulated with the env's own pieces (:func:`~sabench.envs.maps.d
 :func:`~sabench.envs.xagents.spawn_xagents`, drawn exactly as ``GridWorldEnv.reset`` draws them),
 so the x-agent of split seed ``s`` moves as it would in the env reset with seed ``s``. Splits are
 disjoint by construction: the seed of trajectory ``i`` of split ``name`` under master seed ``m`` is
-drawn from ``SeedSequence([m, SPLITS[name], i])``, a stream no episode of a navigation run uses.
+drawn from ``SeedSequence([m, SPLITS[name], i, DATA_SALT])``, a stream no episode of a navigation
+run uses (an episode's is ``SeedSequence([seed, episode])``; numpy pads entropy with zeros, so
+without the nonzero last word trajectory 0 of a split would be episode ``SPLITS[name]``).
+
+Gaps (:class:`GapModel`, :func:`seen_mask`): which steps of a trajectory an observer sees, drawn
+as the loop makes them: a periodic scan, missed detections, and runs of hidden steps (an x-agent
+behind an obstacle or out of the window for a while). A late report (``env.sensing_delay``) is a
+sighting of its sensing step, so delays make no gap.
 """
 
 from __future__ import annotations
@@ -20,14 +27,58 @@ from sabench.types import MOVES
 
 #: Split name -> salt of its seeds.
 SPLITS: dict[str, int] = {"train": 101, "val": 202, "test": 303, "calib": 404}
+#: The last word of every split's seed entropy (b"traj"): nonzero, so no split seed is an
+#: episode's (module docstring).
+DATA_SALT = int.from_bytes(b"traj", "little")
 #: Size of one state vector of the GRU (see :func:`state_features`).
-N_FEATURES = 13
+N_FEATURES = 14
 
 
 def split_seed(seed: int, split: str, i: int) -> int:
     """The world seed of trajectory ``i`` of ``split`` under master seed ``seed``."""
-    state = np.random.SeedSequence([seed, SPLITS[split], i]).generate_state(2, dtype=np.uint32)
+    entropy = [seed, SPLITS[split], i, DATA_SALT]
+    state = np.random.SeedSequence(entropy).generate_state(2, dtype=np.uint32)
     return (int(state[0]) << 31) ^ int(state[1])
+
+
+@dataclass(frozen=True)
+class GapModel:
+    """How an observer's sightings of one trajectory fall (module docstring).
+
+    Attributes:
+        scan_every: Sensing steps: every ``k``-th step (1: every step; ``sensing=periodic``).
+        detect_prob: Chance that a sensing step sees the x-agent (``env.detect_prob``).
+        hide_prob: Chance, after each sighting, that a run of hidden steps follows.
+        hide_max: The longest such run; its length is uniform on ``1..hide_max``.
+    """
+
+    scan_every: int = 1
+    detect_prob: float = 1.0
+    hide_prob: float = 0.0
+    hide_max: int = 1
+
+
+def seen_mask(gaps: GapModel, length: int, rng: np.random.Generator) -> npt.NDArray[np.bool_]:
+    """Which of ``length`` steps are seen, ``(length,)`` bool; step 0 always (a track's start).
+
+    A scan at steps ``0, k, 2k, ...`` (the first one at step 0), each seeing the x-agent with
+    ``detect_prob``; after a sighting, with ``hide_prob``, the next ``1..hide_max`` steps are
+    hidden whatever the scan would see.
+    """
+    seen = np.zeros(length, dtype=bool)
+    seen[:: gaps.scan_every] = True
+    if gaps.detect_prob < 1.0:
+        seen &= rng.random(length) < gaps.detect_prob
+    if gaps.hide_prob > 0.0:
+        t = 0
+        while t < length:
+            if seen[t] and rng.random() < gaps.hide_prob:
+                run = int(rng.integers(1, gaps.hide_max + 1))
+                seen[t + 1 : t + 1 + run] = False
+                t += run
+            t += 1
+    seen[0] = True
+    return seen
 
 
 class XAgentSim:
@@ -113,17 +164,57 @@ def state_features(
     occupancy: npt.NDArray[np.float32],
     cells: npt.NDArray[np.int64],
     last_actions: npt.NDArray[np.int64],
+    seen: npt.NDArray[np.bool_] | None = None,
 ) -> npt.NDArray[np.float32]:
-    """The GRU's state vectors ``(n, 13)``: the last move one-hot (4 moves + unknown), then the
-    occupancy of the 8 surrounding cells. Scale-free, so one model serves every grid size.
+    """The GRU's state vectors ``(n, 14)``: the last move one-hot (4 moves + unknown), the
+    occupancy of the 8 surrounding cells, then the unseen flag. Scale-free, so one model serves
+    every grid size.
+
+    An unseen step's vector is the flag alone (1 at index 13, zeros elsewhere): the network is
+    told that a step passed without a sighting, and nothing else.
 
     Args:
         occupancy: :func:`occupancy8` of the map.
         cells: ``(n, 2)`` cells of the x-agent.
         last_actions: ``(n,)`` the move that led into each cell, -1 if unknown.
+        seen: ``(n,)`` which steps were seen (None: all).
     """
     n = cells.shape[0]
     out = np.zeros((n, N_FEATURES), dtype=np.float32)
     out[np.arange(n), np.where(last_actions < 0, 4, last_actions)] = 1.0
-    out[:, 5:] = occupancy[cells[:, 0], cells[:, 1]]
+    out[:, 5:13] = occupancy[cells[:, 0], cells[:, 1]]
+    if seen is not None:
+        out[~seen] = 0.0
+        out[~seen, 13] = 1.0
+    return out
+
+
+def sighted_moves(
+    cells: npt.NDArray[np.int64], actions: npt.NDArray[np.int64], seen: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.int64]:
+    """The move into each seen cell as an estimator knows it, ``(n,)`` (-1: unknown).
+
+    As ``Track.last_action``: after a consecutive sighting the move made, after ``g`` unseen
+    steps the move ``m`` where the displacement is ``(g + 1) m``, at the first sighting -1;
+    unseen steps get -1.
+
+    Args:
+        cells: ``(n, 2)`` cells of the steps.
+        actions: ``(n,)`` the move into each cell (entry 0 unused).
+        seen: ``(n,)`` which steps were seen.
+    """
+    from sabench.estimators.base import move_action
+
+    out = np.full(cells.shape[0], -1, dtype=np.int64)
+    prev = -1
+    for t in np.flatnonzero(seen).tolist():
+        if prev >= 0:
+            steps = t - prev
+            if steps == 1:
+                out[t] = actions[t]
+            else:
+                a = (int(cells[prev, 0]), int(cells[prev, 1]))
+                b = (int(cells[t, 0]), int(cells[t, 1]))
+                out[t] = move_action(a, b, steps)
+        prev = t
     return out

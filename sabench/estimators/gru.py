@@ -1,14 +1,18 @@
 """``estimator=gru``: a torch GRU over the x-agent's observed states (paper Sec. III-E, IV-C).
 
-Each observed step gives one state vector (:func:`~sabench.estimators.data.state_features`): the
-move that led into the cell (one-hot, or "unknown" at the first sighting of a track) and the
-occupancy of the 8 cells around it. The GRU is trained to predict the next move from the states
-of a track, on sequences of ``history`` (the paper's ``k``) states starting from a zero hidden
-state, the way a track starts when an x-agent is (re)acquired.
+Each step of a track gives one state vector (:func:`~sabench.estimators.data.state_features`): at
+a sighting, the move that led into the cell (one-hot, or "unknown" at the first sighting of a
+track or where a gap hides it) and the occupancy of the 8 cells around it; at an unseen step
+between two sightings of one track, an input of its own, the unseen flag, alone. The GRU is
+trained to predict the next move from the states of a track, on sequences of ``history`` (the
+paper's ``k``) steps starting from a zero hidden state, the way a track starts when an x-agent is
+(re)acquired, seen through gaps drawn as the loop makes them (:class:`GRUData`: periodic scans,
+missed detections, hidden runs); the loss counts the seen steps.
 
-Online, the hidden state of each track is advanced by one GRU cell step per observation: the
-sequence is never re-run. The online steps run in numpy (:class:`GRUCellNumpy`, the trained
-weights, the arithmetic of torch's ``GRUCell``): a torch call costs more than the arithmetic of a
+Online, the hidden state of each track is advanced by one GRU cell step per step of the track
+(one per sighting, and one per unseen step before it): the sequence is never re-run. The
+online steps run in numpy (:class:`GRUCellNumpy`, the trained weights, the arithmetic of torch's
+``GRUCell``): a torch call costs more than the arithmetic of a
 64-unit cell. A rollout feeds predictions back (paper Sec. IV-C): the most likely move becomes the
 next state, up to ``H`` times, giving the action distribution per horizon; the cell distribution
 is propagated from the last seen cell with those action distributions, illegal moves renormalised
@@ -38,6 +42,7 @@ from sabench.types import MOVES
 
 if TYPE_CHECKING:
     from sabench.envs.grid import GridWorldEnv
+    from sabench.estimators.data import GapModel
     from sabench.estimators.gru_net import GRUNet
 
 
@@ -56,8 +61,9 @@ class GRUCellNumpy:
     The same arithmetic as torch's ``GRUCell`` (gates ``r, z, n``; ``h' = (1 - z) * n + z * h``)
     and ``Linear`` head. A state vector is a one-hot last move (or "unknown") and the occupancy of
     the 8 neighbours, so the input half of the gates, ``W_ih x + b_ih``, is the column of the
-    move (bias included, 5 x 192) plus the occupancy's part, looked up among the 256 possible
-    patterns (256 x 192 float32, 196 KB, made once per network); the recurrent half and the
+    move (bias included; 6 x 192 with the unseen flag's column as move 5, whose occupancy is
+    pattern 0, all zeros) plus the occupancy's part, looked up among the 256 possible patterns
+    (256 x 192 float32, 196 KB, made once per network); the recurrent half and the
     head's logits are one matrix-vector product of ``[W_hh; W_head]`` with ``h``. A hidden state
     is an ``(hidden,)`` float32 array, never changed in place.
     """
@@ -80,9 +86,10 @@ class GRUCellNumpy:
         self.hidden = int(w_hh.shape[1])
         #: Row ``pattern``: ``W_ih`` times the occupancy bits of ``pattern`` (bit k: neighbour k).
         bits = ((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.float32)
-        self.occupancy = np.ascontiguousarray(bits @ w_ih[:, 5:].T)
-        #: Row ``move`` (4: unknown): its column of ``W_ih`` plus ``b_ih``.
-        self.moves = np.ascontiguousarray(w_ih[:, :5].T + b_ih)
+        self.occupancy = np.ascontiguousarray(bits @ w_ih[:, 5:13].T)
+        #: Row ``move`` (4: unknown, :data:`UNSEEN`: the unseen flag): its column of ``W_ih``
+        #: plus ``b_ih``.
+        self.moves = np.ascontiguousarray(np.concatenate([w_ih[:, :5], w_ih[:, 13:14]], 1).T + b_ih)
         #: ``[W_hh; W_head]`` ``(3 hidden + 4, hidden)`` and its bias.
         self.recurrent = np.ascontiguousarray(np.concatenate([w_hh, w_head]))
         self.recurrent_bias = np.concatenate([b_hh, b_head])
@@ -111,7 +118,8 @@ class GRUCellNumpy:
         self, h: npt.NDArray[np.float32], out: npt.NDArray[np.float32], pattern: int, move: int
     ) -> npt.NDArray[np.float32]:
         """The next hidden state from ``h`` (with ``out = self.out(h)``), on entering a cell of
-        occupancy ``pattern`` by ``move`` (4: unknown)."""
+        occupancy ``pattern`` by ``move`` (4: unknown; :data:`UNSEEN` with pattern 0: a step
+        without a sighting)."""
         n = self.hidden
         gi = self.occupancy[pattern] + self.moves[move]
         rz = self._expit(gi[: 2 * n] + out[: 2 * n])
@@ -119,6 +127,8 @@ class GRUCellNumpy:
         return new + rz[n:] * (h - new)
 
 
+#: The "move" of an unseen step in :class:`GRUCellNumpy`'s tables (the unseen flag's column).
+UNSEEN = 5
 #: Ring order of :func:`~sabench.estimators.data.occupancy8` per move: the neighbour each move
 #: enters (up: 1, left: 3, down: 6, right: 4).
 _RING_OF_MOVE = (1, 3, 6, 4)
@@ -189,6 +199,9 @@ class GRUEstimator(Estimator):
             h, out, last = cell.zero, cell.zero_out, 4
         else:
             h, out = self.hidden[index], self._out[index]
+            for _ in range(track.gap):  # the unseen steps since the last sighting
+                h = cell.step(h, out, 0, UNSEEN)
+                out = cell.out(h)
             last = track.last_action if track.last_action >= 0 else 4
         h = self.hidden[index] = cell.step(h, out, self._rows.item(r * self._size + c), last)
         self._out[index] = cell.out(h)
@@ -239,11 +252,29 @@ class GRUData:
     #: x-agent behaviour of the training trajectories.
     xagent_policy: str = "epsilon_shortest"
     #: Training trajectories.
-    n_train: int = 400
+    n_train: int = 2000
     #: Validation trajectories (early stopping).
-    n_val: int = 100
+    n_val: int = 300
     #: Steps per trajectory.
     length: int = 96
+    #: The gap model (:class:`~sabench.estimators.data.GapModel`): each trajectory is seen
+    #: through one pair (scan_every, detect_prob) drawn uniformly from these two lists, with
+    #: hidden runs of 1..hide_max steps after a sighting with hide_prob. ``[1]``, ``[1.0]``
+    #: and 0 see every step.
+    scan_every: list[int] = field(default_factory=lambda: [1, 2, 3])
+    detect_prob: list[float] = field(default_factory=lambda: [1.0, 0.8, 0.5])
+    hide_prob: float = 0.05
+    hide_max: int = 10
+
+    def gap_models(self) -> list[GapModel]:
+        """Every pair of the two lists, as a gap model (scan first, then detection)."""
+        from sabench.estimators.data import GapModel
+
+        return [
+            GapModel(int(k), float(p), float(self.hide_prob), int(self.hide_max))
+            for k in self.scan_every
+            for p in self.detect_prob
+        ]
 
 
 @dataclass
@@ -300,8 +331,20 @@ class GRUConfig(EstimatorSettings):
 
         d = self.data
         check_env_args(d.size, 0, d.obstacle_density, 1, d.epsilon, None, d.xagent_policy)
-        for key in ("n_train", "n_val", "length"):
+        for key in ("n_train", "n_val", "length", "hide_max"):
             check_int(f"estimator.data.{key}", getattr(d, key), 1)
+        if not list(d.scan_every) or not list(d.detect_prob):
+            raise ConfigError("'estimator.data.scan_every' and 'detect_prob' must not be empty")
+        for k in d.scan_every:
+            check_int("estimator.data.scan_every", k, 1)
+        for p in d.detect_prob:
+            if isinstance(p, bool) or not isinstance(p, int | float) or not 0.0 < p <= 1.0:
+                raise ConfigError(
+                    f"'estimator.data.detect_prob' values must be in (0, 1] (got {p!r})"
+                )
+        hide = d.hide_prob
+        if isinstance(hide, bool) or not isinstance(hide, int | float) or not 0.0 <= hide < 1.0:
+            raise ConfigError(f"'estimator.data.hide_prob' must be in [0, 1) (got {hide!r})")
 
     def spec(self) -> dict[str, Any]:
         """Everything that changes the trained model (the model's key is a hash of it)."""
@@ -310,7 +353,11 @@ class GRUConfig(EstimatorSettings):
             **{k: getattr(self, k) for k in keys},
             "patience": self.patience,
             "train_seed": self.train_seed,
-            "data": asdict(self.data),
+            "data": {
+                **asdict(self.data),
+                "scan_every": [int(k) for k in self.data.scan_every],
+                "detect_prob": [float(p) for p in self.data.detect_prob],
+            },
         }
 
     def model_path(self) -> Any:
@@ -368,7 +415,7 @@ class GRUConfig(EstimatorSettings):
             net, _ = train_gru(self, models.TRAINED_MODELS / f"{key}.pt")
         else:
             net = load_gru(self, path)
-        return GRUEstimator(net, self.horizon, self.update_every)
+        return self.shared(GRUEstimator(net, self.horizon, self.update_every))
 
 
 class _Feedback:

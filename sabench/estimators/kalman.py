@@ -4,7 +4,8 @@ State ``[row, col, v_row, v_col]``, transition ``F`` with ``dt = 1``, the positi
 variance ``measurement_var``, and white-noise acceleration of variance ``process_var``
 (``filterpy.common.Q_discrete_white_noise``). A track starts at the first sighting with zero
 velocity and variances ``init_pos_var`` / ``init_vel_var``; steps without a sighting are
-predictions only, so a re-acquired x-agent is one filter that coasted through the gap.
+predictions only, so an x-agent re-sighted within ``max_gap`` unseen steps is one filter that
+coasted through the gap; after a longer gap (a new track) it starts afresh.
 
 A rollout predicts the moments ``(mean_h, P_h)`` for ``h = 1..H`` one step at a time, each when
 first asked for, and turns each into a cell distribution: the Gaussian density at the free cells
@@ -154,7 +155,7 @@ class KalmanEstimator(Estimator):
 
     def _update(self, index: int, track: Track, new_track: bool) -> None:
         z = np.array(track.cell, dtype=float)
-        held = self.filters.get(index)
+        held = None if new_track else self.filters.get(index)
         if held is None:
             from filterpy.kalman import KalmanFilter  # a new track only; see __init__
 
@@ -275,7 +276,7 @@ class KalmanConfig(EstimatorSettings):
 
     def build(self) -> KalmanEstimator:
         """A :class:`KalmanEstimator`."""
-        return KalmanEstimator(
+        estimator = KalmanEstimator(
             self.horizon,
             self.update_every,
             self.process_var,
@@ -283,3 +284,4 @@ class KalmanConfig(EstimatorSettings):
             self.init_pos_var,
             self.init_vel_var,
         )
+        return self.shared(estimator)

@@ -38,4 +38,4 @@ class NoneConfig(EstimatorSettings):
 
     def build(self) -> NoEstimator:
         """A :class:`NoEstimator`."""
-        return NoEstimator(self.horizon, self.update_every)
+        return self.shared(NoEstimator(self.horizon, self.update_every))

@@ -1,10 +1,16 @@
 """Reference estimators that make the table honest: ``stationary``, ``last_action``, ``oracle``.
 
 - ``stationary``: the x-agent stays where it was last seen; its action is uniformly unknown.
+  Gaps change nothing: the last sighting is all it keeps.
 - ``last_action``: it repeats its last observed move (while that move stays legal; once blocked
   it stays put); unknown before two consecutive sightings, then it acts like ``stationary``.
+  Across ``g`` unseen steps the last move is known only where the displacement is ``g + 1``
+  times one move (``Track.last_action``); otherwise it is unknown again.
 - ``oracle``: the x-agent's true policy (its goal, shortest-path field and ``epsilon``),
   propagated exactly; the only unknown is the goal it will draw on reaching the current one.
+  A re-sighting after a gap reads the goal the x-agent held at that sensing step: the state
+  (cell, goal) is then known, so nothing of the unseen steps is left to fold in (exact Bayes
+  is trivial for it).
 """
 
 from __future__ import annotations
@@ -306,7 +312,7 @@ class StationaryConfig(EstimatorSettings):
 
     def build(self) -> StationaryEstimator:
         """A :class:`StationaryEstimator`."""
-        return StationaryEstimator(self.horizon, self.update_every)
+        return self.shared(StationaryEstimator(self.horizon, self.update_every))
 
 
 @dataclass
@@ -318,7 +324,7 @@ class LastActionConfig(EstimatorSettings):
 
     def build(self) -> LastActionEstimator:
         """A :class:`LastActionEstimator`."""
-        return LastActionEstimator(self.horizon, self.update_every)
+        return self.shared(LastActionEstimator(self.horizon, self.update_every))
 
 
 @dataclass
@@ -330,4 +336,4 @@ class OracleConfig(EstimatorSettings):
 
     def build(self) -> OracleEstimator:
         """An :class:`OracleEstimator`."""
-        return OracleEstimator(self.horizon, self.update_every)
+        return self.shared(OracleEstimator(self.horizon, self.update_every))

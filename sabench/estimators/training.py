@@ -20,7 +20,16 @@ import numpy.typing as npt
 import torch
 from tqdm import tqdm
 
-from sabench.estimators.data import legal_mask, occupancy8, simulate, split_seed, state_features
+from sabench.estimators.data import (
+    SPLITS,
+    legal_mask,
+    occupancy8,
+    seen_mask,
+    sighted_moves,
+    simulate,
+    split_seed,
+    state_features,
+)
 from sabench.progress import ProgressLines
 from sabench.types import MOVES
 
@@ -33,38 +42,58 @@ _MOVES = torch.tensor(MOVES, dtype=torch.float32)
 
 def sequences(
     cfg: GRUConfig, split: str, n: int
-) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
-    """States ``(N, k, 13)``, next moves ``(N, k)`` and legal masks ``(N, k, 4)`` of a split.
+) -> tuple[
+    npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.bool_], npt.NDArray[np.bool_]
+]:
+    """States ``(N, k, 14)``, next moves ``(N, k)``, legal masks ``(N, k, 4)`` and seen masks
+    ``(N, k)`` of a split.
 
-    Each trajectory is cut into consecutive sequences of ``k = cfg.history`` states; the first
-    state of each sequence has an unknown last move, like the first sighting of a track.
+    Each trajectory is seen through one gap model drawn uniformly from ``cfg.data``
+    (:meth:`~sabench.estimators.gru.GRUData.gap_models`) and cut into consecutive sequences of
+    ``k = cfg.history`` steps; the first step of each sequence is seen, with an unknown last
+    move, like the first sighting of a track. An unseen step is the unseen flag alone; its next
+    move is not scored (the loss and the accuracy count seen steps only, the steps a rollout
+    starts from).
     """
     d = cfg.data
     k = cfg.history
-    xs, ys, ms = [], [], []
+    models = d.gap_models()
+    xs, ys, ms, ss = [], [], [], []
     for i in range(n):
         traj = simulate(
             d.size, d.obstacle_density, d.epsilon, d.xagent_policy,
             split_seed(cfg.train_seed, split, i), d.length,
         )  # fmt: skip
+        rng = np.random.default_rng([cfg.train_seed, SPLITS[split], i, 0x676170])  # b"gap"
+        gaps = models[int(rng.integers(len(models)))]
         occ, legal = occupancy8(traj.map), legal_mask(traj.map)
         cells = traj.cells[:-1]
         last = np.concatenate([[-1], traj.actions[:-1]])
+        seen = seen_mask(gaps, cells.shape[0], rng)
         n_seq = cells.shape[0] // k
         for j in range(n_seq):
             sl = slice(j * k, (j + 1) * k)
-            lj = last[sl].copy()
-            lj[0] = -1
-            xs.append(state_features(occ, cells[sl], lj))
+            sj = seen[sl].copy()
+            sj[0] = True
+            lj = sighted_moves(cells[sl], last[sl], sj)
+            xs.append(state_features(occ, cells[sl], lj, sj))
             ys.append(traj.actions[sl])
             ms.append(legal[cells[sl, 0], cells[sl, 1]])
-    return np.stack(xs), np.stack(ys), np.stack(ms)
+            ss.append(sj)
+    return np.stack(xs), np.stack(ys), np.stack(ms), np.stack(ss)
 
 
 def loss_terms(
-    logits: torch.Tensor, target: torch.Tensor, legal: torch.Tensor, kind: str
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    legal: torch.Tensor,
+    kind: str,
+    seen: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(main, pi)`` losses of a batch; ``main`` is RMSE (``mse``) or cross-entropy (``ce``)."""
+    """``(main, pi)`` losses of a batch over its seen steps (``seen`` None: every step);
+    ``main`` is RMSE (``mse``) or cross-entropy (``ce``)."""
+    if seen is not None:
+        logits, target, legal = logits[seen], target[seen], legal[seen]
     masked = logits.masked_fill(~legal, -1e9)
     p = torch.softmax(masked, dim=-1)
     if kind == "ce":
@@ -96,8 +125,10 @@ def train_gru(
     torch.manual_seed(cfg.train_seed)
     rng = np.random.default_rng(cfg.train_seed)
     t0 = time.perf_counter()
-    x_tr, y_tr, m_tr = (torch.from_numpy(a) for a in sequences(cfg, "train", cfg.data.n_train))
-    x_va, y_va, m_va = (torch.from_numpy(a) for a in sequences(cfg, "val", cfg.data.n_val))
+    x_tr, y_tr, m_tr, s_tr = (
+        torch.from_numpy(a) for a in sequences(cfg, "train", cfg.data.n_train)
+    )
+    x_va, y_va, m_va, s_va = (torch.from_numpy(a) for a in sequences(cfg, "val", cfg.data.n_val))
     net = GRUNet(cfg.hidden)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     best = (float("inf"), 0, {k: v.clone() for k, v in net.state_dict().items()})
@@ -115,7 +146,7 @@ def train_gru(
         total = 0.0
         for start in range(0, order.size, cfg.batch_size):
             idx = torch.from_numpy(order[start : start + cfg.batch_size])
-            main, pi = loss_terms(net(x_tr[idx]), y_tr[idx], m_tr[idx], cfg.loss)
+            main, pi = loss_terms(net(x_tr[idx]), y_tr[idx], m_tr[idx], cfg.loss, s_tr[idx])
             loss = cfg.zeta * pi + cfg.delta * main
             opt.zero_grad()
             loss.backward()
@@ -124,9 +155,10 @@ def train_gru(
         net.eval()
         with torch.no_grad():
             logits = net(x_va)
-            main, pi = loss_terms(logits, y_va, m_va, cfg.loss)
+            main, pi = loss_terms(logits, y_va, m_va, cfg.loss, s_va)
             val = float(cfg.zeta * pi + cfg.delta * main)
-            acc = float((logits.masked_fill(~m_va, -1e9).argmax(-1) == y_va).float().mean())
+            hits = logits.masked_fill(~m_va, -1e9).argmax(-1) == y_va
+            acc = float(hits[s_va].float().mean())
         curve.append(
             {
                 "epoch": epoch,

@@ -10,6 +10,13 @@ step where an x-agent is observed), its rollout is requested at every step from
 hands back the held one in between, so with ``update_every = n > 1`` the rollout in use at step
 ``t`` is ``lag = 0 .. n - 1`` steps old (paper Sec. III-A: predict ``n`` steps, update every ``n``).
 
+With gaps (``horizon_study.scan_every > 1`` or ``detect_prob < 1``; a
+:class:`~sabench.estimators.data.GapModel` drawn per trajectory from the master seed) the
+estimator observes the x-agent only at the steps it is seen, the rollout is requested at those
+steps from the ``min_history``-th sighting on, and every later step is scored against the true
+cell, seen or not: ``horizon`` ``h`` is then ``h`` steps after a sighting of a track with gaps,
+what the loop's estimating branch uses ``h`` steps after the last sighting.
+
 Anchors are the steps whose rollout is scored: every ``anchor_every`` steps from the first
 request (``horizon_study.anchor_every``, default 1: every step). ``anchor_every`` must share no
 factor with ``update_every`` (1 shares none with anything): otherwise every anchor would meet a
@@ -48,10 +55,13 @@ from sabench.conformal.settings import METHODS
 from sabench.conformal.study import COLUMNS as COVERAGE_COLUMNS
 from sabench.conformal.study import CoverageScorer
 from sabench.estimators.base import Estimator, Rollout
-from sabench.estimators.data import XAgentSim, split_seed
+from sabench.estimators.data import SPLITS, GapModel, XAgentSim, seen_mask, split_seed
 from sabench.percept import Briefing
 from sabench.risk import RiskModel, cluster_bootstrap, horizon_risk
 from sabench.types import MOVES
+
+#: The last word of the entropy of a study trajectory's gaps (b"gaps").
+GAP_SALT = int.from_bytes(b"gaps", "little")
 
 
 def check_phase(anchor_every: int, update_every: int) -> None:
@@ -114,7 +124,8 @@ def evaluate(
     check_phase(settings.anchor_every, estimator.update_every)
     H = estimator.horizon
     length = settings.length or 4 * size
-    first = settings.min_history - 1  # the first step with min_history observations
+    gaps = GapModel(settings.scan_every, float(settings.detect_prob))
+    gapped = gaps != GapModel()
     rows: list[tuple[float, ...]] = []
     observe_s = computed_s = held_s = 0.0
     n_observe = n_requests = n_computed = n_anchors = 0
@@ -128,14 +139,23 @@ def evaluate(
         estimator.reset(Briefing(world, start, goal, radius), sim if estimator.privileged else None)  # type: ignore[arg-type]
         cells = [divmod(sim.cell, size)]
         anchors: list[tuple[int, Rollout]] = []
+        seen = np.ones(length + 1, dtype=bool)
+        if gapped:
+            rng = np.random.default_rng([seed, SPLITS["test"], episode, GAP_SALT])
+            seen = seen_mask(gaps, length + 1, rng)
+        sightings = 0
+        requests = 0
         for t in range(length + 1):
             if t > 0:
                 cells.append(divmod(sim.step(), size))
+            if not seen[t]:
+                continue
             t0 = clock()
             estimator.observe(t, {0: cells[t]})
             observe_s += clock() - t0
             n_observe += 1
-            if t < first or t + H > length:
+            sightings += 1
+            if sightings < settings.min_history or t + H > length:
                 continue
             calls = estimator.calls
             t0 = clock()
@@ -150,8 +170,9 @@ def evaluate(
                 n_computed += 1
             else:
                 held_s += spent
-            if (t - first) % settings.anchor_every == 0:
+            if requests % settings.anchor_every == 0:
                 anchors.append((t, rollout))
+            requests += 1
         memory = max(memory, estimator.memory_bytes())
         n_anchors += len(anchors)
         for t, rollout in anchors:

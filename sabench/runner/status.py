@@ -130,6 +130,9 @@ def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
 ADDED_DEFAULTS: dict[str, Any] = {
     "env.n_oagents": 1,
     "estimator.track_oagents": True,
+    # Before tracks survived gaps every gap started a new track (kalman excepted: its filter
+    # coasted across any gap, which no value of max_gap reproduces).
+    "estimator.max_gap": 0,
     "perception.name": "independent",
 }
 

@@ -77,7 +77,7 @@ class GoalConfig(EstimatorSettings):
     def build(self) -> GoalEstimator:
         """A :class:`GoalEstimator`."""
         a0, b0 = self.epsilon_prior
-        return GoalEstimator(
+        estimator = GoalEstimator(
             self.horizon,
             self.update_every,
             epsilon=self.epsilon,
@@ -89,3 +89,4 @@ class GoalConfig(EstimatorSettings):
             max_goals=self.max_goals,
             cached_hops=self.cached_hops,
         )
+        return self.shared(estimator)
