@@ -193,7 +193,7 @@ def test_the_smoke_presets_end_to_end_match_the_baseline(tmp_path: Path) -> None
     assert (tmp_path / "rep" / "smoke" / "fig4_dqn.png").exists()
     assert (tmp_path / "rep" / "smoke" / "fig5.png").exists()
     card = pd.read_csv(tmp_path / "rep" / "scorecard.csv")
-    assert set(card["verdict"]) <= {"supported", "not supported", "inconclusive"}
+    assert set(card["verdict"]) <= {"supported", "not supported", "inconclusive", "not a test"}
 
 
 def test_a_job_still_running_elsewhere_is_not_cleared(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sabench.report import scorecard
+from sabench.report import coverage, scorecard
 
 
 def _episodes(
@@ -289,11 +289,11 @@ def test_a_danger_reading_that_cannot_fail_is_not_a_test() -> None:
     "supported" for trust_horizon >= 6, whatever the estimate)."""
     ages = _danger_ages((7, 9), dangerous_age=None)
     assert ages["danger_trust_age"].tolist() == ages["trust_horizon"].tolist() == [7, 9]
-    why = scorecard.bound_by_config(ages)
+    why = coverage.bound_by_config(ages)
     assert why is not None and "all 2 cells" in why and "trust_horizon in 2 of them" in why
     assert scorecard.NOT_A_TEST in scorecard.VERDICTS
     # A cell whose danger fails at an age it acted on measures something: a test again.
     failing = pd.concat([ages, _danger_ages((9,), dangerous_age=8)], ignore_index=True)
     assert failing["danger_trust_age"].tolist() == [7, 9, 7]
-    assert scorecard.bound_by_config(failing) is None
-    assert scorecard.bound_by_config(ages.iloc[0:0]) is None
+    assert coverage.bound_by_config(failing) is None
+    assert coverage.bound_by_config(ages.iloc[0:0]) is None

@@ -235,9 +235,11 @@ def test_danger_table_ages_and_the_scorecard_reading() -> None:
     (check,) = coverage.danger_claim(ages)
     assert check.verdict == "inconclusive" and "up to age 4" in check.measured
     # Failed at age 8 of the 9 acted on: a measured 7 (where it held at every age acted on,
-    # the age read would be the configured trust_horizon: scorecard.bound_by_config).
+    # the age read would be the configured trust_horizon: coverage.bound_by_config).
     ages.loc[:, ["danger_trust_age", "ages_seen"]] = [7, 9]
     assert coverage.danger_claim(ages)[0].verdict == "supported"
+    ages.loc[:, ["danger_trust_age", "ages_seen"]] = [7, 7]
+    assert coverage.danger_claim(ages)[0].verdict == "not a test"
     ages.loc[:, "danger_trust_age"] = 2
     assert coverage.danger_claim(ages)[0].verdict == "not supported"
 

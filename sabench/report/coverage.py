@@ -40,7 +40,7 @@ def split_methods(table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     accuracy = table[~has | (table["method"] == "split")].drop(columns=["method"])
     keep = [c for c in table.columns if c not in ("coverage", "coverage_lo", "coverage_hi")]
     accuracy = accuracy[[c for c in keep if c in accuracy]]
-    for col in ("region_cells",):
+    for col in ("region_cells", "region_whole_map"):
         if col in accuracy:
             accuracy = accuracy.drop(columns=[col])
     return accuracy.reset_index(drop=True), table[has].reset_index(drop=True)
@@ -254,6 +254,27 @@ CLAIM_DANGER = (
 )
 
 
+def bound_by_config(ages: pd.DataFrame) -> str | None:
+    """Why the danger reading of the seven steps cannot fail on these navigation cells, or None.
+
+    ``ages``: one row per cell with ``danger_trust_age`` and ``ages_seen`` (and ``trust_horizon``
+    where recorded; :func:`sabench.report.coverage.danger_horizon`). The trust age measures the
+    estimate only where the danger failed at the next age. Where it held at every age acted on
+    (at most the configured ``trust_horizon``) in every cell, the age read is the configuration's
+    and any estimator would pass: at r = 3 a hidden x-agent cannot reach the o-agent in a step.
+    """
+    if ages.empty or (ages["danger_trust_age"] < ages["ages_seen"]).any():
+        return None
+    text = (
+        f"the danger stayed within R_max at every age acted on in all {len(ages)} cells (oldest "
+        f"age acted on: {scorecard.values_label(ages['ages_seen'])}"
+    )
+    if "trust_horizon" in ages:
+        config = int((ages["ages_seen"] == ages["trust_horizon"]).sum())
+        text += f", the configured trust_horizon in {config} of them"
+    return text + "): the age read is the configuration's, no danger tally could fail the claim"
+
+
 def danger_claim(ages: pd.DataFrame, source: str = "") -> list[scorecard.Check]:
     """The paper's seven steps under the danger reading, over the navigation cells with the GRU:
     the largest age up to which the danger's upper 95% bound stays within R_max, in the worst
@@ -281,6 +302,11 @@ def danger_claim(ages: pd.DataFrame, source: str = "") -> list[scorecard.Check]:
             )
         ]
     rows = reach
+    untested = bound_by_config(rows)
+    if untested is not None:
+        return [
+            scorecard.Check(CLAIM_DANGER, "gru", untested, criterion, scorecard.NOT_A_TEST, source)
+        ]
     worst = rows.loc[rows["danger_trust_age"].idxmin()]
     age, seen = int(worst["danger_trust_age"]), int(worst["ages_seen"])
     bound = age == seen  # held at every age acted on: the true value may be larger

@@ -3,8 +3,9 @@
 Every check reads result tables, states its criterion, gives the measured figure and a verdict:
 ``supported``, ``not supported``, ``inconclusive`` (the data cannot tell at the stated
 confidence), ``not a test`` (the data are such that no outcome could have failed the criterion:
-the verdict would read the configuration, not the result; :func:`bound_by_config`), or ``not
-measured`` (no result of the needed shape was given to the report). Nothing here is typed in:
+the verdict would read the configuration, not the result;
+:func:`sabench.report.coverage.bound_by_config`), or ``not measured`` (no result of the needed
+shape was given to the report). Nothing here is typed in:
 change the results and the verdicts follow.
 
 =================================================  ==========================================
@@ -528,27 +529,6 @@ def horizon_claim(trust: pd.DataFrame, r_max: float, source: str = "") -> list[C
         measured = f"h* = {h} (from the risk's upper 95% bound: {h_ci}) at R_max = {r_max:g}"
         out.append(Check(CLAIM_HORIZON, "gru", measured, criterion, verdict, source))
     return out
-
-
-def bound_by_config(ages: pd.DataFrame) -> str | None:
-    """Why the danger reading of the seven steps cannot fail on these navigation cells, or None.
-
-    ``ages``: one row per cell with ``danger_trust_age`` and ``ages_seen`` (and ``trust_horizon``
-    where recorded; :func:`sabench.report.coverage.danger_horizon`). The trust age measures the
-    estimate only where the danger failed at the next age. Where it held at every age acted on
-    (at most the configured ``trust_horizon``) in every cell, the age read is the configuration's
-    and any estimator would pass: at r = 3 a hidden x-agent cannot reach the o-agent in a step.
-    """
-    if ages.empty or (ages["danger_trust_age"] < ages["ages_seen"]).any():
-        return None
-    text = (
-        f"the danger stayed within R_max at every age acted on in all {len(ages)} cells (oldest "
-        f"age acted on: {values_label(ages['ages_seen'])}"
-    )
-    if "trust_horizon" in ages:
-        config = int((ages["ages_seen"] == ages["trust_horizon"]).sum())
-        text += f", the configured trust_horizon in {config} of them"
-    return text + "): the age read is the configuration's, no danger tally could fail the claim"
 
 
 def table(checks: list[Check]) -> pd.DataFrame:

@@ -51,7 +51,6 @@ import numpy as np
 import pandas as pd
 
 from sabench.config import HorizonSettings
-from sabench.conformal.settings import METHODS
 from sabench.conformal.study import COLUMNS as COVERAGE_COLUMNS
 from sabench.conformal.study import CoverageScorer
 from sabench.estimators.base import Estimator, Rollout
@@ -214,11 +213,24 @@ def evaluate(
 
 
 def horizon_table(
-    samples: pd.DataFrame, model: RiskModel, seed: int, n_boot: int = 1000
+    samples: pd.DataFrame,
+    model: RiskModel,
+    seed: int,
+    n_boot: int = 1000,
+    coverage: pd.DataFrame | None = None,
 ) -> pd.DataFrame:
-    """One row per horizon: accuracies, Manhattan error, event probabilities and risk, with CIs."""
+    """One row per horizon: accuracies, Manhattan error, event probabilities and risk, with CIs.
+
+    Args:
+        samples: The study's samples (:func:`evaluate`).
+        model: The risk model.
+        seed: The bootstrap's seed.
+        n_boot: Bootstrap replicates.
+        coverage: With calibrated regions, the per-method and per-horizon coverage table of
+            :meth:`~sabench.conformal.study.CoverageScorer.tables`: one row per (method,
+            horizon) then, with its columns added.
+    """
     rng = np.random.default_rng(seed)
-    rng_coverage = np.random.default_rng([seed, 1])  # the accuracy CIs keep their draws
     out = []
     for h, group in samples.groupby("horizon", sort=True):
         clusters = group["episode"].to_numpy()
@@ -234,53 +246,13 @@ def horizon_table(
             row[f"p_{event}_lo"] = r.probabilities_lo[i]
             row[f"p_{event}_hi"] = r.probabilities_hi[i]
         row["risk"], row["risk_lo"], row["risk_hi"] = r.risk, r.risk_lo, r.risk_hi
-        if "score" not in group:
+        if coverage is None:
             out.append(row)
             continue
-        for method in METHODS:
-            covered = group[f"covered_{method}"].to_numpy(dtype=float)[:, None]
-            c_lo, c_hi = cluster_bootstrap(covered, clusters, rng_coverage, n_boot)
-            out.append(
-                {
-                    "method": method,
-                    **row,
-                    "coverage": float(covered.mean()),
-                    "coverage_lo": float(c_lo[0]),
-                    "coverage_hi": float(c_hi[0]),
-                    "region_cells": float(group[f"region_{method}"].mean()),
-                }
-            )
+        for c in coverage[coverage["horizon"] == h].to_dict("records"):
+            method = c.pop("method")
+            out.append({"method": method, **row, **{k: v for k, v in c.items() if k != "horizon"}})
     return pd.DataFrame(out)
-
-
-def joint_table(samples: pd.DataFrame, alpha: float, seed: int, n_boot: int = 1000) -> pd.DataFrame:
-    """``coverage_joint.csv``: per method, the share of anchors whose regions at level
-    ``1 - alpha / H`` hold the true cell at every horizon ``1..H`` (target ``1 - alpha``).
-
-    Only anchors scored at every horizon count (a rollout older than the anchor predicts fewer).
-    """
-    rng = np.random.default_rng(seed)
-    H = int(samples["horizon"].max())
-    rows = []
-    keys = ["episode", "anchor"]
-    full = samples.groupby(keys)["horizon"].transform("size") == H
-    for method in METHODS:
-        per_anchor = samples[full].groupby(keys)[f"covered_joint_{method}"].min().reset_index()
-        covered = per_anchor[f"covered_joint_{method}"].to_numpy(dtype=float)[:, None]
-        lo, hi = cluster_bootstrap(covered, per_anchor["episode"].to_numpy(), rng, n_boot)
-        rows.append(
-            {
-                "method": method,
-                "level": 1.0 - alpha,
-                "per_horizon_level": 1.0 - alpha / H,
-                "horizons": H,
-                "anchors": len(per_anchor),
-                "coverage": float(covered.mean()),
-                "coverage_lo": float(lo[0]),
-                "coverage_hi": float(hi[0]),
-            }
-        )
-    return pd.DataFrame(rows)
 
 
 def per_episode(samples: pd.DataFrame) -> pd.DataFrame:

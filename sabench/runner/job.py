@@ -47,7 +47,7 @@ from sabench.provenance import git_info, machine_info, package_versions
 from sabench.runner.calibrated import region_beliefs, sensing_policy
 from sabench.runner.danger import DangerTally
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
-from sabench.runner.horizon import evaluate, horizon_table, joint_table, per_episode
+from sabench.runner.horizon import evaluate, horizon_table, per_episode
 from sabench.runner.status import check_folder, clear_job, mark_failed, owner
 
 #: Version of the result files' layout per task; the report refuses to mix versions.
@@ -389,8 +389,8 @@ def _run_horizon(
         cfg.horizon_study,
         scorer,
     )
-    table = horizon_table(samples, cfg.risk.model(), seed=cfg.seed)
-    joint = joint_table(samples, cfg.conformal.alpha, seed=cfg.seed)
+    per_horizon, joint = scorer.tables(samples, seed=cfg.seed)
+    table = horizon_table(samples, cfg.risk.model(), seed=cfg.seed, coverage=per_horizon)
     joint.insert(0, "estimator", estimator_cfg.name)
     job = job_monitor.stop()
     labels = {
