@@ -22,13 +22,17 @@ PAPER_OUT = $(foreach e,$(PAPER),outputs/paper/$(e))
 # the risk and heading policies.
 FRONTIER_EXTRA := "sensing=periodic sensing.k=4 radius=3,7" \
   "sensing=risk,heading sensing.shape=choice(square) radius=range(0,8)"
+# The confirmation of `make awareness`: the two regimes its checks read, the two budgets, on a
+# second seed (a choice made on seed 0 is confirmed on fresh episodes).
+AWARENESS_CONFIRM := seed=1 regime=fixed_r3,periodic_k2 controller.max_risk=0.05,0.01
 # Where `make baseline-check` re-runs the smoke presets (a new folder each time).
 ifndef CHECK_DIR
 CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper trust frontier team train test test-slow test-cluster lint format bench \
+.PHONY: help install run horizon paper trust awareness frontier team train test test-slow test-cluster lint \
+	format bench \
 	report baseline baseline-check clean
 
 help: ## List the targets
@@ -72,6 +76,15 @@ trust: $(STAMP) ## Run the trust-in-the-loop evidence (trust horizon x belief x 
 	$(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/trust/alpha
 	$(PY) -m sabench.report outputs/trust/trust outputs/trust/alpha --out outputs/trust/report
+awareness: $(STAMP) ## Run the value of awareness (5 sensing regimes, sizes 15 and 30, every estimator against none, risk budgets, both beliefs; 2,000 paired episodes each), then its report
+	$(PY) -m sabench.run experiment=awareness $(LAUNCHER) progress=false hydra.sweep.dir=outputs/awareness
+	$(PY) -m sabench.run experiment=awareness_region $(LAUNCHER) progress=false \
+	  hydra.sweep.dir=outputs/awareness
+	$(PY) -m sabench.run experiment=awareness $(AWARENESS_CONFIRM) $(LAUNCHER) progress=false \
+	  hydra.sweep.dir=outputs/awareness
+	$(PY) -m sabench.run experiment=awareness_region $(AWARENESS_CONFIRM) $(LAUNCHER) \
+	  progress=false hydra.sweep.dir=outputs/awareness
+	$(PY) -m sabench.report outputs/awareness --out outputs/awareness/report
 frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and noisy (sizes 15-60), then its report
 	for e in frontier frontier_noise; do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) progress=false \
@@ -119,10 +132,11 @@ report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (n
 	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports
 	$(PY) -m sabench.report baselines/controllers --out reports/controllers
 	$(PY) -m sabench.report baselines/team --out reports/team
+	$(PY) -m sabench.report baselines/awareness --out reports/awareness
 
 baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference runs in baselines/, then reports/
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
-	  baselines/trust baselines/frontier baselines/frontier_noise baselines/team
+	  baselines/trust baselines/frontier baselines/frontier_noise baselines/team baselines/awareness
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status
@@ -148,6 +162,11 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	@# Many o-agents.
 	$(PY) -m sabench.run experiment=team $(LAUNCHER) compress=true progress=false \
 	  hydra.sweep.dir=baselines/team
+	@# The value of awareness, with its confirmation on a second seed.
+	for args in "experiment=awareness" "experiment=awareness_region" \
+	  "experiment=awareness $(AWARENESS_CONFIRM)" "experiment=awareness_region $(AWARENESS_CONFIRM)"; do \
+	  $(PY) -m sabench.run $$args $(LAUNCHER) compress=true progress=false \
+	    hydra.sweep.dir=baselines/awareness || exit 1; done
 	@# GIFs of episodes chosen by rule from the controllers' sweep (make report keeps them).
 	$(PY) -m sabench.watch.gallery baselines/controllers --out reports/watch
 	# Hydra's own record of its settings and the empty logs are not needed to report.

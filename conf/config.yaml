@@ -13,6 +13,9 @@ defaults:
   # With several o-agents (env.n_oagents): whether they pool their detections (conf/perception/).
   - perception: independent
   - _self_
+  # A sensing regime: radius, sensing and the env's sensor keys at once (conf/regime/); none by
+  # default (then those keys are as set here and in conf/env/grid.yaml).
+  - regime: null
   # A preset sweep that reproduces one of the paper's figures (conf/experiment/); none by default.
   - experiment: null
 

@@ -22,6 +22,16 @@ from omegaconf.errors import OmegaConfBaseException
 from sabench.errors import ConfigError
 
 _ABSENT = object()
+#: The config groups of conf/ (each a folder of options; ``base_*`` are their schemas).
+CONFIG_GROUPS: tuple[str, ...] = (
+    "env",
+    "controller",
+    "estimator",
+    "sensing",
+    "perception",
+    "regime",
+    "experiment",
+)
 
 
 def sampled_points(overrides: list[str]) -> list[list[str]]:
@@ -190,7 +200,7 @@ def group_options(search: list[str] | None = None) -> dict[str, list[str]]:
     loader = GlobalHydra.instance().config_loader()
     groups = {
         group: sorted(o for o in loader.get_group_options(group) if not o.startswith("base_"))
-        for group in ("env", "controller", "estimator", "sensing", "perception", "experiment")
+        for group in CONFIG_GROUPS
     }
     for folder in search_dirs(search or []):
         for group, options in groups.items():

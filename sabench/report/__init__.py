@@ -14,6 +14,7 @@ import pandas as pd
 from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
 from sabench.report import (
+    awareness,
     coverage,
     frontier,
     horizons,
@@ -209,7 +210,9 @@ def _compile_source(
             "they would be averaged together. Report each setting as its own sweep; every cell "
             f"is in `{prefix}summary.md`.\n\n"
         )
-    is_frontier = not episodes.empty and frontier.is_frontier(episodes)
+    is_awareness = awareness.applies(episodes, jobs)
+    # An awareness study varies the sensing regime too, but pairs estimators, not policies.
+    is_frontier = not episodes.empty and not is_awareness and frontier.is_frontier(episodes)
     if is_frontier:
         readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
     if not episodes.empty and team.is_team(episodes):
@@ -243,7 +246,14 @@ def _compile_source(
     inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
     if not inloop.empty:
         sections.append(horizons.inloop_markdown(inloop))
-    evidence = trust_evidence.evidence(episodes, jobs, seed, n_boot) if not episodes.empty else None
+    study = awareness.table(episodes, jobs, seed, n_boot) if is_awareness else None
+    if study is not None and not study.empty:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        awareness.write(study, out_dir, atomic_write_text)
+        readme.append(awareness.markdown(study).replace("`awareness.", f"`{prefix}awareness."))
+    # In an awareness study the evidence of each setting against none is the study's table.
+    plain = not episodes.empty and (study is None or study.empty)
+    evidence = trust_evidence.evidence(episodes, jobs, seed, n_boot) if plain else None
     if evidence is not None and not evidence.empty:
         buf = io.StringIO()
         evidence.to_csv(buf, index=False, float_format="%.6g")

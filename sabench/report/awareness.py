@@ -1,0 +1,423 @@
+"""What situational awareness is worth in the loop: each estimator against none, per regime.
+
+Reads navigation episodes (``experiment=awareness``, ``awareness_region`` and their smoke:
+regimes of sensing (``conf/regime/``), sizes, estimators, risk budgets ``controller.max_risk``
+and beliefs). Each job's cell is (regime, size, estimator, budget, belief, seed); the regime is
+read from the episodes' own columns (radius, sensing, sensing_k, detect_prob, sensing_delay), the
+budget and the belief from the job's config. Every estimator cell is paired with the
+``estimator=none`` cell of the same regime, size, budget and seed on the very same episodes
+(none has no belief: it is paired with every belief).
+
+``awareness.csv`` has one row per cell:
+
+- ``collisions``, ``steps`` (agent collisions and steps per episode) with 95% bootstrap CIs over
+  episodes (``_lo``, ``_hi``);
+- ``collisions_diff``, ``steps_diff``: the paired difference from ``none`` (estimator minus
+  none) with 95% paired bootstrap CIs (empty for ``none`` itself);
+- ``oracle_share`` = ``(C_none - C_est) / (C_none - C_oracle)``, the share of the oracle's
+  benefit the estimator earns, with the oracle of the same cell (its distribution belief where
+  the cell has no oracle of that belief); empty where the oracle's own paired difference has a
+  CI that does not lie below 0 (no benefit to share).
+
+The checks (:func:`checks`) are the questions the study asks, each decided on one seed and
+confirmed on another where the source holds two (``seed=0,1``); with one seed they say
+"selection only". "As safe as none" is an upper 95% bound of the paired excess of collisions of
+at most :data:`SAFE_EXCESS` per episode; "faster" a CI of the paired steps below 0; "safer" a CI
+of the paired collisions below 0.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sabench.report.collect import Job, job_config, setting_text
+from sabench.report.render import markdown_table
+
+#: The estimators that learn or infer from sightings (the oracle reads the true policy).
+LEARNED: tuple[str, ...] = ("kalman", "gru", "goal")
+#: "As safe as none": the largest upper 95% bound of the paired excess of collisions per episode.
+SAFE_EXCESS = 0.005
+#: Steps the periodic check allows above none's.
+STEPS_SLACK = 0.5
+#: The cell's keys, in the table's order.
+CELL: tuple[str, ...] = ("regime", "size", "estimator", "budget", "belief", "seed")
+#: The episodes that pair: same world, same o-agent.
+PAIR: tuple[str, ...] = ("episode", "controller")
+
+
+def regime_label(radius: int, sensing: str, k: object, detect: float, delay: int) -> str:
+    """``fixed, r=3``, ``periodic k=2, r=3``, ``detect_prob 0.8, r=3``, ``delay 1, r=3``..."""
+    parts = []
+    if sensing == "periodic":
+        parts.append(f"periodic k={int(float(str(k)))}")
+    elif sensing != "fixed":
+        parts.append(str(sensing))
+    if float(detect) < 1.0:
+        parts.append(f"detect_prob {float(detect):g}")
+    if int(delay) > 0:
+        parts.append(f"delay {int(delay)}")
+    return f"{' '.join(parts) or 'fixed'}, r={int(radius)}"
+
+
+def _job_settings(jobs: list[Job]) -> dict[str, tuple[str, str]]:
+    """Job name -> (budget, belief) as the table shows them (``eq. 9`` for no budget)."""
+    out = {}
+    for job in jobs:
+        cfg = job_config(job)
+        if not cfg:
+            continue
+        budget = setting_text(cfg.get("controller.max_risk", "null"))
+        belief = setting_text(cfg.get("controller.belief", '"distribution"'))
+        out[job.name] = ("eq. 9" if budget in ("null", "-") else budget, belief)
+    return out
+
+
+def applies(episodes: pd.DataFrame, jobs: list[Job]) -> bool:
+    """Whether the source is an awareness study: estimators beside none, and more than one
+    regime or budget (where the plain trust evidence's pairing would be ambiguous)."""
+    if episodes.empty or "estimator" not in episodes:
+        return False
+    names = set(episodes["estimator"])
+    if "none" not in names or names == {"none"}:
+        return False
+    cells = _cells(episodes, jobs)
+    none = cells[cells["estimator"] == "none"]
+    return len(none.drop_duplicates(["regime", "budget", "size", "seed"])) > len(
+        none.drop_duplicates(["size", "seed"])
+    )
+
+
+def _cells(episodes: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
+    eps = episodes.copy()
+    settings = _job_settings(jobs)
+    k = eps["sensing_k"] if "sensing_k" in eps else pd.Series([""] * len(eps))
+    eps["regime"] = [
+        regime_label(r, s, kk, p, d)
+        for r, s, kk, p, d in zip(
+            eps["radius"], eps["sensing"], k, eps["detect_prob"], eps["sensing_delay"], strict=True
+        )
+    ]
+    eps["budget"] = [settings.get(j, ("eq. 9", ""))[0] for j in eps["job"]]
+    eps["belief"] = [
+        "-" if e == "none" else settings.get(j, ("", "distribution"))[1]
+        for j, e in zip(eps["job"], eps["estimator"], strict=True)
+    ]
+    return eps
+
+
+def _boot(values: np.ndarray, idx: np.ndarray) -> tuple[float, float]:
+    lo, hi = np.quantile(values[idx].mean(axis=1), [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000) -> pd.DataFrame:
+    """``awareness.csv`` (module docstring); empty where the source is no awareness study."""
+    if not applies(episodes, jobs):
+        return pd.DataFrame()
+    eps = _cells(episodes, jobs)
+    rng = np.random.default_rng(seed)
+    rows: list[dict[str, object]] = []
+    metrics = (("collisions", "collisions_agent"), ("steps", "steps"))
+    none = eps[eps["estimator"] == "none"]
+    for cell, g in eps.groupby(list(CELL), sort=True):
+        row: dict[str, object] = dict(zip(CELL, cell, strict=True))
+        row["episodes"] = len(g)
+        idx = rng.integers(0, len(g), size=(n_boot, len(g)))
+        for name, col in metrics:
+            values = g[col].to_numpy(float)
+            row[name] = float(values.mean())
+            row[f"{name}_lo"], row[f"{name}_hi"] = _boot(values, idx)
+        if row["estimator"] != "none":
+            twin = none[
+                (none["regime"] == row["regime"])
+                & (none["size"] == row["size"])
+                & (none["budget"] == row["budget"])
+                & (none["seed"] == row["seed"])
+            ]
+            both = g.merge(twin, on=list(PAIR), suffixes=("", "_none"))
+            row["paired"] = len(both)
+            if len(both):
+                pidx = rng.integers(0, len(both), size=(n_boot, len(both)))
+                for name, col in metrics:
+                    d = both[col].to_numpy(float) - both[f"{col}_none"].to_numpy(float)
+                    row[f"{name}_diff"] = float(d.mean())
+                    row[f"{name}_diff_lo"], row[f"{name}_diff_hi"] = _boot(d, pidx)
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    out["_budget"] = [-1.0 if b == "eq. 9" else -float(b) for b in out["budget"]]  # loosest first
+    out = out.sort_values(["regime", "size", "estimator", "_budget", "belief", "seed"])
+    out = out.drop(columns="_budget").reset_index(drop=True)
+    for col in ("paired", "collisions_diff", "collisions_diff_lo", "collisions_diff_hi"):
+        if col not in out:
+            out[col] = np.nan
+    out["oracle_share"] = [_share(out, r) for _, r in out.iterrows()]
+    return out
+
+
+def _share(out: pd.DataFrame, row: pd.Series) -> float:
+    """``oracle_share`` of one row (NaN where it is not defined: module docstring)."""
+    if row["estimator"] in ("none", "oracle") or pd.isna(row.get("collisions_diff")):
+        return float("nan")
+    same = (
+        (out["estimator"] == "oracle")
+        & (out["regime"] == row["regime"])
+        & (out["size"] == row["size"])
+        & (out["budget"] == row["budget"])
+        & (out["seed"] == row["seed"])
+    )
+    oracle = out[same & (out["belief"] == row["belief"])]
+    if oracle.empty:
+        oracle = out[same & (out["belief"] == "distribution")]
+    if oracle.empty or not float(oracle["collisions_diff_hi"].iloc[0]) < 0.0:
+        return float("nan")
+    return float(row["collisions_diff"] / oracle["collisions_diff"].iloc[0])
+
+
+@dataclass(frozen=True)
+class Check:
+    """One question of the study, decided on a selection seed and confirmed on another."""
+
+    question: str
+    choice: str
+    selection: str
+    confirmation: str
+    verdict: str
+
+
+def _describe(r: pd.Series) -> str:
+    return (
+        f"C {r.collisions:.4f}, minus none {r.collisions_diff:+.4f} "
+        f"[{r.collisions_diff_lo:+.4f}, {r.collisions_diff_hi:+.4f}]; steps {r.steps:.2f}, "
+        f"minus none {r.steps_diff:+.2f} [{r.steps_diff_lo:+.2f}, {r.steps_diff_hi:+.2f}]; "
+        f"n {int(r.paired)}"
+    )
+
+
+def safe_and_faster(r: pd.Series) -> bool:
+    """As safe as none (paired excess <= :data:`SAFE_EXCESS`) and faster (steps CI below 0)."""
+    return bool(r.collisions_diff_hi <= SAFE_EXCESS and r.steps_diff_hi < 0.0)
+
+
+def safer_halfway_close(r: pd.Series, oracle: pd.DataFrame) -> bool:
+    """Safer than none (CI below 0), at or below the midpoint of none and the oracle of its
+    seed (``oracle`` indexed by seed), and within :data:`STEPS_SLACK` steps of none."""
+    if int(r.seed) not in oracle.index:
+        return False
+    c_none = r.collisions - r.collisions_diff
+    mid = (c_none + float(oracle.loc[int(r.seed), "collisions"])) / 2
+    return bool(r.collisions_diff_hi < 0.0 and r.collisions <= mid and r.steps_diff <= STEPS_SLACK)
+
+
+def _confirm(
+    out: pd.DataFrame, question: str, pick: pd.Series, seeds: list[int], ok: Callable[..., bool]
+) -> Check:
+    """The check of ``pick`` (chosen on ``seeds[0]``) on ``seeds[1]`` by the criterion ``ok``."""
+    choice = f"{pick.estimator} ({pick.belief}), budget {pick.budget}"
+    if len(seeds) < 2:
+        return Check(question, choice, _describe(pick), "-", "selection only (one seed)")
+    again = out[
+        (out["seed"] == seeds[1])
+        & (out["regime"] == pick.regime)
+        & (out["size"] == pick["size"])
+        & (out["estimator"] == pick.estimator)
+        & (out["budget"] == pick.budget)
+        & (out["belief"] == pick.belief)
+    ]
+    if again.empty:
+        return Check(question, choice, _describe(pick), "not run", "selection only")
+    r = again.iloc[0]
+    verdict = "confirmed" if ok(r) else "not confirmed"
+    return Check(question, choice, _describe(pick), _describe(r), verdict)
+
+
+def checks(out: pd.DataFrame) -> list[Check]:
+    """The study's two questions (module docstring), per size, where the data has their shape.
+
+    Fixed sensing at r = 3: among the learned estimators, beliefs and budgets that are as safe as
+    none and faster on the first seed, the fastest, confirmed on the second. Periodic k = 2 at
+    budget 0.01: the learned estimator and belief with the fewest collisions on the first seed,
+    if it is safer than none, at or below the midpoint to the oracle and within
+    :data:`STEPS_SLACK` steps, confirmed on the second.
+    """
+    if out.empty:
+        return []
+    found: list[Check] = []
+    seeds = sorted({int(s) for s in out["seed"]})
+    learned = out[out["estimator"].isin(LEARNED) & out["collisions_diff"].notna()]
+    first = learned[learned["seed"] == seeds[0]]
+    for size in sorted({int(s) for s in first["size"]}):
+        here = first[first["size"] == size]
+        fixed = here[(here["regime"] == "fixed, r=3") & (here["budget"] != "eq. 9")]
+        if not fixed.empty:
+            question = f"fixed r=3, L={size}: as safe as none and faster, at a budget"
+            good = fixed[[safe_and_faster(r) for _, r in fixed.iterrows()]]
+            if good.empty:
+                best = fixed.sort_values(["collisions_diff_hi", "steps_diff"]).iloc[0]
+                found.append(Check(question, "none qualifies", _describe(best), "-", "not met"))
+            else:
+                best = good.sort_values("steps_diff").iloc[0]
+                found.append(_confirm(out, question, best, seeds, safe_and_faster))
+        periodic = here[(here["regime"] == "periodic k=2, r=3") & (here["budget"] == "0.01")]
+        if not periodic.empty:
+            oracle = out[
+                (out["estimator"] == "oracle")
+                & (out["regime"] == "periodic k=2, r=3")
+                & (out["size"] == size)
+                & (out["budget"] == "0.01")
+                & (out["belief"] == "distribution")
+            ].set_index("seed")
+            ok = partial(safer_halfway_close, oracle=oracle)
+            question = (
+                f"periodic k=2, L={size}, budget 0.01: safer than none, at or below the midpoint "
+                f"to the oracle, within {STEPS_SLACK} steps"
+            )
+            best = periodic.sort_values("collisions").iloc[0]
+            if ok(best):
+                found.append(_confirm(out, question, best, seeds, ok))
+            else:
+                choice = f"{best.estimator} ({best.belief}), the fewest collisions"
+                found.append(Check(question, choice, _describe(best), "-", "not met"))
+    return found
+
+
+def write(out: pd.DataFrame, out_dir: Path, write_text: object) -> None:
+    """``awareness.csv`` and ``awareness.png`` into ``out_dir`` (``write_text(path, text)``)."""
+    buf = io.StringIO()
+    out.to_csv(buf, index=False, float_format="%.6g")
+    write_text(out_dir / "awareness.csv", buf.getvalue())  # type: ignore[operator]
+    figure(out, out_dir / "awareness.png")
+
+
+def figure(out: pd.DataFrame, path: Path) -> None:
+    """Collisions against steps per regime (rows) and size (columns), 95% CIs as bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sabench.io import atomic_write_bytes
+
+    regimes = sorted(set(out["regime"]))
+    sizes = sorted({int(s) for s in out["size"]})
+    fig, axes = plt.subplots(
+        len(regimes),
+        len(sizes),
+        figsize=(max(8.4, 4.2 * len(sizes)), 3.2 * len(regimes) + 0.8),
+        squeeze=False,
+    )
+    colors = {"none": "k", "kalman": "C0", "gru": "C1", "goal": "C2", "oracle": "C3"}
+    markers = {"eq. 9": "o", "0.05": "s", "0.01": "^"}
+    seed0 = out[out["seed"] == out["seed"].min()]
+    for i, regime in enumerate(regimes):
+        for j, size in enumerate(sizes):
+            ax = axes[i][j]
+            cell = seed0[(seed0["regime"] == regime) & (seed0["size"] == size)]
+            for _, r in cell.iterrows():
+                hollow = r.belief == "region"
+                color = colors.get(str(r.estimator), "C7")
+                ax.errorbar(
+                    r.steps,
+                    r.collisions,
+                    xerr=[[r.steps - r.steps_lo], [r.steps_hi - r.steps]],
+                    yerr=[[r.collisions - r.collisions_lo], [r.collisions_hi - r.collisions]],
+                    fmt=markers.get(str(r.budget), "D"),
+                    color=color,
+                    mfc="white" if hollow else color,
+                    ms=6,
+                    lw=0.8,
+                    capsize=2,
+                )
+            ax.set_title(f"{regime}, L={size}", fontsize=9)
+            ax.set_xlabel("steps per episode")
+            ax.set_ylabel("agent collisions per episode")
+            ax.grid(alpha=0.3)
+    handles = [
+        plt.Line2D([], [], color=c, marker="o", ls="", label=n) for n, c in colors.items()
+    ] + [
+        plt.Line2D([], [], color="gray", marker=m, ls="", label=f"budget {b}")
+        for b, m in markers.items()
+    ]
+    handles.append(plt.Line2D([], [], color="gray", marker="o", mfc="white", ls="", label="region"))
+    fig.legend(handles=handles, loc="upper center", ncol=5, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.8 / (3.2 * len(regimes) + 0.8)))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def markdown(out: pd.DataFrame) -> str:
+    """The study's section: the checks, then the table per regime (selection seed)."""
+    text = io.StringIO()
+    text.write("## The value of awareness (paired episodes, each estimator minus none)\n\n")
+    text.write(
+        "Agent collisions and steps per episode, each estimator minus `estimator=none` under "
+        "the same regime, size, budget and seed on the very same episodes: mean [95% bootstrap "
+        "CI]. `oracle share`: the share of the oracle's benefit the estimator earns (empty "
+        "where the oracle's own benefit has a CI that includes 0).\n\n"
+    )
+    found = checks(out)
+    if found:
+        text.write(
+            markdown_table(
+                ["question", "choice", "selection seed", "confirmation seed", "verdict"],
+                [[c.question, c.choice, c.selection, c.confirmation, c.verdict] for c in found],
+            )
+        )
+        text.write("\n")
+    seed0 = out[out["seed"] == out["seed"].min()]
+    rows = []
+    for _, r in seed0.iterrows():
+        diff = (
+            "-"
+            if pd.isna(r.get("collisions_diff"))
+            else f"{r.collisions_diff:+.4f} [{r.collisions_diff_lo:+.4f}, "
+            f"{r.collisions_diff_hi:+.4f}]"
+        )
+        steps = "-" if pd.isna(r.get("steps_diff")) else f"{r.steps_diff:+.2f}"
+        share = "" if pd.isna(r.oracle_share) else f"{r.oracle_share:.2f}"
+        rows.append(
+            [
+                r.regime,
+                int(r["size"]),
+                r.estimator,
+                r.budget,
+                r.belief,
+                int(r.episodes),
+                f"{r.collisions:.4f}",
+                diff,
+                f"{r.steps:.2f}",
+                steps,
+                share,
+            ]
+        )
+    text.write(
+        markdown_table(
+            [
+                "regime",
+                "size",
+                "estimator",
+                "budget",
+                "belief",
+                "episodes",
+                "collisions",
+                "minus none",
+                "steps",
+                "minus none",
+                "oracle share",
+            ],
+            rows,
+        )
+    )
+    text.write(
+        "\nEvery cell (every seed, with CIs of the means) is in `awareness.csv`; "
+        "`awareness.png` plots collisions against steps.\n\n"
+    )
+    return text.getvalue()
