@@ -127,6 +127,11 @@ def test_help_and_cfg_are_not_runs() -> None:
         (["estimator=kalman", "estimator.process_var=inf"], "finite"),
         (["controller=game", "controller.chi=inf"], "finite"),
         (["env.reward_goal=nan"], "finite"),
+        (["estimator=goal", "estimator.max_gap=-1"], "'estimator.max_gap' must be >= 0"),
+        (["estimator=gru", "estimator.data.detect_prob=[1.0,0]"], "'estimator.data.detect_prob'"),
+        (["task=horizon", "horizon_study.scan_every=0"], "'horizon_study.scan_every' must be"),
+        (["task=horizon", "horizon_study.detect_prob=1.5"], "'horizon_study.detect_prob'"),
+        (["regime=periodic_k3"], "'regime' must be one of"),
         (
             ["estimator=gru", "estimator.hidden=7", "estimator.train_if_missing=false"],
             "no saved gru model",
