@@ -671,3 +671,17 @@ def test_train_command_refuses_an_untrainable_estimator(
     args = ["estimator=kalman", "size=8", "conformal.calibration_episodes=200", "--out", str(out)]
     assert train_main(args) == 0
     assert len(list(out.glob("calib-*.npz"))) == 1 and len(list(out.glob("calib-*.json"))) == 1
+
+
+def test_no_trajectory_of_a_split_is_a_navigation_episode() -> None:
+    """Split seeds are salted: numpy pads seed entropy with zeros, so unsalted, trajectory 0 of
+    the train split (SeedSequence([0, 101, 0])) was episode 101 of seed 0."""
+    from sabench.estimators.data import SPLITS, split_seed
+    from sabench.runner.seeding import episode_seed
+
+    episodes = {episode_seed(s, e) for s in range(3) for e in range(1000)}
+    for split in SPLITS:
+        seeds = {split_seed(s, split, i) for s in range(3) for i in range(200)}
+        assert not seeds & episodes, split
+    unsalted = np.random.SeedSequence([0, SPLITS["train"], 0]).generate_state(2, dtype=np.uint32)
+    assert (int(unsalted[0]) << 31) ^ int(unsalted[1]) == episode_seed(0, SPLITS["train"])
