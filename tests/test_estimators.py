@@ -685,3 +685,30 @@ def test_no_trajectory_of_a_split_is_a_navigation_episode() -> None:
         assert not seeds & episodes, split
     unsalted = np.random.SeedSequence([0, SPLITS["train"], 0]).generate_state(2, dtype=np.uint32)
     assert (int(unsalted[0]) << 31) ^ int(unsalted[1]) == episode_seed(0, SPLITS["train"])
+
+
+def test_training_sequences_are_seen_through_the_gap_model() -> None:
+    """With a scan every second step the odd steps are the unseen flag alone, the move into a
+    seen cell is the one its displacement over two steps implies (or unknown), and only seen
+    steps are scored."""
+    from sabench.estimators.training import loss_terms, sequences
+
+    data = GRUData(n_train=3, n_val=1, length=33, scan_every=[2], detect_prob=[1.0], hide_prob=0.0)
+    cfg = GRUConfig(history=8, data=data)
+    x, y, legal, seen = sequences(cfg, "train", 3)
+    assert x.shape == (12, 8, 14) and seen.shape == (12, 8)
+    assert seen[:, ::2].all() and not seen[:, 1::2].any()
+    unseen = x[~seen]
+    assert (unseen[:, 13] == 1.0).all() and (unseen[:, :13] == 0.0).all()
+    assert (x[seen][:, 13] == 0.0).all() and (x[:, 0, 4] == 1.0).all()  # first: move unknown
+    known = x[:, 2::2, :4].sum(axis=-1)  # a straight pair of moves is known, a turn is not
+    assert set(np.unique(known)) <= {0.0, 1.0} and 0.0 < known.mean() < 1.0
+    import torch
+
+    logits = torch.zeros(12, 8, 4, requires_grad=True)
+    main, _ = loss_terms(logits, torch.from_numpy(y), torch.from_numpy(legal), "ce",
+                         torch.from_numpy(seen))  # fmt: skip
+    main.backward()
+    assert logits.grad is not None
+    assert (logits.grad[torch.from_numpy(~seen)] == 0).all()
+    assert (logits.grad[torch.from_numpy(seen)] != 0).any()
