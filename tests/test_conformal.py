@@ -161,9 +161,27 @@ def _calibration(horizon: int = 3, n: int = 200) -> Calibration:
     manhattan[:, 2] = 2
     scores = rng.random((n, horizon))
     # Mean region sizes of 25 cells per unit of threshold; every cell (50) at MAX_SCORE.
-    sizes = np.vstack([25.0 * scores, np.full((1, horizon), 50.0)])
     return Calibration(
-        calibration_key(spec), spec, scores, manhattan, sizes, np.array([5.0, 12.0, 20.0])
+        calibration_key(spec),
+        spec,
+        scores,
+        manhattan,
+        25.0 * scores,
+        np.array([5.0, 12.0, 20.0]),
+        free_cells=np.full(n, 50),
+    )
+
+
+def _stored(cal: Calibration) -> Calibration:
+    """``cal`` with every array a file holds: one bin (the first) holding every anchor."""
+    n = cal.scores.shape[0]
+    return replace(
+        cal,
+        scores0=cal.scores.copy(),
+        group=np.zeros(n, dtype=np.int64),
+        trajectory=np.arange(n),
+        length=np.ones(n, dtype=np.int64),
+        pooled_sizes=cal.region_sizes.copy(),
     )
 
 
@@ -175,7 +193,7 @@ def test_auto_horizons_from_a_calibration() -> None:
     assert cal.trust_distribution(model) == 1
     assert cal.trust_distribution(replace(model, threshold=0.1)) == 0
     # Regions at alpha = 0.1 hold ~22.5 cells (25 q at q ~ 0.9): never below 5, 12, 20.
-    assert cal.region_cells(0.1) == pytest.approx(25.0 * cal.thresholds(0.1))
+    assert cal.region_cells(0.1) == pytest.approx(25.0 * cal.thresholds(0.1)[0])
     assert cal.region_cells(0.001).tolist() == [50.0] * 3  # past the largest score: every cell
     assert cal.trust_region(0.1) == 0
     cal.reachable = np.array([50.0, 50.0, 10.0])
@@ -183,11 +201,13 @@ def test_auto_horizons_from_a_calibration() -> None:
 
 
 def test_store_round_trip_and_refusals(tmp_path: Path) -> None:
-    cal = _calibration()
+    with pytest.raises(ValueError, match="needs"):
+        save(_calibration(), tmp_path)  # a hand-made one without the bins' arrays
+    cal = _stored(_calibration())
     path = save(cal, tmp_path)
     back = load(path, cal.spec)
-    np.testing.assert_array_equal(back.scores, cal.scores)
-    np.testing.assert_array_equal(back.region_sizes, cal.region_sizes)
+    for name in ("scores", "scores0", "group", "trajectory", "length", "region_sizes"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(cal, name))
     assert back.key == cal.key and back.path == path
     other = {**cal.spec, "model": "gru-000000000000"}
     with pytest.raises(ModelError, match=r"another model or config.*model"):
@@ -226,6 +246,7 @@ def test_a_calibration_made_now_equals_the_one_loaded(tmp_path: Path) -> None:
     np.testing.assert_array_equal(made.scores, back.scores)
     np.testing.assert_array_equal(made.region_sizes, back.region_sizes)
     assert made.thresholds(0.1).tolist() == back.thresholds(0.1).tolist()
+    assert made.thresholds(0.1, loop=True).tolist() == back.thresholds(0.1, loop=True).tolist()
 
 
 def _calibration_spec(episodes: int = 40) -> dict:
@@ -247,10 +268,10 @@ def _calibration_spec(episodes: int = 40) -> dict:
 
 
 def test_region_cells_are_the_exact_mean_size_of_the_calibration_regions(monkeypatch) -> None:
-    """Every ranking the calibration scores is recorded with its draw ``u``: the calibration's
-    region size at each level is the mean of those rankings' sizes at its threshold (what
-    ``horizons.csv``'s ``region_cells`` counts), not a grid point below it; and the scores are
-    kept as computed, in float64."""
+    """Every ranking the calibration scores is recorded with its draw ``u`` and at ``u = 0``:
+    the scores are kept as computed (float64), and the calibration's region size at each level
+    is the mean size of the loop's regions (``u = 0``) of each track-length bin at that bin's
+    threshold, weighted by the bin's anchors (what the loop hands over), not a grid point."""
     from sabench.conformal.calibration import calibrate
     from sabench.estimators import KalmanConfig
 
@@ -265,20 +286,30 @@ def test_region_cells_are_the_exact_mean_size_of_the_calibration_regions(monkeyp
     monkeypatch.setattr(Ranking, "score", recording)
     n, H = 40, 4
     cal = calibrate(KalmanConfig(horizon=H).build(), _calibration_spec(n), progress=False)
-    assert len(seen) == n * H  # update_every = 1: every anchor scores every horizon, in order
-    by = np.array(seen, dtype=object).reshape(n, H, 3)
+    N = cal.scores.shape[0]
+    assert len(seen) == 2 * N * H  # update_every = 1: every anchor scores every horizon, twice
+    by = np.array(seen, dtype=object).reshape(N, H, 2, 3)
     assert cal.scores.dtype == np.float64
-    assert cal.scores.tolist() == by[:, :, 2].astype(float).tolist()  # not rounded to float32
+    assert cal.scores.tolist() == by[:, :, 0, 2].astype(float).tolist()  # not rounded
+    assert (by[:, :, 1, 1] == 0.0).all()
+    assert cal.scores0.tolist() == by[:, :, 1, 2].astype(float).tolist()
+    table = cal.table(loop=True)
     for alpha in (0.05, 0.1, 0.3, 0.6):
-        q = cal.thresholds(alpha)
-        exact = [np.mean([r.size(q[h], u) for r, u, _ in by[:, h]]) for h in range(H)]
+        q, own = cal.thresholds(alpha, loop=True), table.own(alpha)
+        exact = []
+        for h in range(H):
+            sizes = [
+                r.size(q[b if own[b, h] else table.pooled, h], 0.0)
+                for (r, _, _), b in zip(by[:, h, 1], cal.group, strict=True)
+            ]
+            exact.append(np.mean(sizes))
         np.testing.assert_allclose(cal.region_cells(alpha), exact, rtol=1e-12)
     # The tally is the mean of Ranking.sizes at any thresholds, in any order.
     tally = SizeTally()
-    for r, u, _ in by[:, 2]:
+    for r, u, _ in by[:, 2, 0]:
         tally.add(r, u)
     qs = np.array([1.7, -0.5, 0.0, 0.31, 0.999, 1.0, 1.02, MAX_SCORE])
-    want = np.mean([r.sizes(np.sort(qs), u) for r, u, _ in by[:, 2]], axis=0)
+    want = np.mean([r.sizes(np.sort(qs), u) for r, u, _ in by[:, 2, 0]], axis=0)
     np.testing.assert_allclose(tally.mean(np.sort(qs)), want, rtol=1e-12)
     np.testing.assert_allclose(tally.mean(qs), want[np.argsort(np.argsort(qs))], rtol=1e-12)
 
@@ -289,11 +320,11 @@ def test_scores_near_one_keep_their_float64_value_in_the_file(tmp_path: Path) ->
     cal = _calibration(n=40)
     near = 1.0 - np.arange(1, 41) * 1e-9
     cal.scores[:, 0] = near
-    cal.region_sizes[:-1, 0] = np.arange(40.0)
-    back = load(save(cal, tmp_path), cal.spec)
-    assert back.scores.dtype == np.float64
-    np.testing.assert_array_equal(back.scores[:, 0], near)
-    assert back.thresholds(0.1)[0] == near[3] < 1.0  # the 37th smallest of 40
+    cal.region_sizes[:, 0] = np.arange(40.0)
+    back = load(save(_stored(cal), tmp_path), cal.spec)
+    assert back.scores.dtype == back.scores0.dtype == np.float64
+    np.testing.assert_array_equal(back.scores0[:, 0], near)
+    assert back.thresholds(0.1, loop=True)[0, 0] == near[3] < 1.0  # the 37th smallest of 40
     assert back.region_cells(0.1)[0] == 3.0
 
 
@@ -302,19 +333,15 @@ def test_calibration_files_of_an_older_format_are_refused(tmp_path: Path) -> Non
 
     from sabench.io import sha256
 
-    cal = _calibration()
+    cal = _stored(_calibration())
     path = save(cal, tmp_path)
     sidecar = path.with_suffix(".json")
     data = json.loads(sidecar.read_text())
     # A float32 file under the current version (arrays rewritten, checksum updated) ...
     buf = io.BytesIO()
-    np.savez_compressed(
-        buf,
-        scores=cal.scores.astype(np.float32),
-        manhattan=cal.manhattan.astype(np.int16),
-        region_sizes=cal.region_sizes,
-        reachable=cal.reachable,
-    )
+    with np.load(path) as arrays:
+        kept = {k: arrays[k] for k in arrays.files}
+    np.savez_compressed(buf, **{**kept, "scores": cal.scores.astype(np.float32)})
     path.write_bytes(buf.getvalue())
     sidecar.write_text(json.dumps({**data, "sha256": sha256(path)}))
     with pytest.raises(ModelError, match=r"'scores' is float32.*stores float64.*sabench\.train"):

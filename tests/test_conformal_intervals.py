@@ -8,10 +8,10 @@ import pytest
 
 from sabench.conformal.calibration import CALIBRATION_VERSION, Calibration, calibration_key
 from sabench.conformal.intervals import (
+    Draws,
     Stream,
     beta_deviations,
     beta_law,
-    calibration_draws,
     coverage_intervals,
     replay,
 )
@@ -42,7 +42,7 @@ def _calibration(n: int, H: int, rng: np.random.Generator) -> Calibration:
             dist = _dist(rng)
             scores[i, h] = Ranking(dist, CENTRE, OPEN).score(_draw(rng, dist), rng.random())
     spec = {"version": CALIBRATION_VERSION, "estimator": {"name": "x", "horizon": H}}
-    sizes = np.zeros((n + 1, H))
+    sizes = np.zeros((n, H))
     return Calibration(
         calibration_key(spec), spec, scores, np.zeros((n, H), int), sizes, np.ones(H)
     )
@@ -69,9 +69,9 @@ def _study(cal: Calibration, trajectories: int, shift: bool, seed: int = 0) -> t
                 law = dict.fromkeys(NEAR, 1 / 9) if shift else dists[h - 1]
                 true = _draw(rng, law)
                 q = (
-                    scorer.split[h - 1],
+                    scorer.split[0, h - 1],
                     scorer.adaptive.threshold(h),
-                    scorer.joint[h - 1],
+                    scorer.joint[0, h - 1],
                     scorer.adaptive_joint.threshold(h),
                 )
                 ranking, u = Ranking(dists[h - 1], CENTRE, OPEN), us.random()
@@ -88,14 +88,15 @@ def test_replayed_with_the_calibration_itself_the_flags_are_the_scorers() -> Non
     cal = _calibration(300, 3, np.random.default_rng(0))
     _, samples, _ = _study(cal, 30, shift=True)
     stream = Stream.of(samples, 3)
-    drawn, counts = calibration_draws(cal.scores, 1, None)
+    draws = Draws.of(cal.scores, None, None, {0}, False, 1, None)
+    own = np.ones((2, 3), dtype=bool)
     for target, gamma, column in (
         (0.1, 0.0, "covered_split"),
         (0.1, 0.05, "covered_adaptive"),
         (0.1 / 3, 0.0, "covered_joint_split"),
         (0.1 / 3, 0.05, "covered_joint_adaptive"),
     ):
-        flags = replay(stream, drawn, counts, target, gamma)[0]
+        flags = replay(stream, draws, own, target, gamma)[0]
         assert flags.tolist() == samples[column].astype(bool).tolist(), column
 
 

@@ -12,6 +12,7 @@ import pytest
 
 from sabench.config import resolve_trust_horizon, validate
 from sabench.conformal.calibration import calibration_spec, obtain
+from sabench.conformal.mondrian import length_bin
 from sabench.conformal.regions import RegionBeliefs
 from sabench.conformal.scores import Ranking
 from sabench.conformal.settings import ConformalConfig
@@ -99,14 +100,20 @@ def test_region_beliefs_in_the_flow_are_the_calibrated_regions() -> None:
             visible = env.observed_cells()
             action, _ = agent.act(Percept(t, np.zeros(1, dtype=np.float32), env.agent_pos, visible))
             for b in agent.last_beliefs:
-                if b.cell is not None and b.next_cells:
+                if not b.next_cells:
+                    continue
+                # The threshold of (h, track-length bin): h counts steps after the sighting.
+                rollout, track = est.rollout(b.index, t), est.tracks[b.index]
+                row = length_bin(track.length)
+                for region, ahead in ((b.next_cells, 1), (b.cells, 0)):
+                    h = b.steps_since_seen + ahead
+                    if h == 0:
+                        continue  # in sight now: its cell, not a region
                     seen += 1
-                    assert set(b.next_cells.values()) == {1.0}
-                    rollout = est.rollout(b.index, t)
-                    want = Ranking(rollout.cell_dist(1), rollout.origin, env.grid_map).cells(
-                        float(cal.thresholds(0.1)[0])
-                    )
-                    assert sorted(b.next_cells) == sorted(want)
+                    assert set(region.values()) == {1.0}
+                    q = float(cal.thresholds(0.1, loop=True)[row, h - 1])
+                    want = Ranking(rollout.cell_dist(h), rollout.origin, env.grid_map).cells(q)
+                    assert sorted(region) == sorted(want)
             _, _, term, trunc, _ = env.step(action)
             if term or trunc:
                 break

@@ -230,8 +230,15 @@ class SituationalAgent:
             return dist
         rollout = self.estimator.rollout(index, t)  # the one predict used (held, not remade)
         assert rollout is not None  # predict returned a distribution
-        h = t + ahead - rollout.origin_t
-        return regions.region(index, dist, h, rollout.origin, t + ahead)
+        # The calibration's horizon counts steps after the last sighting (the rollout held may
+        # be older under update_every > 1: its own horizon is then h + lag, as calibrated), and
+        # its threshold is the one of the track's length at that sighting.
+        track = self.estimator.tracks.get(index)
+        if track is None:  # an estimator keeping no tracks: the rollout's horizon, pooled
+            h, length = t + ahead - rollout.origin_t, None
+        else:
+            h, length = t + ahead - track.t, track.length
+        return regions.region(index, dist, h, rollout.origin, t + ahead, length, t)
 
     def memory_bytes(self) -> int:
         """Bytes the o-agent's decision state holds: plan, controller, estimator, sightings.

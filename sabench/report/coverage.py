@@ -1,8 +1,8 @@
 """Calibrated regions and danger in the loop: the report's coverage and danger tables.
 
 Reads the conformal columns of ``horizons.csv`` (one row per method and horizon),
-``coverage_joint.csv`` (horizon jobs) and ``danger.csv`` (navigation jobs). Nothing is
-re-simulated.
+``coverage_joint.csv`` (horizon jobs), ``danger.csv`` and ``coverage_inloop.csv`` (navigation
+jobs). Nothing is re-simulated.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import pandas as pd
 
 from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report import scorecard
-from sabench.report.collect import Job
-from sabench.report.horizons import load_with_settings
+from sabench.report.collect import NEUTRAL_KEYS, Job, job_config, setting_text, varying_keys
+from sabench.report.horizons import horizon_jobs, load, load_with_settings
 from sabench.report.render import markdown_table
 
 #: Keys of a navigation job that tell danger tables apart.
@@ -356,3 +356,87 @@ def danger_section(jobs: list[Job], out_dir: Path, seed: int) -> tuple[str, pd.D
         frame.to_csv(buf, index=False, float_format="%.6g")
         atomic_write_text(out_dir / name, buf.getvalue())
     return danger_markdown(table, ages, r_max), ages
+
+
+#: Keys of ``coverage_inloop.csv`` that its own columns already name.
+_INLOOP_OWN = frozenset({"estimator.name", "conformal.method", "conformal.alpha"})
+
+
+def inloop_coverage(jobs: list[Job]) -> pd.DataFrame:
+    """Every complete navigation job's ``coverage_inloop.csv``, with the config keys that vary
+    between those jobs as columns (size and radius too: the file has no column of them)."""
+    done = [
+        j
+        for j in jobs
+        if j.status == "complete" and j.path and (j.path / "coverage_inloop.csv").exists()
+    ]
+    table = load(done, "coverage_inloop.csv")
+    if table.empty:
+        return table
+    configs = {j.name: job_config(j) for j in done}
+    keys = [
+        k
+        for k in varying_keys(configs.values())
+        if k not in NEUTRAL_KEYS and k not in _INLOOP_OWN and not k.startswith("hydra")
+    ]
+    for key in keys:
+        shown = {name: setting_text(c.get(key, "-")) for name, c in configs.items()}
+        table[key] = table["job"].map(shown)
+    return table
+
+
+def inloop_coverage_section(jobs: list[Job], out_dir: Path) -> str:
+    """In-loop coverage of the regions handed to the controller, per age, beside the offline
+    coverage of the same estimator and method at the same horizon (``horizons.csv`` of the
+    source's horizon jobs, where one job per estimator says it). Writes the report's
+    ``coverage_inloop.csv``; returns the Markdown ('' if no navigation job wrote the file)."""
+    table = inloop_coverage(jobs)
+    if table.empty:
+        return ""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    table.drop(columns=["job"]).to_csv(buf, index=False, float_format="%.6g")
+    atomic_write_text(out_dir / "coverage_inloop.csv", buf.getvalue())
+    offline: dict[tuple[str, str, int], str] = {}
+    _, cov = split_methods(load_with_settings(horizon_jobs(jobs), "horizons.csv"))
+    if not cov.empty:
+        for (est, method, h), g in cov.groupby(["estimator", "method", "horizon"]):
+            if len(g) == 1:  # one horizon job of that estimator: nothing to choose between
+                r = g.iloc[0]
+                offline[(str(est), str(method), int(h))] = (
+                    f"{r.coverage:.3f} [{r.coverage_lo:.3f}, {r.coverage_hi:.3f}]"
+                )
+    keys = [c for c in table.columns if "." in c or c in ("size", "radius")]
+    nxt = table[(table["target"] == "next") & (table["age"] <= 10)]
+    rows = []
+    for _, r in nxt.sort_values([*keys, "estimator", "method", "age"]).iterrows():
+        rows.append(
+            [
+                *[r[k] for k in keys],
+                r.estimator,
+                r.method,
+                f"{r.alpha:g}",
+                int(r.age),
+                int(r.n),
+                f"{r.coverage:.3f} [{r.coverage_lo:.3f}, {r.coverage_hi:.3f}]",
+                offline.get((str(r.estimator), str(r.method), int(r.age) + 1), "–"),
+            ]
+        )
+    out = io.StringIO()
+    out.write("### Calibrated regions in the loop: coverage per age\n\n")
+    out.write(
+        "From navigation runs with `controller.belief=region`: every next-cell region handed to "
+        "the controller (age a: the belief rests on a sighting a steps old, 0 while in sight; "
+        "the region is a + 1 steps after that sighting) against the x-agent's true cell after "
+        "the move, read by the runner. Regions are the conservative ones (u = 0), calibrated "
+        "per (horizon, track-length bin) on anchors drawn as the loop draws them "
+        '(docs/model.md, "Prediction regions"). Interval: 95%, a bootstrap over episodes plus '
+        "the calibration draw (its Beta law). Beside it, where the source has one horizon job "
+        "of the estimator, its offline coverage at horizon a + 1 (randomized regions, anchors "
+        "after the study's `min_history` sightings). `now` regions (where a hidden x-agent is "
+        "at the step decided) and every age are in `coverage_inloop.csv`.\n\n"
+    )
+    head = [*keys, "estimator", "method", "alpha", "age", "n", "in the loop", "offline (h = a + 1)"]
+    out.write(markdown_table(head, rows))
+    out.write("\n")
+    return out.getvalue()

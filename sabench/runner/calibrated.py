@@ -1,5 +1,6 @@
 """What a navigation job builds from the estimator's calibration: the regions of
-``controller.belief=region`` and the risk of ``sensing=risk`` (made first if missing)."""
+``controller.belief=region`` (and the tally of their coverage in the loop) and the risk of
+``sensing=risk`` (made first if missing)."""
 
 from __future__ import annotations
 
@@ -38,3 +39,35 @@ def region_beliefs(cfg: RunConfig, estimator: Any) -> Any:
     calibration = obtain_for(cfg, estimator)
     c = cfg.conformal
     return RegionBeliefs(calibration, c.alpha, c.method, c.gamma)
+
+
+def coverage_tally(cfg: RunConfig, agent: Any) -> Any:
+    """The tally of ``coverage_inloop.csv`` (:mod:`sabench.conformal.inloop`) for an agent that
+    hands regions over (``controller.belief=region``); None otherwise."""
+    if getattr(agent, "regions", None) is None:
+        return None
+    from sabench.conformal.inloop import InloopCoverage
+
+    c = cfg.conformal
+    return InloopCoverage(cfg.estimator.name, c.method, c.alpha)
+
+
+def regions_record(agent: Any) -> dict[str, Any] | None:
+    """What metadata.json records of the regions an agent hands over (None: it hands none):
+    the calibration, its gap model and the thresholds per (track-length bin, horizon)."""
+    regions = getattr(agent, "regions", None)
+    if regions is None:
+        return None
+    from sabench.conformal.mondrian import BIN_LABELS
+
+    cal = regions.calibration
+    q = cal.thresholds(regions.alpha, loop=True)
+    return {
+        "calibration": cal.key,
+        "calibration_path": str(cal.path) if cal.path else None,
+        "gaps": cal.spec.get("gaps"),
+        "method": regions.method,
+        "alpha": regions.alpha,
+        "rows": [*BIN_LABELS[: q.shape[0] - 1], "pooled"],
+        "thresholds_split": q.tolist(),
+    }

@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from sabench.conformal.inloop import InloopCoverage
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs import COLLISION_KINDS, GridWorldEnv
 from sabench.envs.sight import bresenham_between, sight_offsets
@@ -134,6 +135,7 @@ def run_episode(
     danger: DangerTally | None = None,
     sensing: SensingPolicy | None = None,
     on_step: Callable[[StepView], None] | None = None,
+    coverage: InloopCoverage | None = None,
 ) -> dict[str, Any]:
     """Run episode ``episode`` of master seed ``seed`` and return its row of episodes.csv.
 
@@ -164,6 +166,9 @@ def run_episode(
         on_step: If given, called once per step after the env's step with a :class:`StepView`
             (outside the decision timer; its time lands in the episode's CPU and wall figures).
             None (the default) computes nothing of it.
+        coverage: If given (and the agent hands regions over, ``controller.belief=region``),
+            every region handed over is checked against the x-agent's true cell at the step
+            it is about (:mod:`sabench.conformal.inloop`), read here after the decision.
     """
     clock = time.thread_time
     monitor.start()
@@ -194,6 +199,7 @@ def run_episode(
     cost = SensingCost(env)
     last_sensed: int | None = None
     late = env.sensing_delay > 0
+    regions = agent.regions if coverage is not None else None
     while not (terminated or truncated):
         # Only the observed x-agents reach the o-agent; the others stay hidden from it.
         visible = observed_cells()
@@ -236,11 +242,15 @@ def run_episode(
                     slot[1] += hit
                     slot[2] += err
         x_before = env.xagent_pos if danger is not None and agent.last_beliefs else None
+        issued = regions.issued_by(t) if regions is not None else ()
+        x_now = env.xagent_pos if issued else None
         if on_step is not None:
             x_then, pos_then = tuple(env.xagent_pos), pos
         obs, _reward, terminated, truncated, info = step(action)
         if x_before is not None:
             danger.add(episode, agent.last_beliefs, pos, env.agent_pos, x_before, env.xagent_pos)  # type: ignore[union-attr]
+        if x_now is not None:
+            coverage.add(episode, issued, t, x_now, env.xagent_pos)  # type: ignore[union-attr]
         pos = env.agent_pos
         after = distance(pos[0] * size + pos[1])
         if after >= before:

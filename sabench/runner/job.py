@@ -44,7 +44,7 @@ from sabench.controllers import SituationalAgent
 from sabench.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
 from sabench.monitor import EpisodeMonitor, ProcessMonitor
 from sabench.provenance import git_info, machine_info, package_versions
-from sabench.runner.calibrated import region_beliefs, sensing_policy
+from sabench.runner.calibrated import coverage_tally, region_beliefs, regions_record, sensing_policy
 from sabench.runner.danger import DangerTally
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
@@ -234,6 +234,7 @@ def _run(
     steps_log: list[dict[str, Any]] | None = [] if cfg.record_steps else None
     inloop: dict[int, list[int]] = {}
     danger = DangerTally(cfg.risk.flag_prob)
+    coverage = coverage_tally(cfg, agent)
     rows = []
     name = ",".join(overrides) or out_dir.name
     bar = tqdm(
@@ -268,6 +269,7 @@ def _run(
                     inloop,
                     danger,
                     sensing,
+                    coverage=coverage,
                 )
             )
     job = job_monitor.stop()
@@ -279,6 +281,9 @@ def _run(
         atomic_write_text(out_dir / "steps.csv", _csv(pd.DataFrame(steps_log)))
     if agent.estimator.active:
         atomic_write_text(out_dir / "inloop.csv", _csv(_inloop_table(inloop, labels)))
+    if coverage is not None:
+        text = _csv(coverage.table(cfg.seed))
+        atomic_write_text(out_dir / "coverage_inloop.csv", text)
     danger_text = _csv(danger.table(labels))
     if cfg.compress:  # as episodes.csv.xz: xz writes no timestamp, the bytes repeat
         atomic_write_bytes(out_dir / "danger.csv.xz", lzma.compress(danger_text.encode(), preset=9))
@@ -289,6 +294,7 @@ def _run(
         "models": models_used(cfg),
         "trust_horizon": {"value": trust, **trust_source},
         "belief": getattr(controller_config(cfg), "belief", "distribution"),
+        "regions": regions_record(agent),
         "episodes": len(rows),
         "columns": list(table.columns),
         "job": {
@@ -312,6 +318,7 @@ def _run(
         "oagents.csv.xz",
         "steps.csv",
         "inloop.csv",
+        "coverage_inloop.csv",
         "danger.csv",
         "danger.csv.xz",
     )
@@ -375,7 +382,10 @@ def _run_horizon(
     from sabench.conformal.calibration import obtain_for  # the model store imports the runner
 
     calibration = obtain_for(cfg, estimator)
-    scorer = CoverageScorer(calibration, cfg.conformal.alpha, cfg.conformal.gamma, cfg.seed)
+    hs, c = cfg.horizon_study, cfg.conformal
+    scorer = CoverageScorer(
+        calibration, c.alpha, c.gamma, cfg.seed, hs.min_history, hs.anchor_every
+    )
     job_monitor = ProcessMonitor()
     job_monitor.start()
     samples, cost = evaluate(
@@ -429,8 +439,9 @@ def _run_horizon(
             "calibration_episodes": calibration.spec["episodes"],
             "alpha": cfg.conformal.alpha,
             "gamma": cfg.conformal.gamma,
-            "thresholds_split": [float(q) for q in scorer.split],
-            "levels_adaptive_end": [float(a) for a in scorer.adaptive.alphas],
+            # Per horizon, one value per track-length bin and the pooled row last.
+            "thresholds_split": scorer.split.T.tolist(),
+            "levels_adaptive_end": scorer.adaptive.alphas.T.tolist(),
         },
         "columns": list(table.columns),
         "job": {"wall_s": job.wall_s, "process_cpu_s": job.cpu_s, "rss_peak_mb": job.rss_peak_mb},

@@ -47,6 +47,7 @@ JOB_FILES: tuple[str, ...] = (
     "metadata.json",
     "steps.csv",
     "inloop.csv",
+    "coverage_inloop.csv",
     "horizons.csv",
     "horizon_episodes.csv",
 )

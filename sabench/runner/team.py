@@ -21,6 +21,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from sabench.conformal.inloop import InloopCoverage
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs.sight import sight_offsets
 from sabench.envs.team import TEAM_COLLISION_KINDS, TeamGridWorld
@@ -104,6 +105,7 @@ def run_team_episode(
     steps_log: list[dict[str, Any]] | None = None,
     inloop: dict[int, list[int]] | None = None,
     danger: DangerTally | None = None,
+    coverage: InloopCoverage | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Run episode ``episode`` of master seed ``seed`` with one agent per o-agent.
 
@@ -122,6 +124,7 @@ def run_team_episode(
             (``received``), and what it sent (``sent``: ``"i:r,c"`` joined by ``;``).
         inloop: As :func:`~sabench.runner.episode.run_episode`'s, over every o-agent.
         danger: As :func:`~sabench.runner.episode.run_episode`'s, over every o-agent.
+        coverage: As :func:`~sabench.runner.episode.run_episode`'s, over every o-agent.
 
     Returns:
         The team's row of ``episodes.csv`` and the o-agents' rows of ``oagents.csv``.
@@ -212,7 +215,13 @@ def run_team_episode(
                         slot[2] += err
         _rewards, collisions, arrived, truncated = env.step(actions)
         after_pos = env.oagent_pos
-        after_cells = env.agent_cells() if danger is not None else cells
+        checked = coverage is not None and any(a.regions is not None for a in agents)
+        after_cells = env.agent_cells() if danger is not None or checked else cells
+        if checked:
+            for k in range(m):
+                regions = agents[k].regions
+                if active[k] and regions is not None:
+                    coverage.add(episode, regions.issued_by(t), t, cells, after_cells)  # type: ignore[union-attr]
         for k in range(m):
             if not active[k]:
                 continue
