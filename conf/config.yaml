@@ -78,10 +78,13 @@ risk:
 conformal:
   # Miscoverage: each horizon's region holds the true cell with probability 1 - alpha.
   alpha: 0.1
-  # Regions in the loop (controller.belief=region): split (calibrated thresholds) or adaptive
-  # (each horizon's level updated online from the errors revealed h steps later).
+  # Regions in the loop (controller.belief=region): split (calibrated thresholds per horizon
+  # and track-length bin) or adaptive (each one's level updated online from the errors revealed
+  # h steps later).
   method: split
-  # Calibration trajectories: a split of their own, disjoint from training and test.
+  # Calibration trajectories: a split of their own, disjoint from training and test, seen
+  # through the run's gaps (sensing.k of sensing=periodic, env.detect_prob); one anchor per
+  # track-length bin (1, 2, 3, 4-7, 8+ sightings) each.
   calibration_episodes: 2000
   # Seed of the calibration trajectories.
   seed: 0

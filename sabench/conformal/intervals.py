@@ -15,15 +15,18 @@ trajectories. An interval over test trajectories alone leaves it out.
 
 How: a two-sample bootstrap. Replicate ``b`` draws the test trajectories with replacement (whole
 trajectories, whose samples are correlated) and, independently, the calibration trajectories
-(rows of :attr:`Calibration.scores <sabench.conformal.calibration.Calibration.scores>`: every
-horizon of one anchor together, so that the joint thresholds keep their dependence). The
-thresholds are recomputed from the drawn calibration scores as the run computes them, and the
+(every anchor of a trajectory, one per track-length bin, and every horizon of each, together:
+rows of :attr:`Calibration.scores <sabench.conformal.calibration.Calibration.scores>` grouped
+by :attr:`~sabench.conformal.calibration.Calibration.trajectory`, so that the joint thresholds
+keep their dependence; :class:`Draws`). The thresholds are recomputed from the drawn calibration
+scores as the run computes them, per (track-length bin, horizon) (the bins the test anchors
+fall in; a bin the run let fall back to the pooled scores reads the drawn pooled ones), and the
 test samples' stored scores (``score``, drawn with the run's ``u``) are compared with them:
 
-- ``split``: per horizon the ``ceil((n + 1)(1 - alpha))``-th smallest drawn score;
-- ``adaptive``: the online levels (:class:`~sabench.conformal.adaptive.AdaptiveLevels`) replayed
-  over the test stream in the order it was scored, each error revealed ``h`` steps later and
-  every error revealed at the end of its trajectory;
+- ``split``: per (bin, horizon) the ``ceil((n + 1)(1 - alpha))``-th smallest drawn score;
+- ``adaptive``: the online levels (:class:`~sabench.conformal.adaptive.AdaptiveLevels`), one per
+  (bin, horizon), replayed over the test stream in the order it was scored, each error revealed
+  ``h`` steps later and every error revealed at the end of its trajectory;
 - ``joint``: both at ``1 - alpha / H``, an anchor covered when every horizon ``1..H`` is.
 
 The interval is the percentile interval of the replicates' pooled coverage (covered samples of
@@ -34,7 +37,9 @@ the thresholds are the run's and the covered flags the scorer's, to the bit.
 
 Cost: :data:`CALIBRATION_DRAWS` calibration draws, each replayed once over the stream (test draw
 ``b`` is paired with calibration draw ``b mod CALIBRATION_DRAWS``); their sorted scores take
-``8 * draws * H * n`` bytes (32 MB at ``H = 10``, ``n = 2000``).
+``8 * draws * U * H * n`` bytes for the ``U`` bins the test anchors use (64 MB at ``U = 2``, the
+study's 4-7 and 8+, ``H = 10``, ``n = 2000`` trajectories), and ``G`` times one bin's more where
+the pooled scores are needed.
 
 Where the test scores are not kept (regions in the loop), :func:`beta_deviations` gives the
 calibration term from the Beta law instead, to add to a test-set bootstrap.

@@ -36,10 +36,12 @@ class ConformalConfig:
 
     #: Miscoverage alpha: regions cover the true cell with probability 1 - alpha per horizon.
     alpha: float = 0.1
-    #: Regions used in the loop (controller.belief=region): split (fixed calibrated thresholds)
-    #: or adaptive (each horizon's level updated from the errors revealed h steps later).
+    #: Regions used in the loop (controller.belief=region): split (fixed calibrated thresholds
+    #: per horizon and track-length bin) or adaptive (each one's level updated from the errors
+    #: revealed h steps later).
     method: str = "split"
-    #: Calibration trajectories (a split of their own, disjoint from training and test).
+    #: Calibration trajectories (a split of their own, disjoint from training and test), seen
+    #: through the run's gap model; each gives one anchor per track-length bin.
     calibration_episodes: int = 2000
     #: Seed of the calibration trajectories and of their anchors.
     seed: int = 0
