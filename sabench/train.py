@@ -118,7 +118,9 @@ def _calibrate(cfg: RunConfig, out: Path, force: bool) -> Path:
 
     hs = cfg.horizon_study
     length = hs.length or 4 * cfg.size
-    spec = cal.calibration_spec(cfg.estimator, cfg.conformal, cfg.size, length, hs.min_history)
+    spec = cal.calibration_spec(
+        cfg.estimator, cfg.conformal, cfg.size, length, hs.min_history, gaps=cal.run_gaps(cfg)
+    )
     path = Path(out) / f"{cal.calibration_key(spec)}.npz"
     if path.exists() and not force:
         cal.load(path, spec)  # refuses a corrupted or mismatched file

@@ -61,6 +61,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> Study:
         f"estimator={','.join(ESTIMATORS)}",
         "size=8",
         "horizon_study.episodes=4",
+        "conformal.calibration_episodes=300",
         f"hydra.sweep.dir={sweep}",
         cwd=root,
     )

@@ -67,8 +67,9 @@ def test_calibration_scores_each_rollout_at_its_own_lag() -> None:
     assert set(lags.tolist()) == {0, 1, 2}  # every lag occurs, so the lag is exercised
     # The exact model never gives the true cell probability 0 at its own lag.
     assert (cal.scores[scored] < 1.0).all(), cal.scores
-    # The mode errs only where a goal is reached and redrawn within the horizon: 0 at h = 1.
-    assert (cal.manhattan[:, 0] == 0).all()
+    # The mode errs only where a goal is reached and redrawn within the horizon: 0 at h = 1 of a
+    # fresh rollout (with a lag, h = 1 is the rollout's 1 + lag, where an arrival redraws).
+    assert (cal.manhattan[lags == 0, 0] == 0).all()
 
 
 # ------------------------------------------------------------------------------ adaptive regions

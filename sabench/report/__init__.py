@@ -264,6 +264,7 @@ def _compile_source(
     if danger_text:
         sections.append(danger_text)
     horizon_text, trust, r_max, horizon_lead = _horizon_section(jobs, out_dir, seed)
+    horizon_text += coverage.inloop_coverage_section(jobs, out_dir)
     sections.append(horizon_text)
     readme.append(horizon_text.replace("](fig_", f"]({prefix}fig_"))
     write_summary(summary, jobs, source, out_dir, extra="".join(sections))

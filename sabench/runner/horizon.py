@@ -137,7 +137,7 @@ def evaluate(
         goal = divmod(sim.world.goals[0], size)
         estimator.reset(Briefing(world, start, goal, radius), sim if estimator.privileged else None)  # type: ignore[arg-type]
         cells = [divmod(sim.cell, size)]
-        anchors: list[tuple[int, Rollout]] = []
+        anchors: list[tuple[int, Rollout, int]] = []
         seen = np.ones(length + 1, dtype=bool)
         if gapped:
             rng = np.random.default_rng([seed, SPLITS["test"], episode, GAP_SALT])
@@ -170,11 +170,11 @@ def evaluate(
             else:
                 held_s += spent
             if requests % settings.anchor_every == 0:
-                anchors.append((t, rollout))
+                anchors.append((t, rollout, estimator.tracks[0].length))
             requests += 1
         memory = max(memory, estimator.memory_bytes())
         n_anchors += len(anchors)
-        for t, rollout in anchors:
+        for t, rollout, sightings_then in anchors:
             # The rollout in use may come from an earlier observation: step t + h is then its
             # horizon h + lag, and what lies past H is not predicted.
             lag = t - rollout.origin_t
@@ -189,7 +189,7 @@ def evaluate(
                 act = int(np.argmax(rollout.action_probs[h + lag - 1]))
                 row = (episode, t, h, int(MOVES[act] == move), int(dist == 0), dist)
                 if scorer is not None:
-                    row += scorer.score(world, rollout, t, h, lag, true)
+                    row += scorer.score(world, rollout, t, h, lag, true, sightings_then)
                 rows.append(row)
         if scorer is not None:
             scorer.reveal(None)  # the trajectory is over: every error is revealed

@@ -249,7 +249,9 @@ def _run(
         from sabench.runner.team_job import team_episodes
 
         agent_rows = []
-        rows = team_episodes(cfg, parts, bar, monitor, steps_log, inloop, danger, agent_rows)
+        rows = team_episodes(
+            cfg, parts, bar, monitor, steps_log, inloop, danger, agent_rows, coverage
+        )
     else:
         # One untimed warm-up episode on a seed no recorded episode uses, so the first recorded
         # episode does not carry the process's cold caches and lazy imports in its CPU figures.

@@ -22,6 +22,7 @@ from sabench.runner.danger import DangerTally
 from sabench.runner.team import run_team_episode
 
 if TYPE_CHECKING:
+    from sabench.conformal.inloop import InloopCoverage
     from sabench.runner.job import EpisodeParts
 
 
@@ -58,9 +59,10 @@ def team_episodes(
     inloop: dict[int, list[int]],
     danger: DangerTally,
     agent_rows: list[dict[str, Any]],
+    coverage: InloopCoverage | None = None,
 ) -> list[dict[str, Any]]:
     """Run the job's episodes; return the team rows and append the o-agents' rows to
-    ``agent_rows``."""
+    ``agent_rows`` (and, with regions, tally their in-loop coverage into ``coverage``)."""
     from sabench.runner.job import INTERRUPT, WARMUP_EPISODE
 
     env = cfg.env.build_team(cfg.size, parts.labels.radius)
@@ -88,6 +90,7 @@ def team_episodes(
             steps_log,
             inloop,
             danger,
+            coverage=coverage,
         )
         rows.append(row)
         agent_rows.extend(per_agent)
