@@ -242,9 +242,10 @@ def checks(out: pd.DataFrame) -> list[Check]:
 
     Fixed sensing at r = 3: among the learned estimators, beliefs and budgets that are as safe as
     none and faster on the first seed, the fastest, confirmed on the second. Periodic k = 2 at
-    budget 0.01: the learned estimator and belief with the fewest collisions on the first seed,
-    if it is safer than none, at or below the midpoint to the oracle and within
-    :data:`STEPS_SLACK` steps, confirmed on the second.
+    budget 0.01: among the learned estimators and beliefs that are safer than none, at or below
+    the midpoint to the oracle and within :data:`STEPS_SLACK` steps on the first seed, the one
+    with the fewest collisions, confirmed on the second. Where none qualifies the closest is
+    shown, "not met".
     """
     if out.empty:
         return []
@@ -278,12 +279,14 @@ def checks(out: pd.DataFrame) -> list[Check]:
                 f"periodic k=2, L={size}, budget 0.01: safer than none, at or below the midpoint "
                 f"to the oracle, within {STEPS_SLACK} steps"
             )
-            best = periodic.sort_values("collisions").iloc[0]
-            if ok(best):
-                found.append(_confirm(out, question, best, seeds, ok))
-            else:
-                choice = f"{best.estimator} ({best.belief}), the fewest collisions"
+            good = periodic[[ok(r) for _, r in periodic.iterrows()]]
+            if good.empty:
+                best = periodic.sort_values("collisions").iloc[0]
+                choice = f"none qualifies; fewest collisions: {best.estimator} ({best.belief})"
                 found.append(Check(question, choice, _describe(best), "-", "not met"))
+            else:
+                best = good.sort_values("collisions").iloc[0]
+                found.append(_confirm(out, question, best, seeds, ok))
     return found
 
 
