@@ -25,6 +25,7 @@ FRONTIER_EXTRA := "sensing=periodic sensing.k=4 radius=3,7" \
 # The confirmation of `make awareness`: the two regimes its checks read, the two budgets, on a
 # second seed (a choice made on seed 0 is confirmed on fresh episodes).
 AWARENESS_CONFIRM := seed=1 regime=fixed_r3,periodic_k2 controller.max_risk=0.05,0.01
+AWARENESS_CONFIRM_REGION := $(AWARENESS_CONFIRM) size=15
 # Where `make baseline-check` re-runs the smoke presets (a new folder each time).
 ifndef CHECK_DIR
 CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
@@ -82,7 +83,7 @@ awareness: $(STAMP) ## Run the value of awareness (5 sensing regimes, sizes 15 a
 	  hydra.sweep.dir=outputs/awareness
 	$(PY) -m sabench.run experiment=awareness $(AWARENESS_CONFIRM) $(LAUNCHER) progress=false \
 	  hydra.sweep.dir=outputs/awareness
-	$(PY) -m sabench.run experiment=awareness_region $(AWARENESS_CONFIRM) $(LAUNCHER) \
+	$(PY) -m sabench.run experiment=awareness_region $(AWARENESS_CONFIRM_REGION) $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/awareness
 	$(PY) -m sabench.report outputs/awareness --out outputs/awareness/report
 frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and noisy (sizes 15-60), then its report
@@ -164,7 +165,8 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	  hydra.sweep.dir=baselines/team
 	@# The value of awareness, with its confirmation on a second seed.
 	for args in "experiment=awareness" "experiment=awareness_region" \
-	  "experiment=awareness $(AWARENESS_CONFIRM)" "experiment=awareness_region $(AWARENESS_CONFIRM)"; do \
+	  "experiment=awareness $(AWARENESS_CONFIRM)" \
+	  "experiment=awareness_region $(AWARENESS_CONFIRM_REGION)"; do \
 	  $(PY) -m sabench.run $$args $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/awareness || exit 1; done
 	@# GIFs of episodes chosen by rule from the controllers' sweep (make report keeps them).
