@@ -17,7 +17,12 @@ from sabench.estimators import GRUConfig
 from sabench.estimators.gru import GRUData
 from sabench.preflight import CONF_DIR, preflight
 
-DQN_R3 = models.BASELINE_MODELS / "dqn-bba166337ca3.pt"  # radius 3, GRU live, trust horizon 7
+#: The committed DQN of radius 3 (GRU live, trust horizon 7), found by its sidecar.
+DQN_R3 = next(
+    p.with_suffix(".pt")
+    for p in sorted(models.BASELINE_MODELS.glob("dqn-*.json"))
+    if json.loads(p.read_text())["spec"]["radius"] == 3
+)
 
 
 def _cfg(*overrides: str):
