@@ -61,6 +61,9 @@ class EnvConfig:
     sensing_delay: int = 0
     #: Number of o-agents (1: the paper's single o-agent; more: sabench.envs.team).
     n_oagents: int = 1
+    #: Give the o-agent a fifth action, 4 = stay in place (POGEMA's idle action); false: the
+    #: paper's four moves. x-agents never stay.
+    stay_action: bool = False
 
     def _world_keys(self) -> dict[str, Any]:
         """The keys both worlds take: all but the imperfect sensors and ``n_oagents``."""
@@ -225,7 +228,7 @@ def validate(cfg: RunConfig) -> None:
     Raises:
         ConfigError: on the first bad value.
     """
-    from sabench.envs.grid import check_env_args, check_sensor_args
+    from sabench.envs.grid import check_env_args, check_sensor_args, check_stay_action
     from sabench.envs.team import check_team_args
 
     if cfg.task not in TASKS:
@@ -259,6 +262,13 @@ def validate(cfg: RunConfig) -> None:
         value = getattr(cfg.env, key)
         if not math.isfinite(value):
             raise ConfigError(f"'env.{key}' must be finite (got {value})")
+    try:
+        check_stay_action(cfg.env.stay_action)
+    except ConfigError as err:
+        raise ConfigError(str(err).replace("'stay_action'", "'env.stay_action'")) from None
+    check_actions = getattr(cfg.controller, "check_actions", None)
+    if check_actions is not None:  # a learned controller's action space is its model's
+        check_actions(cfg.env.stay_action)
     try:
         check_sensor_args(cfg.env.detect_prob, cfg.env.position_noise, cfg.env.sensing_delay)
     except ConfigError as err:
@@ -430,7 +440,11 @@ def flow_settings(cfg: RunConfig) -> FlowSettings:
 
     ``trust_horizon=auto`` is resolved here (:func:`resolve_trust_horizon`).
     """
-    return FlowSettings(estimator=cfg.estimator, trust_horizon=resolve_trust_horizon(cfg)[0])
+    return FlowSettings(
+        estimator=cfg.estimator,
+        trust_horizon=resolve_trust_horizon(cfg)[0],
+        stay_action=cfg.env.stay_action,
+    )
 
 
 def resolve_trust_horizon(cfg: RunConfig) -> tuple[int, dict[str, Any]]:

@@ -18,6 +18,17 @@ IntArray = npt.NDArray[np.int64]
 ACTION_NAMES: tuple[str, ...] = ("up", "left", "down", "right")
 #: ``(d_row, d_col)`` per action id.
 MOVES: tuple[Cell, ...] = ((-1, 0), (0, -1), (1, 0), (0, 1))
+#: The o-agent's opt-in fifth action (``env.stay_action=true``, POGEMA's idle action): keep its
+#: cell. x-agents never take it; with the key off (the paper's runs) no one can.
+STAY: int = 4
+#: ``(d_row, d_col)`` per o-agent action id with the stay action: :data:`MOVES`, then ``(0, 0)``.
+MOVES_WITH_STAY: tuple[Cell, ...] = (*MOVES, (0, 0))
+
+
+def oagent_moves(stay_action: bool) -> tuple[Cell, ...]:
+    """The o-agent's ``(d_row, d_col)`` per action id: four moves, or five with stay."""
+    return MOVES_WITH_STAY if stay_action else MOVES
+
 
 #: Settings of an option that say where its model is, not what it is: left out of every key
 #: built from the option's settings (a decision flow's, a calibration's).

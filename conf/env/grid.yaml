@@ -27,5 +27,8 @@ detect_prob: 1.0
 position_noise: 0.0
 # Detections arrive this many steps late.
 sensing_delay: 0
+# Give the o-agent a fifth action, 4 = stay in place (POGEMA's idle action; the x-agents never
+# stay). false: the paper's four moves. With controller.max_risk the shield may then wait.
+stay_action: false
 # Number of o-agents, each with its own start, goal, controller and estimator (1: the paper's).
 n_oagents: 1

@@ -69,10 +69,14 @@ class FlowSettings:
     Attributes:
         estimator: The run's estimator config (``estimator=none``: only observed steps).
         trust_horizon: Steps after the last sighting during which the estimate is acted on.
+        stay_action: Whether the o-agent may stay in place (``env.stay_action``): the
+            controllers' candidate moves are then five. Not part of :meth:`spec` (a DQN's key
+            adds it itself, only when true, so that existing keys stay as they are).
     """
 
     estimator: Any = None
     trust_horizon: int = 0
+    stay_action: bool = False
 
     @property
     def active(self) -> bool:

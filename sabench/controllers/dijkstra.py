@@ -7,7 +7,9 @@ distances as Dijkstra's algorithm at a fraction of the cost).
 With a risk budget (``controller.max_risk``, :mod:`sabench.controllers.shield`) it is the
 shortest path behind a shield: when its move's predicted collision probability exceeds the
 budget, it takes the allowed move nearest the goal (ties: action order), or, when none is
-allowed, the least risky move.
+allowed, the least risky move. With the stay action (``env.stay_action=true``) staying is a
+fifth candidate (action 4, the o-agent's own cell's distance, so it comes before a step away):
+the shield may then wait instead of forcing a move. Without a budget it never stays.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from sabench.controllers.base import (
 )
 from sabench.controllers.shield import RiskShield, check_max_risk, collision_probs
 from sabench.envs.maps import GridMap, NextHopField
-from sabench.types import MOVES
+from sabench.types import oagent_moves
 
 
 class DijkstraController(Controller):
@@ -32,8 +34,9 @@ class DijkstraController(Controller):
 
     name = "dijkstra"
 
-    def __init__(self, max_risk: float | None = None) -> None:
+    def __init__(self, max_risk: float | None = None, stay_action: bool = False) -> None:
         self.shield = RiskShield.of(max_risk)
+        self.stay_action = stay_action
         self._path: NextHopField | None = None
         self._world: GridMap | None = None
         self._size = 0
@@ -55,12 +58,13 @@ class DijkstraController(Controller):
         planned = path.next_action(r * self._size + c)
         if self.shield is None or not beliefs:
             return planned
-        allowed = self.shield.allowed(collision_probs(world, percept.pos, beliefs), planned)
+        risks = collision_probs(world, percept.pos, beliefs, self.stay_action)
+        allowed = self.shield.allowed(risks, planned)
         if planned in allowed:
             return planned
 
         def distance(action: int) -> int:
-            dr, dc = MOVES[action]
+            dr, dc = oagent_moves(self.stay_action)[action]
             target = (r + dr, c + dc)
             cell = target if world.is_free(target) else percept.pos
             return path.distance(cell[0] * self._size + cell[1])
@@ -100,5 +104,6 @@ class DijkstraConfig:
         check_max_risk(self.max_risk)
 
     def build(self, radius: int, flow: FlowSettings | None = None) -> DijkstraController:
-        """A :class:`DijkstraController` (the radius does not matter to it)."""
-        return DijkstraController(self.max_risk)
+        """A :class:`DijkstraController` (the radius does not matter to it; the flow says
+        whether the o-agent may stay, ``env.stay_action``)."""
+        return DijkstraController(self.max_risk, flow is not None and flow.stay_action)

@@ -12,6 +12,12 @@ decision). The model's key therefore holds the flow's settings (estimator, ``tru
 reward is documented in :class:`~sabench.envs.grid.GridWorldEnv`: progress toward the goal, a
 step cost, ``-chi`` per collision and a goal bonus.
 
+With the stay action (``env.stay_action=true``) the DQN has five actions (4 = stay): it is
+trained in a world with the fifth action, and its model's key holds ``stay_action`` (only when
+true, so that the keys of the four-action models stay as they were). A model of four actions is
+refused in a run with the stay action, and the other way round (:meth:`DQNConfig.check_actions`
+before any job, :func:`load_qnet` at load).
+
 In the estimating branch the DQN sees its observation with the estimator's most likely cell of
 each hidden x-agent marked as occupied: it acts on the prediction.
 
@@ -59,6 +65,8 @@ class NumpyQNet:
     ) -> None:
         self.layers = [(np.ascontiguousarray(w.T), b) for w, b in layers]
         self.obs_dim = int(layers[0][0].shape[1])
+        #: Actions: 4, or 5 for a model trained with the stay action.
+        self.n_actions = int(layers[-1][0].shape[0])
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> NumpyQNet:
@@ -77,7 +85,7 @@ class NumpyQNet:
         return cls(layers)
 
     def q_values(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        """Q-values ``(4,)`` of one observation."""
+        """Q-values ``(n_actions,)`` of one observation (4, or 5 with stay)."""
         x = obs
         last = len(self.layers) - 1
         for i, (w, b) in enumerate(self.layers):
@@ -141,9 +149,11 @@ class DQNController(Controller):
         radius: int,
         belief: str = "distribution",
         max_risk: float | None = None,
+        stay_action: bool = False,
     ) -> None:
         self.net = net
         self.radius = radius
+        self.stay_action = stay_action
         self.region = belief == "region"
         self.shield = RiskShield.of(max_risk)
         self._world: GridMap | None = None
@@ -166,7 +176,8 @@ class DQNController(Controller):
         if world is None or path is None:
             raise RuntimeError("reset() the controller before act()")
         planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
-        allowed = self.shield.allowed(collision_probs(world, percept.pos, beliefs), planned)
+        risks = collision_probs(world, percept.pos, beliefs, self.stay_action)
+        allowed = self.shield.allowed(risks, planned)
         q = self.net.q_values(obs)
         return max(allowed, key=lambda a: (q[a], -a))
 
@@ -213,11 +224,12 @@ class FlowTrainingEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         from sabench.envs import GridWorldEnv
         from sabench.estimators.none import NoEstimator
 
-        self.env = GridWorldEnv(**env_kwargs)
+        flow = flow or FlowSettings()
+        # The action space follows the run's world: five actions with env.stay_action.
+        self.env = GridWorldEnv(**env_kwargs, stay_action=flow.stay_action)
         self.observation_space = self.env.observation_space
         self.action_space = self.env.action_space
         self.max_skips = max_skips
-        flow = flow or FlowSettings()
         estimator = flow.estimator.build() if flow.active else NoEstimator()
         # The controller is never asked: the DQN being trained decides where the flow hands over.
         self.agent = SituationalAgent(DijkstraController(), estimator, flow.trust_horizon)
@@ -421,10 +433,37 @@ class DQNConfig:
             "env": asdict(self.env),
             "train": asdict(self.train),
         }
-        flow_spec = (flow or FlowSettings()).spec()
+        flow = flow or FlowSettings()
+        flow_spec = flow.spec()
         if flow_spec is not None:
             spec["flow"] = flow_spec
+        if flow.stay_action:  # only when true: the four-action models keep their keys
+            spec["stay_action"] = True
         return spec
+
+    def check_actions(self, stay_action: bool) -> None:
+        """Refuse a saved model (``controller.model``) of another action space than the run's.
+
+        Without ``model`` the model is looked up by its key, which holds ``stay_action``, so a
+        model of the other action space is never found; nothing to check.
+
+        Raises:
+            ConfigError: one line naming ``env.stay_action``, its value and what to do.
+        """
+        if not self.model:
+            return
+        from sabench.adopt import sidecar_of
+
+        trained = bool(sidecar_of(Path(self.model), "controller.model")["spec"].get("stay_action"))
+        if trained != bool(stay_action):
+            n = 5 if trained else 4
+            raise ConfigError(
+                f"'env.stay_action'={str(bool(stay_action)).lower()} but the DQN model "
+                f"{self.model!r} was trained with {n} actions (env.stay_action="
+                f"{str(trained).lower()}); set env.stay_action={str(trained).lower()} or train a "
+                f"model with env.stay_action={str(bool(stay_action)).lower()} "
+                "(python -m sabench.train controller=dqn ...)"
+            )
 
     def model_path(
         self, radius: int, flow: FlowSettings | None = None, out: Path | None = None
@@ -478,8 +517,9 @@ class DQNConfig:
                 flush=True,
             )
             train_dqn(self, radius, path, flow=flow)
+        stay = flow is not None and flow.stay_action
         return DQNController(
-            load_qnet(self, radius, path, flow), radius, self.belief, self.max_risk
+            load_qnet(self, radius, path, flow), radius, self.belief, self.max_risk, stay
         )
 
 
@@ -499,6 +539,12 @@ def load_qnet(
     if net.obs_dim != want or sidecar.get("obs_dim") != want:
         raise ModelError(
             f"{path}: observation size {net.obs_dim} does not fit radius {radius} (needs {want})"
+        )
+    stay = flow is not None and flow.stay_action
+    if net.n_actions != (5 if stay else 4):
+        raise ModelError(
+            f"{path}: {net.n_actions} actions, but env.stay_action={str(stay).lower()} needs "
+            f"{5 if stay else 4}; train a model with env.stay_action={str(stay).lower()}"
         )
     return net
 

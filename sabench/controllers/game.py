@@ -10,6 +10,14 @@ For each of its four moves ``a`` the o-agent scores ``u_o(a) = -delta_d(a) - chi
   largest joint probability those two marginals allow. A move into a wall or an obstacle is a
   certain collision (+1), since the paper treats every collision alike.
 
+With the stay action (``env.stay_action=true``) staying is a fifth candidate, action 4, with
+``delta_d = 0`` and ``phi_col`` the predicted probability that an x-agent enters the o-agent's
+cell. Eq. 9 scores a move by the change of the static distance, and this controller already
+gives 0 to a blocked move, which leaves the o-agent in place as staying does: staying makes no
+progress, so it costs one step against a move along the shortest path (-1) and one less than
+a step away (+1), which costs two steps of arrival time (away and back). This is the reading
+taken; scoring stay as a step away (+1) would make waiting no cheaper than a detour.
+
 The x-agent's next-cell distribution is the estimator's prediction; with no estimator
 (``estimator=none``) an observed x-agent is assumed to take any legal move with equal chance.
 The move with the highest utility wins; ties go to the shortest-path move (docs/model.md).
@@ -35,17 +43,21 @@ from sabench.controllers.base import (
 from sabench.controllers.shield import RiskShield, check_max_risk, collision_probs
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError
-from sabench.types import MOVES, Cell
+from sabench.types import Cell, oagent_moves
 
 
 class GameController(Controller):
-    """Maximises ``u_o = -delta_d - chi * phi_col`` over the o-agent's four moves."""
+    """Maximises ``u_o = -delta_d - chi * phi_col`` over the o-agent's four moves (five with
+    ``stay_action``: 4 = stay)."""
 
     name = "game"
 
-    def __init__(self, chi: float = 10.0, max_risk: float | None = None) -> None:
+    def __init__(
+        self, chi: float = 10.0, max_risk: float | None = None, stay_action: bool = False
+    ) -> None:
         self.chi = chi
         self.shield = RiskShield.of(max_risk)
+        self.stay_action = stay_action
         self._path: NextHopField | None = None
         self._world: GridMap | None = None
         self.last_utilities: list[float] = []
@@ -62,18 +74,19 @@ class GameController(Controller):
             self.shield.reset()
 
     def utilities(self, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
-        """``u_o(a)`` for the actions 0..3 (eq. 9)."""
+        """``u_o(a)`` for the actions 0..3 (0..4 with stay; eq. 9)."""
         path, world = self._path, self._world
         if path is None or world is None:
             raise RuntimeError("reset() the controller before act()")
-        risks = collision_probs(world, pos, beliefs)
+        risks = collision_probs(world, pos, beliefs, self.stay_action)
         if self.shield is not None:
             self.last_risks = risks
         size = world.size
         here = path.distance(pos[0] * size + pos[1])
         out = []
-        for (dr, dc), phi in zip(MOVES, risks, strict=True):
+        for (dr, dc), phi in zip(oagent_moves(self.stay_action), risks, strict=True):
             target = (pos[0] + dr, pos[1] + dc)
+            # A blocked move and stay leave the o-agent in place: no change of distance.
             delta = (
                 path.distance(target[0] * size + target[1]) - here if world.is_free(target) else 0
             )
@@ -91,7 +104,7 @@ class GameController(Controller):
         planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
         shield, risks = self.shield, self.last_risks
         allowed = shield.allowed(risks, planned) if shield is not None and risks else None
-        if allowed is not None and len(allowed) < 4:
+        if allowed is not None and len(allowed) < len(u):
             best = max(u[a] for a in allowed)
             if planned in allowed and u[planned] >= best - 1e-12:
                 return planned
@@ -107,8 +120,8 @@ class GameController(Controller):
         return 0 if self.shield is None else self.shield.forced_steps
 
     def memory_bytes(self) -> int:
-        """Bytes this controller allocated itself: the last step's four utilities (and, under a
-        risk budget, its four risks and the shield).
+        """Bytes this controller allocated itself: the last step's four (or five) utilities
+        (and, under a risk budget, its risks and the shield).
 
         The controller builds no field of its own. Not counted: the shortest-path field it is
         handed at reset, which is the decision flow's plan and counted there
@@ -150,5 +163,7 @@ class GameConfig:
             raise ConfigError(f"'controller.chi' must be a finite number >= 0 (got {self.chi!r})")
 
     def build(self, radius: int, flow: FlowSettings | None = None) -> GameController:
-        """A :class:`GameController` (the radius does not change it)."""
-        return GameController(self.chi, self.max_risk)
+        """A :class:`GameController` (the radius does not change it; the flow says whether the
+        o-agent may stay, ``env.stay_action``)."""
+        stay = flow is not None and flow.stay_action
+        return GameController(self.chi, self.max_risk, stay)

@@ -7,7 +7,9 @@ Data sheet:
   is handed (a union bound on "any collision"): the x-agent's next cell is the o-agent's next
   cell, or the two swap (``min(P(x now at n_a), P(x next at the o-agent's cell))``, the largest
   joint probability those two marginals allow). A move into a wall or an obstacle is a certain
-  collision (1). An observed x-agent of which the estimator predicts nothing
+  collision (1). With the stay action (``env.stay_action=true``) staying is a fifth move, of
+  risk the probability that an x-agent enters the o-agent's cell (no swap: the o-agent does
+  not leave it). An observed x-agent of which the estimator predicts nothing
   (``estimator=none``) takes any legal move with equal chance. With ``controller.belief=region``
   every cell of a calibrated region counts as occupied with probability 1, so the budget is a
   conformal shield.
@@ -15,11 +17,13 @@ Data sheet:
   before the controller chooses (the game controller's best utility, the shortest path's move,
   the DQN's argmax). When every move exceeds it, the least risky move is taken (ties: the
   shortest-path move, then action order) and the step is counted as *forced*
-  (``episodes.csv``'s ``forced_steps``).
+  (``episodes.csv``'s ``forced_steps``). With the stay action, staying is one of the candidate
+  moves: when it is within the budget the step is not forced, and the controller may wait
+  instead of taking a move beyond the budget.
 - **Off by default** (``max_risk: null``): every move is allowed, and each controller decides
   exactly as without the budget (eq. 9 for ``game``).
-- **Cost**: one pass over the handed beliefs per decided step (four moves), the same pass the
-  game controller makes for its utilities.
+- **Cost**: one pass over the handed beliefs per decided step (four moves, five with stay), the
+  same pass the game controller makes for its utilities.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from collections.abc import Mapping, Sequence
 from sabench.envs.maps import GridMap
 from sabench.errors import ConfigError
 from sabench.percept import XAgentBelief
-from sabench.types import MOVES, Cell
+from sabench.types import Cell, oagent_moves
 
 
 def uniform_next(world: GridMap, cell: Cell) -> dict[Cell, float]:
@@ -42,11 +46,20 @@ def uniform_next(world: GridMap, cell: Cell) -> dict[Cell, float]:
     return {nxt: 1.0 / len(moves) for _, nxt in moves}
 
 
-def collision_probs(world: GridMap, pos: Cell, beliefs: Sequence[XAgentBelief]) -> list[float]:
+def collision_probs(
+    world: GridMap, pos: Cell, beliefs: Sequence[XAgentBelief], stay: bool = False
+) -> list[float]:
     """``phi_col(a)`` for the actions 0..3 from ``pos`` (see the module's data sheet).
 
+    Args:
+        world: The static map.
+        pos: The o-agent's cell.
+        beliefs: The beliefs handed to the controller, one per x-agent.
+        stay: Add action 4, stay (``env.stay_action``): the x-agents' probability of entering
+            ``pos``.
+
     Returns:
-        Four risks; a blocked move (wall or obstacle) starts at 1.
+        Four risks (five with ``stay``); a blocked move (wall or obstacle) starts at 1.
     """
     per_belief: list[tuple[Mapping[Cell, float], Mapping[Cell, float], float]] = []
     for b in beliefs:
@@ -56,9 +69,11 @@ def collision_probs(world: GridMap, pos: Cell, beliefs: Sequence[XAgentBelief]) 
             nxt = uniform_next(world, b.cell)
         per_belief.append((now, nxt, nxt.get(pos, 0.0)))
     out = []
-    for dr, dc in MOVES:
+    for dr, dc in oagent_moves(stay):
         target = (pos[0] + dr, pos[1] + dc)
-        if world.is_free(target):
+        if (dr, dc) == (0, 0):
+            phi = 0.0  # stay: no wall, no obstacle, and no swap below (target == pos)
+        elif world.is_free(target):
             phi = 0.0
         else:
             target, phi = pos, 1.0
@@ -115,9 +130,12 @@ class RiskShield:
 
     def allowed(self, risks: Sequence[float], planned: int) -> list[int]:
         """The actions within the budget, in action order; when none is, the least risky one
-        alone (ties: ``planned``, then action order), and the step counts as forced."""
+        alone (ties: ``planned``, then action order), and the step counts as forced.
+
+        ``risks`` holds one risk per candidate action: four, or five with the stay action, so
+        that an allowed stay keeps the step from being forced."""
         budget = self.max_risk + 1e-12
-        ok = [a for a in range(4) if risks[a] <= budget]
+        ok = [a for a in range(len(risks)) if risks[a] <= budget]
         if ok:
             return ok
         self.forced_steps += 1

@@ -14,7 +14,13 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 if TYPE_CHECKING:
-    from sabench.envs.grid import COLLISION_KINDS, GridWorldEnv, check_env_args, check_sensor_args
+    from sabench.envs.grid import (
+        COLLISION_KINDS,
+        GridWorldEnv,
+        check_env_args,
+        check_sensor_args,
+        check_stay_action,
+    )
     from sabench.envs.maps import GridMap, NextHopField, World, draw_world
     from sabench.envs.xagents import XAGENT_POLICIES
 
@@ -29,6 +35,7 @@ _LAZY: dict[str, str] = {
     "GridWorldEnv": "sabench.envs.grid",
     "check_env_args": "sabench.envs.grid",
     "check_sensor_args": "sabench.envs.grid",
+    "check_stay_action": "sabench.envs.grid",
     "GridMap": "sabench.envs.maps",
     "NextHopField": "sabench.envs.maps",
     "World": "sabench.envs.maps",
@@ -46,6 +53,7 @@ __all__ = [
     "World",
     "check_env_args",
     "check_sensor_args",
+    "check_stay_action",
     "draw_world",
 ]
 

@@ -15,7 +15,7 @@ from sabench.envs.maps import GridMap, NextHopField, World, draw_world
 from sabench.envs.sight import sight_offsets
 from sabench.envs.xagents import XAGENT_POLICIES, XAgentPolicy, spawn_xagents
 from sabench.errors import ConfigError
-from sabench.types import MOVES, BoolGrid, Cell, ObsArray
+from sabench.types import MOVES, BoolGrid, Cell, ObsArray, oagent_moves
 
 #: Collision kinds, as they appear in ``info["collisions"]`` and in the results.
 COLLISION_KINDS: tuple[str, ...] = ("agent", "obstacle", "wall")
@@ -70,6 +70,12 @@ def check_env_args(
         )
 
 
+def check_stay_action(stay_action: object) -> None:
+    """Raise :class:`ConfigError` unless ``stay_action`` is a bool."""
+    if not isinstance(stay_action, bool | np.bool_):
+        raise ConfigError(f"'stay_action' must be true or false (got {stay_action!r})")
+
+
 class GridWorldEnv(gym.Env[ObsArray, np.int64]):
     """An o-agent crossing an ``L x L`` grid among non-coordinating x-agents.
 
@@ -93,7 +99,10 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
     :meth:`observed_cells` with its age (:meth:`observed_ages`).
 
     ## Action space
-    ``Discrete(4)``: 0 up, 1 left, 2 down, 3 right (paper, Sec. III-C). There is no wait action.
+    ``Discrete(4)``: 0 up, 1 left, 2 down, 3 right (paper, Sec. III-C). With ``stay_action``
+    (off by default) ``Discrete(5)``: 4 = stay, the o-agent keeps its cell (POGEMA's idle
+    action); collisions are judged as for any move (an x-agent entering its cell collides).
+    x-agents never stay.
 
     ## Rewards
     ``reward_progress * (d_before - d_after) - reward_step - reward_collision * n_collisions
@@ -139,6 +148,8 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         position_noise: Probability that a detection is reported in a random free neighbour.
         sensing_delay: Steps by which detections arrive late: a detection sensed at step ``s``
             is reported at ``s + sensing_delay``, with its age (:meth:`observed_ages`).
+        stay_action: Give the o-agent a fifth action, 4 = stay (``Discrete(5)``); False: the
+            paper's four moves.
 
     Raises:
         ConfigError: if an argument is out of range (before anything is built).
@@ -163,9 +174,11 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         detect_prob: float = 1.0,
         position_noise: float = 0.0,
         sensing_delay: int = 0,
+        stay_action: bool = False,
     ) -> None:
         check_env_args(size, radius, obstacle_density, n_xagents, epsilon, max_steps, xagent_policy)
         check_sensor_args(detect_prob, position_noise, sensing_delay)
+        check_stay_action(stay_action)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 f"'render_mode' must be one of {self.metadata['render_modes']} or None "
@@ -198,7 +211,9 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         self._window = w
         self._obs_len = w * w + 2
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(self._obs_len,), dtype=np.float32)
-        self.action_space = spaces.Discrete(4)
+        self.stay_action = stay_action
+        self._moves = oagent_moves(stay_action)
+        self.action_space = spaces.Discrete(len(self._moves))
         self._world: World | None = None
         self._occ = np.zeros((0, 0), dtype=np.float32)
         self._pos: Cell = (0, 0)
@@ -329,12 +344,14 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         if self._world is None:
             raise RuntimeError("call reset() before step()")
         a = int(action)
-        if not 0 <= a < 4:
-            raise ValueError(f"action must be 0 up, 1 left, 2 down or 3 right (got {action!r})")
+        moves = self._moves
+        if not 0 <= a < len(moves):
+            stay = ", 3 right or 4 stay" if self.stay_action else " or 3 right"
+            raise ValueError(f"action must be 0 up, 1 left, 2 down{stay} (got {action!r})")
         size = self.size
         old = self._pos
         r, c = old
-        dr, dc = MOVES[a]
+        dr, dc = moves[a]  # stay: (0, 0), a free cell, so neither a wall nor an obstacle
         nr, nc = r + dr, c + dc
         collisions: list[str] = []
         if not (0 <= nr < size and 0 <= nc < size):

@@ -105,10 +105,11 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
-        """``Discrete(4)``: 0 up, 1 left, 2 down, 3 right."""
+        """``Discrete(4)``: 0 up, 1 left, 2 down, 3 right (``Discrete(5)`` with ``stay_action``:
+        4 stay)."""
         if agent not in self._index:
             raise KeyError(f"no agent {agent!r}; agents are {self.possible_agents}")
-        return spaces.Discrete(4)
+        return spaces.Discrete(5 if self.world.stay_action else 4)
 
     @property
     def state_space(self) -> spaces.Box:
@@ -151,7 +152,8 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
 
         Raises:
             ValueError: on an action for an agent not in ``agents``, a live agent without one,
-                or an action that is not 0, 1, 2 or 3 (the world is left as it was).
+                or an action that is not 0, 1, 2 or 3 (4 too with ``stay_action``); the world is
+                left as it was.
         """
         world = self.world
         live = self.agents

@@ -31,18 +31,20 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import seeding
 
-from sabench.envs.grid import check_env_args
+from sabench.envs.grid import check_env_args, check_stay_action
 from sabench.envs.maps import GridMap, MapGenerationError, NextHopField, World, draw_world
 from sabench.envs.sight import sight_offsets
 from sabench.envs.xagents import XAgentPolicy, spawn_xagents
 from sabench.errors import ConfigError
-from sabench.types import MOVES, Cell
+from sabench.types import MOVES, MOVES_WITH_STAY, Cell
 
 #: Collision kinds of an o-agent among many: the single-agent env's and ``oagent``.
 TEAM_COLLISION_KINDS: tuple[str, ...] = ("agent", "obstacle", "wall", "oagent")
 
 #: Action id -> (d_row, d_col): a dict, so that an id outside 0..3 is a KeyError, not an index.
 _DELTAS: dict[int, Cell] = dict(enumerate(MOVES))
+#: With ``stay_action``: the four moves and 4 = stay.
+_DELTAS_STAY: dict[int, Cell] = dict(enumerate(MOVES_WITH_STAY))
 
 #: Tries per extra o-agent to draw a start and a goal with a static path between them.
 EXTRA_TRIES = 1000
@@ -124,6 +126,8 @@ class TeamGridWorld:
         n_oagents: Number of o-agents (>= 1).
         reward_progress, reward_step, reward_collision, reward_goal: Each o-agent's reward, as
             the single-agent env's (an ``oagent`` collision costs ``reward_collision`` too).
+        stay_action: Each o-agent may also take 4 = stay (keep its cell), as in the
+            single-agent env; False: four moves.
 
     Raises:
         ConfigError: if an argument is out of range (before anything is built).
@@ -143,9 +147,13 @@ class TeamGridWorld:
         reward_step: float = 0.1,
         reward_collision: float = 10.0,
         reward_goal: float = 10.0,
+        stay_action: bool = False,
     ) -> None:
         check_env_args(size, radius, obstacle_density, n_xagents, epsilon, max_steps, xagent_policy)
         check_team_args(n_oagents, size, obstacle_density, n_xagents)
+        check_stay_action(stay_action)
+        self.stay_action = stay_action
+        self._deltas = _DELTAS_STAY if stay_action else _DELTAS
         self.size = int(size)
         self.radius = int(radius)
         self.obstacle_density = float(obstacle_density)
@@ -312,8 +320,8 @@ class TeamGridWorld:
         """Move every agent once.
 
         Args:
-            actions: One per o-agent (0 up, 1 left, 2 down, 3 right); an arrived o-agent's entry
-                is ignored (None is fine).
+            actions: One per o-agent (0 up, 1 left, 2 down, 3 right; 4 stay with
+                ``stay_action``); an arrived o-agent's entry is ignored (None is fine).
 
         Returns:
             Per o-agent its reward and its collisions of the step (0 and ``()`` for one that had
@@ -329,12 +337,14 @@ class TeamGridWorld:
         m = self.n_oagents
         active = self._active
         movers = [k for k in range(m) if active[k]]
+        table = self._deltas
         try:  # every action is checked before anyone moves: a bad one leaves the world as it was
-            deltas = [_DELTAS[actions[k]] for k in movers]  # type: ignore[index]
+            deltas = [table[actions[k]] for k in movers]  # type: ignore[index]
         except (KeyError, TypeError):
-            k = next(k for k in movers if actions[k] not in _DELTAS)
+            k = next(k for k in movers if actions[k] not in table)
+            last = ", 3 right or 4 stay" if self.stay_action else " or 3 right"
             raise ValueError(
-                f"o-agent {k}'s action must be 0 up, 1 left, 2 down or 3 right (got {actions[k]!r})"
+                f"o-agent {k}'s action must be 0 up, 1 left, 2 down{last} (got {actions[k]!r})"
             ) from None
         size = self.size
         blocked = self._blocked
