@@ -187,6 +187,17 @@ def test_the_dqn_key_holds_stay_only_when_true() -> None:
     assert cfg.model_path(3, STAY_FLOW).name != cfg.model_path(3).name
 
 
+def test_the_dqn_trains_in_a_world_of_its_run_s_action_set() -> None:
+    from sabench.controllers.dqn import FlowTrainingEnv
+
+    kwargs = {"size": 8, "radius": 2}
+    assert FlowTrainingEnv(kwargs).action_space.n == 4
+    env = FlowTrainingEnv(kwargs, STAY_FLOW)
+    assert env.action_space.n == 5
+    env.reset(seed=0)
+    env.step(STAY)  # a legal action of its training world
+
+
 def test_the_dqn_argmax_covers_staying() -> None:
     net = NumpyQNet(
         [(np.zeros((5, 51), np.float32), np.array([0.0, 1.0, 2.0, 3.0, 4.0], np.float32))]
