@@ -134,6 +134,7 @@ ADDED_DEFAULTS: dict[str, Any] = {
     # Before tracks survived gaps every gap started a new track (kalman excepted: its filter
     # coasted across any gap, which no value of max_gap reproduces).
     "estimator.max_gap": 0,
+    "env.stay_action": False,
     "perception.name": "independent",
 }
 
