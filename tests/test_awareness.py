@@ -89,6 +89,16 @@ def test_each_estimator_pairs_with_none_of_its_own_regime_and_budget(tmp_path: P
     assert out.loc[("fixed, r=3", "none", "eq. 9")].belief == "-"
 
 
+def test_results_without_the_sensor_columns_read_as_their_defaults(tmp_path: Path) -> None:
+    """Episodes written before sensing, detect_prob and sensing_delay were columns."""
+    a, b = _job(tmp_path, "a", "none", None, "distribution"), _job(tmp_path, "b", "gru", 0.05, "x")
+    episodes = pd.concat(
+        [_episodes(a, "none", [0, 1], [9, 9]), _episodes(b, "gru", [0, 0], [9, 9])]
+    )
+    episodes = episodes.drop(columns=["sensing", "sensing_k", "detect_prob", "sensing_delay"])
+    assert not awareness.applies(episodes, [a, b])  # one regime; the none has no budget
+
+
 def test_one_regime_and_one_budget_is_no_awareness_study(tmp_path: Path) -> None:
     """Then the plain evidence against none is the report's (its pairing is unambiguous)."""
     a, b = _job(tmp_path, "a", "none", None, "distribution"), _job(tmp_path, "b", "gru", None, "x")

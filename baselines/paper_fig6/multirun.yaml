@@ -144,15 +144,16 @@ hydra:
         exclude_keys:
         - progress
         - compress
+        - objective
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/wt_r
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /tmp/wt_r/conf
       schema: file
       provider: main
     - path: ''
@@ -161,6 +162,9 @@ hydra:
     output_dir: ???
     choices:
       experiment: paper_fig6
+      regime: null
+      perception: independent
+      sensing: fixed
       estimator: gru
       controller: game
       env: grid
@@ -184,6 +188,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -194,11 +199,17 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 100
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -228,10 +239,13 @@ controller:
   name: game
   chi: 10.0
   belief: distribution
+  max_risk: null
 estimator:
   name: gru
   horizon: 10
   update_every: 1
+  track_oagents: true
+  max_gap: null
   hidden: 64
   history: 16
   loss: mse
@@ -247,8 +261,24 @@ estimator:
     obstacle_density: 0.1
     epsilon: 0.1
     xagent_policy: epsilon_shortest
-    n_train: 400
-    n_val: 100
+    n_train: 2000
+    n_val: 300
     length: 96
+    scan_every:
+    - 1
+    - 2
+    - 3
+    detect_prob:
+    - 1.0
+    - 0.8
+    - 0.5
+    hide_prob: 0.05
+    hide_max: 10
   model_dir: null
   train_if_missing: true
+  model: null
+sensing:
+  name: fixed
+  r_max: null
+perception:
+  name: independent

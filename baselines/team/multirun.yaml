@@ -150,12 +150,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/wt_bl
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /tmp/wt_bl/conf
       schema: file
       provider: main
     - path: ''
@@ -164,6 +164,7 @@ hydra:
     output_dir: ???
     choices:
       experiment: team
+      regime: null
       perception: independent
       sensing: fixed
       estimator: gru
@@ -209,6 +210,8 @@ horizon_study:
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -238,11 +241,13 @@ controller:
   name: game
   chi: 10.0
   belief: distribution
+  max_risk: null
 estimator:
   name: gru
   horizon: 10
   update_every: 1
   track_oagents: true
+  max_gap: null
   hidden: 64
   history: 16
   loss: mse
@@ -258,9 +263,19 @@ estimator:
     obstacle_density: 0.1
     epsilon: 0.1
     xagent_policy: epsilon_shortest
-    n_train: 400
-    n_val: 100
+    n_train: 2000
+    n_val: 300
     length: 96
+    scan_every:
+    - 1
+    - 2
+    - 3
+    detect_prob:
+    - 1.0
+    - 0.8
+    - 0.5
+    hide_prob: 0.05
+    hide_max: 10
   model_dir: null
   train_if_missing: true
   model: null

@@ -97,12 +97,15 @@ def applies(episodes: pd.DataFrame, jobs: list[Job]) -> bool:
 def _cells(episodes: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
     eps = episodes.copy()
     settings = _job_settings(jobs)
-    k = eps["sensing_k"] if "sensing_k" in eps else pd.Series([""] * len(eps))
+    # Results written before a column existed had its default.
+    n = len(eps)
+    sensing = eps["sensing"] if "sensing" in eps else pd.Series(["fixed"] * n, index=eps.index)
+    k = eps["sensing_k"] if "sensing_k" in eps else pd.Series([""] * n, index=eps.index)
+    detect = eps["detect_prob"] if "detect_prob" in eps else pd.Series([1.0] * n, index=eps.index)
+    delay = eps["sensing_delay"] if "sensing_delay" in eps else pd.Series([0] * n, index=eps.index)
     eps["regime"] = [
         regime_label(r, s, kk, p, d)
-        for r, s, kk, p, d in zip(
-            eps["radius"], eps["sensing"], k, eps["detect_prob"], eps["sensing_delay"], strict=True
-        )
+        for r, s, kk, p, d in zip(eps["radius"], sensing, k, detect, delay, strict=True)
     ]
     eps["budget"] = [settings.get(j, ("eq. 9", ""))[0] for j in eps["job"]]
     eps["belief"] = [

@@ -125,12 +125,12 @@ hydra:
     - hydra.sweep.dir='baselines/trust/trust'
     - hydra.mode=MULTIRUN
     task:
-    - compress=true
-    - progress=false
     - estimator=none
     - size=15,30
     - radius=3
     - episodes=500
+    - compress=true
+    - progress=false
   job:
     name: run
     chdir: false
@@ -147,15 +147,16 @@ hydra:
         exclude_keys:
         - progress
         - compress
+        - objective
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/wt_r
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /tmp/wt_r/conf
       schema: file
       provider: main
     - path: ''
@@ -164,6 +165,9 @@ hydra:
     output_dir: ???
     choices:
       experiment: null
+      regime: null
+      perception: independent
+      sensing: fixed
       estimator: none
       controller: game
       env: grid
@@ -187,6 +191,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -197,11 +202,17 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 100
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -231,7 +242,15 @@ controller:
   name: game
   chi: 10.0
   belief: distribution
+  max_risk: null
 estimator:
   name: none
   horizon: 10
   update_every: 1
+  track_oagents: true
+  max_gap: null
+sensing:
+  name: fixed
+  r_max: null
+perception:
+  name: independent

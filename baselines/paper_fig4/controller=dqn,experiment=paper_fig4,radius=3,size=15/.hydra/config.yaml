@@ -8,6 +8,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -18,11 +19,17 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 100
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -35,6 +42,19 @@ risk:
   - 0.2
   - 0.3
   - 0.5
+  flag_prob: 0.1
+conformal:
+  alpha: 0.1
+  method: split
+  calibration_episodes: 2000
+  seed: 0
+  gamma: 0.005
+  calibrate_if_missing: true
+  data:
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
 controller:
   name: dqn
   train_seed: 0
@@ -66,10 +86,15 @@ controller:
     eval_episodes: 20
   model_dir: null
   train_if_missing: true
+  model: null
+  belief: distribution
+  max_risk: null
 estimator:
   name: gru
   horizon: 10
   update_every: 1
+  track_oagents: true
+  max_gap: null
   hidden: 64
   history: 16
   loss: mse
@@ -85,8 +110,24 @@ estimator:
     obstacle_density: 0.1
     epsilon: 0.1
     xagent_policy: epsilon_shortest
-    n_train: 400
-    n_val: 100
+    n_train: 2000
+    n_val: 300
     length: 96
+    scan_every:
+    - 1
+    - 2
+    - 3
+    detect_prob:
+    - 1.0
+    - 0.8
+    - 0.5
+    hide_prob: 0.05
+    hide_max: 10
   model_dir: null
   train_if_missing: true
+  model: null
+sensing:
+  name: fixed
+  r_max: null
+perception:
+  name: independent

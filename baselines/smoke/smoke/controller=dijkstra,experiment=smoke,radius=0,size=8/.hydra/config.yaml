@@ -28,6 +28,8 @@ horizon_study:
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -55,11 +57,13 @@ conformal:
     xagent_policy: epsilon_shortest
 controller:
   name: dijkstra
+  max_risk: null
 estimator:
   name: gru
   horizon: 10
   update_every: 1
   track_oagents: true
+  max_gap: null
   hidden: 64
   history: 16
   loss: mse
@@ -75,9 +79,19 @@ estimator:
     obstacle_density: 0.1
     epsilon: 0.1
     xagent_policy: epsilon_shortest
-    n_train: 400
-    n_val: 100
+    n_train: 2000
+    n_val: 300
     length: 96
+    scan_every:
+    - 1
+    - 2
+    - 3
+    detect_prob:
+    - 1.0
+    - 0.8
+    - 0.5
+    hide_prob: 0.05
+    hide_max: 10
   model_dir: null
   train_if_missing: true
   model: null

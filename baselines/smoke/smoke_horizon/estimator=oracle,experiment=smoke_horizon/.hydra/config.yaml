@@ -28,6 +28,8 @@ horizon_study:
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -57,11 +59,13 @@ controller:
   name: game
   chi: 10.0
   belief: distribution
+  max_risk: null
 estimator:
   name: oracle
   horizon: 10
   update_every: 1
   track_oagents: true
+  max_gap: null
 sensing:
   name: fixed
   r_max: null

@@ -1,6 +1,6 @@
 - size=15
 - estimator=gru
 - conformal.alpha=0.01
+- experiment=trust_alpha
 - compress=True
 - progress=False
-- experiment=trust_alpha

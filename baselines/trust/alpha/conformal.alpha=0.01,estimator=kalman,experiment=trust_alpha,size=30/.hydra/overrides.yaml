@@ -1,6 +1,6 @@
 - size=30
 - estimator=kalman
 - conformal.alpha=0.01
+- experiment=trust_alpha
 - compress=True
 - progress=False
-- experiment=trust_alpha

@@ -8,6 +8,7 @@ record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -18,11 +19,17 @@ env:
   reward_step: 0.1
   reward_collision: 10.0
   reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
 horizon_study:
   episodes: 100
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -52,10 +59,13 @@ controller:
   name: game
   chi: 10.0
   belief: region
+  max_risk: null
 estimator:
   name: goal
   horizon: 10
   update_every: 1
+  track_oagents: true
+  max_gap: null
   epsilon: null
   epsilon_prior:
   - 1.0
@@ -66,3 +76,8 @@ estimator:
   goal_mass: null
   max_goals: null
   cached_hops: true
+sensing:
+  name: fixed
+  r_max: null
+perception:
+  name: independent

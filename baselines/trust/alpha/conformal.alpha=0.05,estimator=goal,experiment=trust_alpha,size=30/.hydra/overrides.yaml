@@ -1,6 +1,6 @@
 - size=30
 - estimator=goal
 - conformal.alpha=0.05
+- experiment=trust_alpha
 - compress=True
 - progress=False
-- experiment=trust_alpha

@@ -1,6 +1,6 @@
 - size=15
 - estimator=goal
 - conformal.alpha=0.1
+- experiment=trust_alpha
 - compress=True
 - progress=False
-- experiment=trust_alpha

@@ -1,6 +1,6 @@
 - size=30
 - estimator=gru
 - conformal.alpha=0.1
+- experiment=trust_alpha
 - compress=True
 - progress=False
-- experiment=trust_alpha

@@ -1,6 +1,6 @@
-- compress=True
-- progress=False
 - estimator=none
 - size=30
 - radius=3
 - episodes=500
+- compress=True
+- progress=False

@@ -2,6 +2,6 @@
 - estimator=goal
 - trust_horizon=auto
 - controller.belief=distribution
+- experiment=trust
 - compress=True
 - progress=False
-- experiment=trust

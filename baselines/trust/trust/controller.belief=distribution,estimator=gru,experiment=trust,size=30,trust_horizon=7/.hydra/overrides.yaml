@@ -2,6 +2,6 @@
 - estimator=gru
 - trust_horizon=7
 - controller.belief=distribution
+- experiment=trust
 - compress=True
 - progress=False
-- experiment=trust

@@ -2,6 +2,6 @@
 - estimator=kalman
 - trust_horizon=1
 - controller.belief=distribution
+- experiment=trust
 - compress=True
 - progress=False
-- experiment=trust

@@ -1,0 +1,7 @@
+- regime=fixed_r1
+- size=15
+- estimator=goal
+- controller.max_risk=0.01
+- experiment=awareness
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=fixed_r3
+- size=15
+- estimator=goal
+- controller.max_risk=0.01
+- experiment=awareness_region
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=periodic_k2
+- size=15
+- estimator=goal
+- controller.max_risk=0.01
+- experiment=awareness_region
+- compress=True
+- progress=False

@@ -1,0 +1,8 @@
+- regime=fixed_r3
+- size=15
+- estimator=gru
+- controller.max_risk=0.01
+- experiment=awareness
+- seed=1
+- compress=True
+- progress=False

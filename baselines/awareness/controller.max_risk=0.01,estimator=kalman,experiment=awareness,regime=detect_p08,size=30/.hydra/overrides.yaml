@@ -1,0 +1,7 @@
+- regime=detect_p08
+- size=30
+- estimator=kalman
+- controller.max_risk=0.01
+- experiment=awareness
+- compress=True
+- progress=False

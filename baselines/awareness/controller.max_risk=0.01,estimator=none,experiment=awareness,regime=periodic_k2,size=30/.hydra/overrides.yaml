@@ -1,0 +1,7 @@
+- regime=periodic_k2
+- size=30
+- estimator=none
+- controller.max_risk=0.01
+- experiment=awareness
+- compress=True
+- progress=False

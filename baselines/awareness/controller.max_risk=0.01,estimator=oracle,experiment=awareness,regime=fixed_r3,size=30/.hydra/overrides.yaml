@@ -1,0 +1,7 @@
+- regime=fixed_r3
+- size=30
+- estimator=oracle
+- controller.max_risk=0.01
+- experiment=awareness
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=delay_1
+- size=15
+- estimator=oracle
+- controller.max_risk=0.01
+- experiment=awareness_region
+- compress=True
+- progress=False

@@ -1,0 +1,8 @@
+- regime=periodic_k2
+- size=30
+- estimator=goal
+- controller.max_risk=0.05
+- experiment=awareness
+- seed=1
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=periodic_k2
+- size=15
+- estimator=goal
+- controller.max_risk=0.05
+- experiment=awareness
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=delay_1
+- size=30
+- estimator=gru
+- controller.max_risk=0.05
+- experiment=awareness
+- compress=True
+- progress=False

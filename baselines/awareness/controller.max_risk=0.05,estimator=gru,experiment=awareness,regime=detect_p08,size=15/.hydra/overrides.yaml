@@ -1,0 +1,7 @@
+- regime=detect_p08
+- size=15
+- estimator=gru
+- controller.max_risk=0.05
+- experiment=awareness
+- compress=True
+- progress=False

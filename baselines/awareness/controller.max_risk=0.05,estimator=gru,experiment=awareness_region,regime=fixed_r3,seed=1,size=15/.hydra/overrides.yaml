@@ -1,0 +1,8 @@
+- regime=fixed_r3
+- size=15
+- estimator=gru
+- controller.max_risk=0.05
+- experiment=awareness_region
+- seed=1
+- compress=True
+- progress=False

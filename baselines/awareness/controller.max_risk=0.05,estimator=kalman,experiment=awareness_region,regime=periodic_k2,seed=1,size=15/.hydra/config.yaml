@@ -1,0 +1,78 @@
+task: navigate
+seed: 1
+episodes: 2000
+size: 15
+radius: 3
+trust_horizon: 7
+record_steps: false
+torch_threads: 1
+progress: false
+compress: true
+objective: null
+env:
+  obstacle_density: 0.1
+  n_xagents: 1
+  epsilon: 0.1
+  max_steps: null
+  xagent_policy: epsilon_shortest
+  reward_progress: 1.0
+  reward_step: 0.1
+  reward_collision: 10.0
+  reward_goal: 10.0
+  detect_prob: 1.0
+  position_noise: 0.0
+  sensing_delay: 0
+  n_oagents: 1
+horizon_study:
+  episodes: 100
+  length: null
+  anchor_every: 1
+  min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
+risk:
+  severities:
+  - 0.0
+  - 0.5
+  - 1.0
+  near_distance: 1
+  threshold: 0.3
+  thresholds:
+  - 0.1
+  - 0.2
+  - 0.3
+  - 0.5
+  flag_prob: 0.1
+conformal:
+  alpha: 0.1
+  method: split
+  calibration_episodes: 2000
+  seed: 0
+  gamma: 0.005
+  calibrate_if_missing: true
+  data:
+    size: null
+    obstacle_density: 0.1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
+controller:
+  name: game
+  chi: 10.0
+  belief: region
+  max_risk: 0.05
+estimator:
+  name: kalman
+  horizon: 10
+  update_every: 1
+  track_oagents: true
+  max_gap: null
+  process_var: 0.5
+  measurement_var: 0.05
+  init_pos_var: 0.05
+  init_vel_var: 1.0
+sensing:
+  name: periodic
+  r_max: null
+  k: 2
+perception:
+  name: independent

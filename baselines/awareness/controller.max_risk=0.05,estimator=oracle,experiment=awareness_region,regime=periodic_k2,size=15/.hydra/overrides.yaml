@@ -1,0 +1,7 @@
+- regime=periodic_k2
+- size=15
+- estimator=oracle
+- controller.max_risk=0.05
+- experiment=awareness_region
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=fixed_r1
+- size=15
+- estimator=gru
+- controller.max_risk=null
+- experiment=awareness_region
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=delay_1
+- size=15
+- estimator=kalman
+- controller.max_risk=null
+- experiment=awareness
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=periodic_k2
+- size=30
+- estimator=kalman
+- controller.max_risk=null
+- experiment=awareness
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=detect_p08
+- size=30
+- estimator=oracle
+- controller.max_risk=null
+- experiment=awareness
+- compress=True
+- progress=False

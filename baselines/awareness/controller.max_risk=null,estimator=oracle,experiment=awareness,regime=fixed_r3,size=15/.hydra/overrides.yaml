@@ -1,0 +1,7 @@
+- regime=fixed_r3
+- size=15
+- estimator=oracle
+- controller.max_risk=null
+- experiment=awareness
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- regime=detect_p08
+- size=15
+- estimator=oracle
+- controller.max_risk=null
+- experiment=awareness_region
+- compress=True
+- progress=False
