@@ -79,8 +79,7 @@ def test_staying_keeps_the_cell_and_an_xagent_moving_in_collides() -> None:
     env.reset(seed=0)
     pos = env.agent_pos
     dist = env.goal_field.distance(pos[0] * 8 + pos[1])
-    if dist == 0:
-        pytest.skip("start on the goal")
+    assert dist > 0  # the env never starts the o-agent on its goal
     # The x-agent is moved next to the o-agent and made to step into its cell.
     nxt = next(n for _, n in env.grid_map.legal_moves(pos))
     env._xpos[0] = nxt
