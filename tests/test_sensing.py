@@ -133,14 +133,46 @@ def test_heading_looks_ahead_of_the_planned_move() -> None:
     assert cut.contains(-2, 2) and not cut.contains(-4, 1) and cut.cells == 24
 
 
+def test_no_window_charges_cells_the_env_cannot_sense() -> None:
+    """The env senses the square of radius r_max: the square heading window at r = 1 (back 1,
+    side 2) charged 15 cells where the env senses 9."""
+    heading = HeadingSensingConfig(back=1, side=2, shape="square").build(1)
+    for action in (UP, DOWN, LEFT, RIGHT):
+        w = heading.window(0, (5, 5), action, [], None)
+        assert w.cells <= Window.square(1).cells and w.reach <= 1
+        assert not w.contains(0, 2) and not w.contains(2, 0)
+    assert heading.window(0, (5, 5), UP, [], None) == Window(1, 1, 1, 1)
+    # Any window is cut to the env's square before the runner counts it.
+    assert Window(1, 4, 2, 0).within(2) == Window(1, 2, 2, 0)
+    assert Window.diamond(3).within(3) == Window.diamond(3)
+    assert Window(2, 2, 2, 2).within(0).blind
+
+
 def test_diamond_policy_and_the_risk_policy_s_shape() -> None:
     diamond = DiamondSensingConfig().build(3)
     assert all(diamond.window(t, (5, 5), UP, [], None) == Window.diamond(3) for t in range(3))
-    # Nothing tracked yet: the default r_min is 2, in the default diamond shape.
-    assert RiskSensingConfig().build(5).window(0, (5, 5), UP, [], None) == Window.diamond(2)
-    square = RiskSensingConfig(shape="square", grow_every=0).build(5)
+    # Nothing tracked yet: the default r_min is 0 (blind), widened by one every 4 steps, in
+    # the default diamond shape.
+    risk = RiskSensingConfig().build(5)
+    assert risk.window(0, (5, 5), UP, [], None).blind
+    assert risk.window(8, (5, 5), UP, [], None) == Window.diamond(2)
+    square = RiskSensingConfig(shape="square", grow_every=0, r_min=2).build(5)
     assert square.window(0, (5, 5), UP, [], None) == Window.square(2)
-    assert RiskSensingConfig().build(1).window(0, (5, 5), UP, [], None) == Window.diamond(1)
+    # It adapts below r = 2 (an r_min of 2 made risk at r_max <= 2 the plain diamond): at
+    # r_max = 1 and 2 it is blind with nothing tracked and full with an x-agent near.
+    near = _belief((5, 6), {(5, 6): 1.0})
+    for r_max in (1, 2):
+        small = RiskSensingConfig().build(r_max)
+        assert small.window(0, (5, 5), UP, [], None).blind
+        assert small.window(0, (5, 5), UP, [near], 0) == Window.diamond(r_max)
+
+
+def test_risk_radius_after_tracking_lapses() -> None:
+    """hold = 3, grow_every = 2, r_min = 1: tracked up to 3 steps after a sighting, then r_min,
+    widened by one every 2 steps (waited = since_seen - hold - 1)."""
+    risk = RiskSensingConfig(r_min=1, r_track=3, hold=3, grow_every=2).build(5)
+    radii = {s: risk.window(20, (5, 5), UP, [], s).reach for s in (3, 4, 5, 6, 7, 8)}
+    assert radii == {3: 3, 4: 1, 5: 1, 6: 2, 7: 2, 8: 3}
 
 
 def test_fixed_sensing_gives_today_s_episodes_and_costs_its_square(tmp_path: Path) -> None:

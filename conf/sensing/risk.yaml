@@ -9,9 +9,9 @@ defaults:
 name: risk
 # Largest radius the policy may use; null means the top-level radius.
 r_max: null
-# Radius with nothing tracked; null means 2 (or r_max where that is smaller): the smallest window
-# holding every cell a collision can come from at the next step (Manhattan distance <= 2).
-r_min: null
+# Radius with nothing tracked: 0 is blind until the window widens (grow_every), so the policy
+# adapts at every r_max >= 1 (an r_min of 2 made risk at r_max <= 2 the plain diamond).
+r_min: 0
 # Radius while something is tracked but nothing is dangerous; null means r_max.
 r_track: null
 # Steps within which a flagged predicted cell (risk.flag_prob) counts as near the o-agent.

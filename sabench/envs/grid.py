@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any, ClassVar
 
@@ -203,8 +204,10 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         self.sensing_delay = int(sensing_delay)
         self._imperfect = detect_prob < 1.0 or position_noise > 0.0 or sensing_delay > 0
         self._noise: np.random.Generator | None = None
-        self._pending: deque[tuple[int, dict[int, Cell]]] = deque()
+        self._pending: deque[tuple[int, dict[int, Cell], dict[int, Cell]]] = deque()
         self._reported: dict[int, Cell] = {}
+        #: The true cells (at the sensing step) of the detections reported now.
+        self._reported_true: dict[int, Cell] = {}
         #: The step at which the detections reported now were sensed.
         self._reported_t = 0
         w = 2 * self.radius + 1
@@ -295,6 +298,32 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
             age = self._t - self._reported_t
             return dict.fromkeys(self._reported, age)
         return dict.fromkeys(self._visible, 0)
+
+    def observed_truth(self) -> dict[int, Cell]:
+        """Per x-agent reported this step (:meth:`observed_cells`), its true cell at the step it
+        was sensed: ground truth for the runner's window filter (a sensor scans a cell, then
+        reports, possibly displaced), never for the o-agent."""
+        if self._imperfect:
+            return dict(self._reported_true)
+        return {i: self._xpos[i] for i in self._visible}
+
+    def view(self, marks: Mapping[int, Cell]) -> ObsArray:
+        """The observation vector of this step with only ``marks`` (index -> cell) as x-agents:
+        the static window (walls and obstacles, which the o-agent knows from its briefing) and
+        ``d_rel``, plus a 1 at each of ``marks``' cells inside the window. What the runner hands
+        the o-agent when a sensing policy scans less than the env's whole window."""
+        r, c = self._pos
+        w, rad = self._window, self.radius
+        obs = np.empty(self._obs_len, dtype=np.float32)
+        obs[: w * w].reshape(w, w)[...] = self._occ[r : r + w, c : c + w]
+        gr, gc = self._goal_rc
+        obs[-2] = (gr - r) / self.size
+        obs[-1] = (gc - c) / self.size
+        for xr, xc in marks.values():
+            dr, dc = xr - r, xc - c
+            if -rad <= dr <= rad and -rad <= dc <= rad:
+                obs[(dr + rad) * w + dc + rad] = 1.0
+        return obs
 
     @property
     def steps(self) -> int:
@@ -425,6 +454,7 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
         size = self.size
         blocked, width = self._blocked, size + 2
         now: dict[int, Cell] = {}
+        true: dict[int, Cell] = {}
         for i in visible:
             if self.detect_prob < 1.0 and noise.random() >= self.detect_prob:
                 continue  # missed
@@ -439,11 +469,12 @@ class GridWorldEnv(gym.Env[ObsArray, np.int64]):
                 if free:
                     cell = free[int(noise.integers(len(free)))]
             now[i] = cell
-        self._pending.append((self._t, now))
+            true[i] = self._xpos[i]
+        self._pending.append((self._t, now, true))
         if len(self._pending) > self.sensing_delay:
-            self._reported_t, self._reported = self._pending.popleft()
+            self._reported_t, self._reported, self._reported_true = self._pending.popleft()
         else:
-            self._reported_t, self._reported = self._t, {}
+            self._reported_t, self._reported, self._reported_true = self._t, {}, {}
         if self._reported_t != self._t:
             return  # late detections are no current occupancy: the window shows none of them
         r, c = self._pos

@@ -10,13 +10,12 @@ from sabench.config import RunConfig
 
 
 def sensing_policy(cfg: RunConfig, estimator: Any, radius: int) -> Any:
-    """The run's sensing policy; None for ``fixed`` at the env's radius (nothing to filter).
+    """The run's sensing policy (``fixed`` too: every policy goes through the same filter,
+    :mod:`sabench.runner.scan`).
 
     ``sensing=risk`` reads the prediction risk per age from the estimator's calibration (made
     first if missing); without an estimator every tracked x-agent counts as risky.
     """
-    if cfg.sensing.name == "fixed":
-        return None
     context: dict[str, Any] = {"flag_prob": cfg.risk.flag_prob, "r_risk": cfg.risk.threshold}
     if cfg.sensing.name == "risk" and cfg.estimator.name != "none":
         from sabench.conformal.calibration import obtain_for

@@ -25,7 +25,7 @@ from sabench.percept import XAgentBelief
 from sabench.types import Cell
 
 if TYPE_CHECKING:
-    from sabench.runner.episode import EpisodeLabels
+    from sabench.runner.labels import EpisodeLabels
 
 #: Count columns of ``danger.csv``, per (episode, age).
 COUNTS: tuple[str, ...] = ("beliefs", "met", "near", "met_flagged", "near_flagged", "flagged")

@@ -14,63 +14,15 @@ from sabench.envs.sight import bresenham_between, sight_offsets
 from sabench.monitor import Monitor
 from sabench.percept import XAgentBelief
 from sabench.runner.danger import DangerTally
+from sabench.runner.labels import TIMING_COLUMNS, EpisodeLabels
+from sabench.runner.scan import ScanFilter
 from sabench.runner.seeding import episode_seed
-from sabench.sensing import SensingPolicy, Window, param_columns
+from sabench.sensing import FixedSensing, SensingPolicy, Window
 from sabench.types import Cell
 
-#: Columns of episodes.csv that measure time or memory: they vary between identical runs and
-#: are left out when two runs are compared for reproducibility.
-TIMING_COLUMNS: tuple[str, ...] = (
-    "decision_cpu_s",
-    "decision_cpu_us_per_step",
-    "decision_controller_cpu_s",
-    "decision_estimator_cpu_s",
-    "env_cpu_s",
-    "episode_cpu_s",
-    "cpu_percent",
-    "rss_mb",
-    "rss_peak_mb",
-    "wall_s",
-)
-
-
-@dataclass(frozen=True)
-class EpisodeLabels:
-    """The config columns every episode row carries, so a row stands on its own."""
-
-    controller: str
-    estimator: str
-    size: int
-    radius: int
-    n_xagents: int
-    obstacle_density: float
-    epsilon: float
-    xagent_policy: str
-    trust_horizon: int
-    #: Imperfect sensors (env keys; 1, 0, 0: perfect).
-    detect_prob: float = 1.0
-    position_noise: float = 0.0
-    sensing_delay: int = 0
-    #: The sensing policy's name and its ``sensing_*`` parameter columns.
-    sensing: str = "fixed"
-    sensing_params: tuple[tuple[str, Any], ...] = ()
-    #: Many o-agents (env.n_oagents, perception, estimator.track_oagents; 1, independent: one).
-    n_oagents: int = 1
-    perception: str = "independent"
-    perception_range: int | None = None
-    perception_budget_cells: int | None = None
-    track_oagents: bool = True
-
-    def columns(self) -> dict[str, Any]:
-        """The row's config columns, every ``sensing_*`` parameter column included."""
-        team = ("n_oagents", "perception", "perception_range", "perception_budget_cells")
-        skip = ("sensing_params", *team, "track_oagents")
-        out = {k: v for k, v in self.__dict__.items() if k not in skip}
-        out.update(param_columns(None))
-        out.update(dict(self.sensing_params))
-        for key in (*team, "track_oagents"):
-            out[key] = getattr(self, key)
-        return out
+#: The labels live in :mod:`sabench.runner.labels` (the danger tally reads them too); they are
+#: re-exported here, where a row is made.
+__all__ = ["TIMING_COLUMNS", "EpisodeLabels", "StepView", "run_episode"]
 
 
 @dataclass(frozen=True)
@@ -193,33 +145,27 @@ def run_episode(
     est_checks = est_hits = 0
     t = 0
     terminated = truncated = False
-    act, step, observed_cells = agent.act, env.step, env.observed_cells
-    if sensing is not None:
-        sensing.reset()
+    act, step = agent.act, env.step
+    if sensing is None:
+        sensing = FixedSensing(env.radius)
+    sensing.reset()
+    scan = ScanFilter(env)
     cost = SensingCost(env)
     last_sensed: int | None = None
-    late = env.sensing_delay > 0
     regions = agent.regions if coverage is not None else None
     while not (terminated or truncated):
-        # Only the observed x-agents reach the o-agent; the others stay hidden from it.
-        visible = observed_cells()
         t0 = clock()
-        if sensing is not None:
-            planned = agent.path.next_action(pos[0] * size + pos[1])
-            since = None if last_sensed is None else t - last_sensed
-            window = sensing.window(t, pos, planned, agent.last_beliefs, since)
-            visible = {
-                i: c for i, c in visible.items() if window.contains(c[0] - pos[0], c[1] - pos[1])
-            }
-        else:
-            window = Window.square(env.radius)
+        planned = agent.path.next_action(pos[0] * size + pos[1])
+        since = None if last_sensed is None else t - last_sensed
+        window = sensing.window(t, pos, planned, agent.last_beliefs, since).within(env.radius)
+        decision_s += clock() - t0
+        # The world's sensing, outside the decision timer: only the x-agents sensed inside the
+        # window paid for at their sensing step reach the o-agent, and obs shows nothing else.
+        visible, ages, obs = scan.deliver(t, pos, window, obs)
         if visible:
             last_sensed = t
-        if late:  # late detections keep their age: sightings of the step they were sensed at
-            ages = env.observed_ages()
-            percept = Percept(t, obs, pos, visible, {i: ages[i] for i in visible})
-        else:
-            percept = Percept(t, obs, pos, visible)
+        t0 = clock()
+        percept = Percept(t, obs, pos, visible, ages) if ages else Percept(t, obs, pos, visible)
         action, branch = act(percept)
         decision_s += clock() - t0
         cost.add(window, pos)

@@ -21,6 +21,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from sabench.conformal.inloop import InloopCoverage
 from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, SituationalAgent
 from sabench.envs.sight import sight_offsets
@@ -168,13 +170,16 @@ def run_team_episode(
                 t0 = clock()
                 planned = agent.path.next_action(p[0] * size + p[1])
                 last = tallies[k].last_sensed
-                window = sensing[k].window(
-                    t, p, planned, agent.last_beliefs, None if last is None else t - last
+                window = (
+                    sensing[k]
+                    .window(t, p, planned, agent.last_beliefs, None if last is None else t - last)
+                    .within(radius)
                 )
-                seen[k] = {
-                    i: c for i, c in own.items() if window.contains(c[0] - p[0], c[1] - p[1])
-                }
                 tallies[k].decision_s += clock() - t0
+                kept = {i: c for i, c in own.items() if window.contains(c[0] - p[0], c[1] - p[1])}
+                if len(kept) < len(own):
+                    unscan(obs[k], p, own, kept, radius)
+                seen[k] = kept
                 windows[k] = window
         own_counts = [len(s) if s is not None else 0 for s in seen]
         sent: list[tuple[tuple[int, Cell], ...]] = [()] * m
@@ -263,6 +268,19 @@ def run_team_episode(
     rows = [_agent_row(base, k, tallies[k], agents[k], shortest[k]) for k in range(m)]
     decision = sum(r["decision_cpu_s"] for r in rows)
     return team_row(base, rows, t, sample, decision), rows
+
+
+def unscan(
+    row: np.ndarray, pos: Cell, own: dict[int, Cell], kept: dict[int, Cell], radius: int
+) -> None:
+    """Clear from an o-agent's observation ``row`` the agents sensed outside its paid window
+    (``own`` minus ``kept``): the vector marks only what reaches it (agents stand on free cells,
+    so a cleared cell is 0 unless a kept agent shares it)."""
+    w = 2 * radius + 1
+    held = set(kept.values())
+    for i, (r, c) in own.items():
+        if i not in kept and (r, c) not in held:
+            row[(r - pos[0] + radius) * w + c - pos[1] + radius] = 0.0
 
 
 def _sensing_cost(

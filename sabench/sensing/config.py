@@ -45,7 +45,8 @@ class FixedSensingConfig:
         return {f"sensing_{k}": v for k, v in asdict(self).items() if k not in ("name", "r_max")}
 
     def build(self, radius: int, **context: Any) -> SensingPolicy:
-        """The policy for the run's ``radius``."""
+        """The policy for the run's ``radius`` (fixed too goes through the runner's window
+        filter: the same path as every policy)."""
         return FixedSensing(self.radius(radius))
 
 
@@ -86,9 +87,9 @@ class RiskSensingConfig(FixedSensingConfig):
     """Schema of ``conf/sensing/risk.yaml`` (rule in :class:`~sabench.sensing.RiskSensing`)."""
 
     name: str = "risk"
-    #: Radius with nothing tracked; null means 2 (or r_max where that is smaller): the
-    #: smallest window that holds every cell a collision can come from at the next step.
-    r_min: int | None = None
+    #: Radius with nothing tracked (0: blind until the window widens, ``grow_every``), so the
+    #: policy adapts at every ``r_max`` >= 1.
+    r_min: int = 0
     #: Radius while something is tracked but nothing is dangerous; null: r_max.
     r_track: int | None = None
     #: Steps within which a flagged predicted cell counts as near the o-agent.
@@ -104,13 +105,12 @@ class RiskSensingConfig(FixedSensingConfig):
         super().validate(radius)
         check_shape(self.shape)
         r_max = self.radius(radius)
-        if self.r_min is not None:
-            check_int("sensing.r_min", self.r_min, 0)
-            if self.r_min > r_max:
-                raise ConfigError(
-                    f"'sensing.r_min' must be <= sensing.r_max ({r_max}) (got {self.r_min})"
-                )
-        r_min = self.low(r_max)
+        check_int("sensing.r_min", self.r_min, 0)
+        if self.r_min > r_max:
+            raise ConfigError(
+                f"'sensing.r_min' must be <= sensing.r_max ({r_max}) (got {self.r_min})"
+            )
+        r_min = self.r_min
         if self.r_track is not None:
             check_int("sensing.r_track", self.r_track, 0)
             if not r_min <= self.r_track <= r_max:
@@ -122,15 +122,11 @@ class RiskSensingConfig(FixedSensingConfig):
         check_int("sensing.hold", self.hold, 0)
         check_int("sensing.grow_every", self.grow_every, 0)
 
-    def low(self, r_max: int) -> int:
-        """``r_min``, with null read as 2 (or ``r_max`` where that is smaller)."""
-        return min(2, r_max) if self.r_min is None else self.r_min
-
     def build(self, radius: int, **context: Any) -> SensingPolicy:
         r_max = self.radius(radius)
         return RiskSensing(
             r_max,
-            self.low(r_max),
+            self.r_min,
             r_max if self.r_track is None else self.r_track,
             self.reach,
             float(context.get("flag_prob", 0.1)),

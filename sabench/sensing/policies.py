@@ -81,6 +81,21 @@ class Window:
         """``square(r)`` or ``diamond(r)`` by name (:data:`SHAPES`)."""
         return cls.diamond(r) if shape == "diamond" else cls.square(r)
 
+    def within(self, r: int) -> Window:
+        """This window cut to the env's square of radius ``r`` (what the env can sense): a
+        window never charges, or lets through, a cell the env cannot see."""
+        if self.blind or max(self.up, self.down, self.left, self.right) <= r:
+            return self
+        if r <= 0:
+            return Window.square(0)
+        return replace(
+            self,
+            up=min(self.up, r),
+            down=min(self.down, r),
+            left=min(self.left, r),
+            right=min(self.right, r),
+        )
+
     def cut(self, shape: str, r: int) -> Window:
         """This window, cut to the Manhattan ball of radius ``r`` when ``shape`` is diamond."""
         return replace(self, manhattan=r) if shape == "diamond" else self
@@ -265,8 +280,9 @@ class RiskSensing(SensingPolicy):
 
 
 class HeadingSensing(SensingPolicy):
-    """A rectangle ahead of the planned move: ``r_max`` ahead, ``back`` behind, ``side`` wide;
-    with ``shape`` diamond, cut to the cells within Manhattan distance ``r_max``."""
+    """A rectangle ahead of the planned move: ``r_max`` ahead, ``back`` behind, ``side`` wide
+    (``back`` and ``side`` at most ``r_max``: the env senses no further); with ``shape`` diamond,
+    cut to the cells within Manhattan distance ``r_max``."""
 
     name = "heading"
 
@@ -279,7 +295,8 @@ class HeadingSensing(SensingPolicy):
     def window(self, t, pos, planned, beliefs, since_seen):  # type: ignore[no-untyped-def]
         if self.r_max <= 0:
             return Window.square(0)
-        ahead, back, side = self.r_max, self.back, self.side
+        # The env senses the square of radius r_max: the box never reaches past it.
+        ahead, back, side = self.r_max, min(self.back, self.r_max), min(self.side, self.r_max)
         dr, dc = MOVES[planned]
         if dr < 0:  # up
             box = Window(ahead, back, side, side)
