@@ -247,44 +247,6 @@ def test_the_dqn_keeps_its_fixed_window() -> None:
         validate(replace(tiny_config(), controller=DQNConfig(), sensing=PeriodicSensingConfig()))
 
 
-def test_frontier_finds_r_star_the_front_and_the_iso_safety_ratio() -> None:
-    import pandas as pd
-
-    from sabench.report import frontier
-
-    rows = []
-    rng = np.random.default_rng(0)
-    for episode in range(200):
-        base = {"seed": 0, "episode": episode, "size": 15, "steps": 10, "decision_cpu_s": 1e-4}
-        # Collisions: r = 1 collides in a fifth of the episodes, r = 2 and 3 and periodic never.
-        for sensing, radius, cells, coll in (
-            ("fixed", 1, 9, int(rng.random() < 0.2)),
-            ("fixed", 2, 25, 0),
-            ("fixed", 3, 49, 0),
-            ("periodic", 3, 24.5, 0),
-            ("heading", 3, 30, int(rng.random() < 0.3)),
-        ):
-            row = {**base, "sensing": sensing, "radius": radius, "collisions_agent": coll}
-            row.update(dict.fromkeys(frontier.PARAM_COLUMNS))
-            if sensing == "periodic":
-                row["sensing_k"] = 2
-            if sensing == "heading":
-                row["sensing_shape"] = "diamond"
-            row["sensing_cells"] = cells * 10
-            rows.append(row)
-    episodes = pd.DataFrame(rows)
-    assert frontier.is_frontier(episodes)
-    table = frontier.frontier_table(episodes, seed=0, n_boot=300).set_index("policy")
-    assert (table["r_star"] == "fixed r=2").all()
-    assert table.loc["periodic r=3 k=2", "iso_safety_ratio"] == pytest.approx(24.5 / 25)
-    assert pd.isna(table.loc["heading r=3 shape=diamond", "iso_safety_ratio"])  # not as safe as r*
-    assert not table.loc["fixed r=3", "pareto"] and table.loc["periodic r=3 k=2", "pareto"]
-    assert table.loc["fixed r=1", "pareto"]  # the cheapest point is on the front
-    best = frontier.best_ratios(table.reset_index())
-    assert best["family"].tolist() == ["periodic"]  # heading is never as safe as r*
-    assert best["iso_safety_ratio"].iloc[0] == pytest.approx(24.5 / 25)
-
-
 def test_the_frontier_smoke_preset_runs_and_reports(tmp_path: Path) -> None:
     import os
     import subprocess

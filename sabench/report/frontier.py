@@ -1,37 +1,44 @@
 """The safety-versus-sensing frontier: every sensing policy on the same worlds.
 
-Per grid size, each policy (its name, its parameters and its largest radius) is one point:
-agent collisions per episode (95% bootstrap CI over episodes) against the mean sensing cells per
-step (``sensing_cells`` over steps) and the decision CPU per step. The Pareto front holds the
-points no other point beats on both collisions and cells.
+Per grid size, each setting (a policy, its parameters and its largest radius) is one point:
+agent collisions per episode (95% bootstrap CI over episodes, for display) against the sensing
+cells per step (the sum of ``sensing_cells`` over the sum of steps) and the decision CPU per
+step. The Pareto front holds the points no other point beats on both.
 
-**Iso-safety cost ratio.** ``r*`` is the smallest fixed radius as safe as the largest fixed one,
-where "A is as safe as B" means the paired excess of agent collisions of A over B on the same
-episodes has an upper 95% bootstrap bound of at most :data:`SAFE_MARGIN` per episode. The ratio
-of an adaptive policy is its sensing cells per step over those of ``r*``, given only where the
-policy is as safe as ``r*`` by the same test.
+**As safe as the widest.** Every setting, fixed radii included, is compared with the widest
+fixed radius of its size on the same episodes by the exact non-inferiority test of
+:mod:`sabench.report.noninferiority` at the margin fixed in advance
+(:data:`~sabench.report.noninferiority.MARGIN` agent collisions per episode). A comparison ends
+``as safe``, ``worse`` or ``inconclusive``; no verdict involves a random draw.
+
+**Selection, then confirmation.** The episodes of the smallest ``seed`` select; those of the
+next seed (other worlds) confirm. On the selection episodes, ``r*`` is the cheapest fixed radius
+below the widest that is as safe as the widest, and each adaptive family's choice is its
+cheapest setting that is. Each choice is tested again on the confirmation episodes; only a
+confirmed choice carries an **iso-safety cost ratio**: its cells per step over ``r*``'s, both
+confirmed and both measured on the confirmation episodes. Where no fixed radius below the widest
+passes, there is no ratio (the report says so); where ``r*`` senses nothing (0 cells), neither.
 """
 
 from __future__ import annotations
 
 import io
+import zlib
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from sabench.io import atomic_write_bytes, atomic_write_text
+from sabench.io import atomic_write_text
+from sabench.report import noninferiority as ni
+from sabench.report.frontier_figure import frontier_figure
 from sabench.report.render import markdown_table
 from sabench.sensing import PARAM_COLUMNS
 
-#: "As safe as": the upper 95% bound of the paired excess of agent collisions per episode.
-SAFE_MARGIN = 0.01
-#: Keys that pair an episode across policies.
+#: Keys that pair an episode across settings.
 PAIR: tuple[str, ...] = ("seed", "episode")
+#: Stage names, by the order of the seeds.
+STAGES: tuple[str, ...] = ("selection", "confirmation")
 
 
 def is_frontier(episodes: pd.DataFrame) -> bool:
@@ -57,15 +64,28 @@ def _label(row: pd.Series) -> str:
     return " ".join([str(row["sensing"]), f"r={int(row['radius'])}", *params])
 
 
-def _boot(values: np.ndarray, rng: np.random.Generator, n_boot: int) -> tuple[float, float]:
-    idx = rng.integers(0, len(values), size=(n_boot, len(values)))
-    lo, hi = np.quantile(values[idx].mean(axis=1), [0.025, 0.975])
+def _family(row: pd.Series) -> str:
+    shape = row.get("sensing_shape")
+    return f"{row['sensing']} ({shape})" if isinstance(shape, str) else str(row["sensing"])
+
+
+def _boot(values: np.ndarray, key: str, seed: int, n_boot: int) -> tuple[float, float]:
+    """A percentile bootstrap CI of the mean, its draw seeded by ``key`` itself (display only:
+    no verdict reads it, and no other interval's draw moves it)."""
+    rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
+    counts = rng.multinomial(len(values), np.full(len(values), 1 / len(values)), size=n_boot)
+    means = counts @ values / len(values)
+    lo, hi = np.quantile(means, [0.025, 0.975])
     return float(lo), float(hi)
 
 
-def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) -> pd.DataFrame:
-    """One row per (size, policy): collisions with CI, cells and CPU per step, Pareto flag,
-    whether it is as safe as ``r*`` and its iso-safety cost ratio."""
+def cells_per_step(g: pd.DataFrame) -> float:
+    """Sensing cells per step: the sum of cells over the sum of steps (a long episode weighs
+    by its steps, not as one ratio among others)."""
+    return float(g["sensing_cells"].sum() / max(g["steps"].sum(), 1))
+
+
+def _labelled(episodes: pd.DataFrame) -> pd.DataFrame:
     eps = episodes.copy()
     keys = ["sensing", "radius", *(c for c in PARAM_COLUMNS if c in eps)]
     # One label per setting (not per episode); NaN parameters stay NaN in the group keys.
@@ -73,54 +93,24 @@ def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) ->
     firsts = eps.loc[~codes.duplicated()]
     labels = dict(zip(codes[firsts.index], (_label(r) for _, r in firsts.iterrows()), strict=True))
     eps["policy"] = codes.map(labels)
-    rng = np.random.default_rng(seed)
+    return eps
+
+
+def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) -> pd.DataFrame:
+    """One row per (stage, size, setting): collisions with CI, cells and CPU per step, the
+    Pareto flag, and the comparison with the widest fixed radius (verdict, excess with its
+    score interval, discordant collisions, power). ``seed`` seeds only the display CIs."""
+    eps = _labelled(episodes)
+    seeds = sorted(int(s) for s in eps["seed"].unique())
     rows = []
-    for size, by_size in eps.groupby("size", sort=True):
-        fixed = by_size[by_size["sensing"] == "fixed"]
-        per_policy = {p: g.sort_values(list(PAIR)) for p, g in by_size.groupby("policy")}
-        r_star = None
-        if not fixed.empty:
-            radii = sorted(int(r) for r in fixed["radius"].unique())
-            big = per_policy[_label(fixed[fixed["radius"] == radii[-1]].iloc[0])]
-            for r in radii:
-                label = _label(fixed[fixed["radius"] == r].iloc[0])
-                if _as_safe(per_policy[label], big, rng, n_boot):
-                    r_star = label
-                    break
-        star = per_policy.get(r_star) if r_star else None
-        star_cells = _cells(star) if star is not None else np.nan
-        for policy, g in per_policy.items():
-            coll = g["collisions_agent"].to_numpy(float)
-            lo, hi = _boot(coll, rng, n_boot)
-            safe = bool(star is not None and _as_safe(g, star, rng, n_boot))
-            cells = _cells(g)
-            adaptive = str(g["sensing"].iloc[0]) != "fixed"
-            rows.append(
-                {
-                    "size": size,
-                    "policy": policy,
-                    "sensing": g["sensing"].iloc[0],
-                    "family": _family(g.iloc[0]),
-                    "radius": int(g["radius"].iloc[0]),
-                    "episodes": len(g),
-                    "collisions_agent": coll.mean(),
-                    "collisions_agent_lo": lo,
-                    "collisions_agent_hi": hi,
-                    "cells_per_step": cells,
-                    "decision_cpu_us_per_step": 1e6
-                    * g["decision_cpu_s"].sum()
-                    / max(g["steps"].sum(), 1),
-                    "steps": g["steps"].mean(),
-                    "r_star": r_star or "",
-                    "as_safe_as_r_star": safe,
-                    "iso_safety_ratio": cells / star_cells if adaptive and safe else np.nan,
-                }
-            )
+    for stage, stage_seed in zip(STAGES, seeds, strict=False):
+        for size, by_size in eps[eps["seed"] == stage_seed].groupby("size", sort=True):
+            rows.extend(_stage_rows(by_size, stage, stage_seed, int(size), seed, n_boot))
     table = pd.DataFrame(rows)
     if table.empty:
         return table
     table["pareto"] = False
-    for _size, g in table.groupby("size"):
+    for _key, g in table.groupby(["stage", "size"]):
         for i, r in g.iterrows():
             beaten = (
                 (g["collisions_agent"] <= r.collisions_agent)
@@ -131,161 +121,285 @@ def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) ->
                 )
             )
             table.loc[i, "pareto"] = not beaten.any()
-    return table.sort_values(["size", "cells_per_step"]).reset_index(drop=True)
+    order = {s: i for i, s in enumerate(STAGES)}
+    table["_stage"] = table["stage"].map(order)
+    table = table.sort_values(["_stage", "size", "cells_per_step"]).drop(columns="_stage")
+    return table.reset_index(drop=True)
 
 
-def _cells(g: pd.DataFrame) -> float:
-    return float(g["sensing_cells"].sum() / max(g["steps"].sum(), 1))
+def _stage_rows(
+    by_size: pd.DataFrame, stage: str, stage_seed: int, size: int, seed: int, n_boot: int
+) -> list[dict]:
+    per_policy = dict(tuple(by_size.groupby("policy")))
+    fixed = by_size[by_size["sensing"] == "fixed"]
+    widest = None
+    if not fixed.empty:
+        widest = _label(fixed[fixed["radius"] == fixed["radius"].max()].iloc[0])
+    # Every setting's collisions by episode, side by side: pairing is a column lookup.
+    wide = by_size.pivot(index=list(PAIR), columns="policy", values="collisions_agent")
+    base = wide[widest].to_numpy(float) if widest else None
+    rows = []
+    for policy, g in per_policy.items():
+        coll = g["collisions_agent"].to_numpy(float)
+        lo, hi = _boot(coll, f"{stage_seed}|{size}|{policy}", seed, n_boot)
+        test = None
+        if base is not None:
+            mine = wide[policy].to_numpy(float)
+            both = ~(np.isnan(mine) | np.isnan(base))
+            test = ni.compare(mine[both], base[both])
+        rows.append(
+            {
+                "stage": stage,
+                "seed": stage_seed,
+                "size": size,
+                "policy": policy,
+                "sensing": g["sensing"].iloc[0],
+                "family": _family(g.iloc[0]),
+                "radius": int(g["radius"].iloc[0]),
+                "episodes": len(g),
+                "collisions_agent": coll.mean(),
+                "collisions_agent_lo": lo,
+                "collisions_agent_hi": hi,
+                "cells_per_step": cells_per_step(g),
+                "decision_cpu_us_per_step": 1e6
+                * g["decision_cpu_s"].sum()
+                / max(g["steps"].sum(), 1),
+                "steps": g["steps"].mean(),
+                "widest": widest or "",
+                "pairs": test.pairs if test else 0,
+                "excess": test.excess if test else np.nan,
+                "excess_lo": test.lower if test else np.nan,
+                "excess_hi": test.upper if test else np.nan,
+                "discordant_up": test.up if test else 0,
+                "discordant_down": test.down if test else 0,
+                "discordant_multi": test.multi if test else 0,
+                "z": test.z if test else np.nan,
+                "verdict": test.verdict if test else ni.INCONCLUSIVE,
+                "power": test.power if test else np.nan,
+                "margin": ni.MARGIN,
+            }
+        )
+    return rows
 
 
-def _as_safe(a: pd.DataFrame, b: pd.DataFrame, rng: np.random.Generator, n_boot: int) -> bool:
-    both = a.merge(b, on=list(PAIR), suffixes=("", "_b"))
-    if both.empty:
-        return False
-    d = both["collisions_agent"].to_numpy(float) - both["collisions_agent_b"].to_numpy(float)
-    return _boot(d, rng, n_boot)[1] <= SAFE_MARGIN
+def _cheapest(g: pd.DataFrame) -> pd.Series | None:
+    passing = g[g["verdict"] == ni.AS_SAFE]
+    if passing.empty:
+        return None
+    return passing.sort_values(["cells_per_step", "policy"]).iloc[0]
 
 
-def _family(row: pd.Series) -> str:
-    shape = row.get("sensing_shape")
-    return f"{row['sensing']} ({shape})" if isinstance(shape, str) else str(row["sensing"])
-
-
-def frontier_figure(table: pd.DataFrame, out_dir: Path) -> str:
-    """``frontier.png``: collisions against sensing cells per step (top row) and against
-    decision CPU per step (bottom row), one column per size, one colour per policy family."""
-    sizes = sorted(table["size"].unique())
-    fig, axes = plt.subplots(
-        2, len(sizes), figsize=(5 * len(sizes), 8), squeeze=False, layout="constrained"
-    )
-    families = sorted(table["family"].unique())
-    colours = {f: f"C{i % 10}" for i, f in enumerate(families)}
-    for col, size in enumerate(sizes):
-        g = table[table["size"] == size]
-        for row, (x, xlabel) in enumerate(
-            (
-                ("cells_per_step", "sensing cells per step (mean, symlog)"),
-                ("decision_cpu_us_per_step", "decision CPU per step (µs, thread time)"),
-            )
-        ):
-            ax = axes[row][col]
-            for family, h in g.groupby("family"):
-                ax.errorbar(
-                    h[x],
-                    h["collisions_agent"],
-                    yerr=[
-                        h["collisions_agent"] - h["collisions_agent_lo"],
-                        h["collisions_agent_hi"] - h["collisions_agent"],
-                    ],
-                    fmt="D" if "diamond" in str(family) else "o",
-                    ms=4,
-                    capsize=2,
-                    elinewidth=0.8,
-                    color=colours[str(family)],
-                    label=str(family),
+def selection_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per size and family (``r*`` is the fixed family's row): the setting chosen on the
+    selection episodes, its confirmation and, where both it and ``r*`` are confirmed, the
+    iso-safety cost ratio (module docstring)."""
+    cols = [
+        "size",
+        "family",
+        "policy",
+        "selected_cells",
+        "selected_excess_hi",
+        "confirmed",
+        "confirmation_verdict",
+        "confirmed_cells",
+        "confirmed_collisions",
+        "r_star",
+        "iso_safety_ratio",
+        "note",
+    ]
+    sel = table[table["stage"] == STAGES[0]]
+    conf = table[table["stage"] == STAGES[1]]
+    rows = []
+    for size, g in sel.groupby("size", sort=True):
+        widest = g["widest"].iloc[0]
+        below = g[(g["sensing"] == "fixed") & (g["policy"] != widest)]
+        star = _cheapest(below)
+        star_conf = _confirm(conf, size, star)
+        families = [("fixed", star)] + [
+            (fam, _cheapest(h)) for fam, h in g[g["sensing"] != "fixed"].groupby("family")
+        ]
+        for family, choice in families:
+            if choice is None:
+                note = (
+                    "no fixed radius below the widest is as safe"
+                    if family == "fixed"
+                    else "no setting is as safe as the widest"
                 )
-            if row == 0:
-                front = g[g["pareto"]].sort_values(x)
-                ax.plot(front[x], front["collisions_agent"], "k--", lw=1, label="Pareto")
-                ax.set_xscale("symlog", linthresh=10)
-                ax.set_title(f"size {size}")
-            ax.set_xlabel(xlabel)
-            ax.set_ylabel("agent collisions per episode")
-            ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="upper right")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
-    plt.close(fig)
-    atomic_write_bytes(out_dir / "frontier.png", buf.getvalue())
-    return "frontier.png"
+                rows.append({"size": size, "family": family, "policy": "", "note": note})
+                continue
+            c = _confirm(conf, size, choice)
+            confirmed = c is not None and c["verdict"] == ni.AS_SAFE
+            ratio, note = np.nan, ""
+            if conf.empty:
+                note = "no confirmation episodes"
+            elif family != "fixed":
+                if star is None:
+                    note = "no r*: no fixed radius below the widest is as safe"
+                elif star_conf is None or star_conf["verdict"] != ni.AS_SAFE:
+                    note = "r* not confirmed"
+                elif not confirmed:
+                    note = "not confirmed"
+                elif star_conf["cells_per_step"] <= 0:
+                    note = "r* senses nothing: no ratio"
+                else:
+                    ratio = c["cells_per_step"] / star_conf["cells_per_step"]
+            elif not confirmed:
+                note = "not confirmed"
+            rows.append(
+                {
+                    "size": size,
+                    "family": family,
+                    "policy": choice["policy"],
+                    "selected_cells": choice["cells_per_step"],
+                    "selected_excess_hi": choice["excess_hi"],
+                    "confirmed": confirmed,
+                    "confirmation_verdict": c["verdict"] if c is not None else "",
+                    "confirmed_cells": c["cells_per_step"] if c is not None else np.nan,
+                    "confirmed_collisions": c["collisions_agent"] if c is not None else np.nan,
+                    "r_star": star["policy"] if star is not None else "",
+                    "iso_safety_ratio": ratio,
+                    "note": note,
+                }
+            )
+    return pd.DataFrame(rows, columns=cols)
 
 
-def best_ratios(table: pd.DataFrame) -> pd.DataFrame:
-    """Per size and policy family, the cheapest setting as safe as ``r*`` (its ratio)."""
-    safe = table[table["iso_safety_ratio"].notna()]
-    if safe.empty:
-        return pd.DataFrame(columns=["size", "family", "policy", "iso_safety_ratio"])
-    best = safe.loc[safe.groupby(["size", "family"])["iso_safety_ratio"].idxmin()]
-    cols = ["size", "family", "policy", "collisions_agent", "cells_per_step", "iso_safety_ratio"]
-    return best[cols].sort_values(["size", "iso_safety_ratio"]).reset_index(drop=True)
+def _confirm(conf: pd.DataFrame, size: int, choice: pd.Series | None) -> pd.Series | None:
+    if choice is None or conf.empty:
+        return None
+    hit = conf[(conf["size"] == size) & (conf["policy"] == choice["policy"])]
+    return None if hit.empty else hit.iloc[0]
+
+
+def power_lines(table: pd.DataFrame) -> list[str]:
+    """Per stage and size: the margin, the pairs per comparison, the median discordance rate
+    over the comparisons with the widest, the power there and the episodes for 0.8."""
+    out = []
+    for (stage, size), g in table.groupby(["stage", "size"], sort=False):
+        tested = g[g["policy"] != g["widest"]]
+        if tested.empty:
+            continue
+        rate = float(
+            ((tested["discordant_up"] + tested["discordant_down"]) / tested["pairs"]).median()
+        )
+        pairs = int(tested["pairs"].median())
+        power = ni.power(pairs, rate)
+        out.append(
+            f"- {stage}, size {size}: margin {ni.MARGIN} agent collisions per episode, "
+            f"{pairs:,} paired episodes per comparison, median discordance "
+            f"{rate:.4f} collisions per episode, power {power:.2f} against a true excess of 0 "
+            f"there (about {ni.episodes_for(rate):,} episodes for 0.8)"
+        )
+    return out
 
 
 def frontier_section(
     episodes: pd.DataFrame, out_dir: Path, prefix: str, seed: int, n_boot: int
 ) -> str:
-    """Write ``frontier.csv`` and ``frontier.png``; return the Markdown section."""
+    """Write ``frontier.csv``, ``frontier_selection.csv`` and ``frontier.png``; return the
+    Markdown section."""
     table = frontier_table(episodes, seed, n_boot)
     if table.empty:
         return ""
+    chosen = selection_table(table)
     out_dir.mkdir(parents=True, exist_ok=True)
-    buf = io.StringIO()
-    table.to_csv(buf, index=False, float_format="%.6g")
-    atomic_write_text(out_dir / "frontier.csv", buf.getvalue())
-    fig = frontier_figure(table, out_dir)
+    for name, frame in (("frontier.csv", table), ("frontier_selection.csv", chosen)):
+        buf = io.StringIO()
+        frame.to_csv(buf, index=False, float_format="%.6g")
+        atomic_write_text(out_dir / name, buf.getvalue())
+    fig = frontier_figure(table, chosen, out_dir)
     out = io.StringIO()
     out.write("## Safety against sensing: the frontier\n\n")
     out.write(
-        "Every sensing policy on the same episodes. Collisions: agent collisions per episode "
-        "[95% bootstrap CI]; cells: sensing cells per step (window and line-of-sight cells); "
-        f"`r*`: the smallest fixed radius as safe as the largest (paired excess upper bound <= "
-        f"{SAFE_MARGIN} per episode); ratio: an adaptive policy's cells over `r*`'s, only where "
-        "it is as safe as `r*`.\n\n"
+        "Every sensing setting on the same episodes, compared with the widest fixed radius of "
+        f"its size by an exact non-inferiority test at a margin of {ni.MARGIN} agent "
+        "collisions per episode (the score test for a difference of Poisson means over the "
+        "discordant collisions, its critical value set for a size of at most "
+        f"{ni.ALPHA} at every rate; `sabench/report/noninferiority.py`). Collisions: agent "
+        "collisions per episode [95% bootstrap CI, display only]; cells: sensing cells per "
+        "step (window and line-of-sight cells, the sum over the sum of steps); excess: the "
+        "paired excess over the widest [score bounds, one-sided 95% each]. The smallest seed "
+        "selects, the next confirms on other worlds.\n\n"
     )
+    out.write("\n".join(power_lines(table)) + "\n\n")
     out.write(f"![frontier]({prefix}{fig})\n\n")
+    out.write(_choices_markdown(chosen))
+    out.write(_table_markdown(table))
+    out.write(
+        f"\nEvery cell is in `{prefix}frontier.csv`, the choices in "
+        f"`{prefix}frontier_selection.csv`.\n\n"
+    )
+    return out.getvalue()
+
+
+def _choices_markdown(chosen: pd.DataFrame) -> str:
+    rows = []
+    for _, r in chosen.iterrows():
+        if not r.policy:
+            rows.append([int(r["size"]), r.family, "–", "", "", "", "", r.note])
+            continue
+        rows.append(
+            [
+                int(r["size"]),
+                r.family,
+                r.policy,
+                f"{r.selected_cells:.1f}",
+                r.confirmation_verdict or "–",
+                "–" if pd.isna(r.confirmed_cells) else f"{r.confirmed_cells:.1f}",
+                "–" if pd.isna(r.iso_safety_ratio) else f"{r.iso_safety_ratio:.2f}",
+                r.note,
+            ]
+        )
+    head = (
+        "The cheapest setting of each family as safe as the widest on the selection episodes, "
+        "tested again on the confirmation episodes (the fixed family's choice is `r*`); the "
+        "iso-safety cost ratio is given only where the choice and `r*` are both confirmed:\n\n"
+    )
+    return head + markdown_table(
+        [
+            "size",
+            "family",
+            "choice",
+            "cells/step (selection)",
+            "confirmation",
+            "cells/step (confirmation)",
+            "ratio to r*",
+            "note",
+        ],
+        rows,
+    )
+
+
+def _table_markdown(table: pd.DataFrame) -> str:
     rows = [
         [
+            r.stage,
             int(r["size"]),
             r.policy,
-            f"{r.collisions_agent:.3f} [{r.collisions_agent_lo:.3f}, {r.collisions_agent_hi:.3f}]",
+            f"{r.collisions_agent:.4f} [{r.collisions_agent_lo:.4f}, {r.collisions_agent_hi:.4f}]",
             f"{r.cells_per_step:.1f}",
             f"{r.decision_cpu_us_per_step:.1f}",
             "yes" if r.pareto else "",
-            "yes" if r.as_safe_as_r_star else "no",
-            "–" if pd.isna(r.iso_safety_ratio) else f"{r.iso_safety_ratio:.2f}",
+            "–"
+            if r.policy == r.widest
+            else f"{r.excess:+.4f} [{r.excess_lo:+.4f}, {r.excess_hi:+.4f}]",
+            f"{int(r.discordant_up)}/{int(r.discordant_down)}",
+            "widest" if r.policy == r.widest else r.verdict,
         ]
         for _, r in table.iterrows()
     ]
-    out.write(
-        markdown_table(
-            [
-                "size",
-                "policy",
-                "collisions",
-                "cells/step",
-                "CPU µs/step",
-                "Pareto",
-                "as safe as r*",
-                "ratio",
-            ],
-            rows,
-        )
+    return "\nEvery setting:\n\n" + markdown_table(
+        [
+            "stage",
+            "size",
+            "setting",
+            "collisions",
+            "cells/step",
+            "CPU µs/step",
+            "Pareto",
+            "excess over the widest",
+            "discordant (A/B)",
+            "verdict",
+        ],
+        rows,
     )
-    best = best_ratios(table)
-    if not best.empty:
-        out.write(
-            "\nThe cheapest setting of each policy family that is as safe as `r*`, per size "
-            "(the iso-safety cost ratio; a family absent at a size is never as safe there):\n\n"
-        )
-        out.write(
-            markdown_table(
-                ["size", "family", "setting", "collisions", "cells/step", "ratio"],
-                [
-                    [
-                        int(r["size"]),
-                        r.family,
-                        r.policy,
-                        f"{r.collisions_agent:.3f}",
-                        f"{r.cells_per_step:.1f}",
-                        f"{r.iso_safety_ratio:.2f}",
-                    ]
-                    for _, r in best.iterrows()
-                ],
-            )
-        )
-    stars = table.groupby("size")["r_star"].first()
-    out.write(
-        "\n`r*` per size: "
-        + ", ".join(f"{s}: {v or 'none'}" for s, v in stars.items())
-        + f". Every cell is in `{prefix}frontier.csv`.\n\n"
-    )
-    return out.getvalue()
