@@ -55,8 +55,9 @@ class Percept(NamedTuple):
 
     Attributes:
         t: Steps taken so far in the episode.
-        obs: The observation vector ``((2r+1)**2 + 2,)`` of the env (its window marks only the
-            x-agents sensed at this step).
+        obs: The observation vector ``((2r+1)**2 + 2,)`` of the env; its window marks only the
+            x-agents delivered at this step, sensed now inside the window the sensing policy
+            paid for (a blind step: the static map alone; :mod:`sabench.runner.scan`).
         pos: The o-agent's own cell.
         visible: The x-agents reported now: index -> the cell they were sensed in.
         ages: Per reported x-agent, the steps since it was sensed (0, or absent: sensed now; a
