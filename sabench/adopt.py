@@ -7,18 +7,25 @@ option's defaults and are recorded with the job (``metadata.json``'s config). A 
 to another value than the model's is refused, as are a model of another kind, and a DQN of
 another radius (its observation size) or decision flow. The model's folder becomes
 ``model_dir``, so loading goes through the store's usual checks (sidecar, checksum, shapes).
+
+:func:`sabench.config.to_run_config` calls both steps, handing in what they need of the config
+(the option registries, the run's decision flow), so that nothing here imports the config back.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from sabench.errors import ConfigError
+
+if TYPE_CHECKING:
+    from sabench.controllers.base import FlowSettings
 
 #: Spec keys that are not settings of the option (checked, never copied).
 _CHECKED: frozenset[str] = frozenset({"radius", "flow"})
@@ -115,17 +122,22 @@ def _write(
         node[setting] = value
 
 
-def check_adopted(cfg: Any) -> None:
+def check_adopted(cfg: Any, flow_settings: Callable[[Any], FlowSettings]) -> None:
     """After validation: the adopted model is the one the run's config asks for (its key).
 
     For the DQN this catches another decision flow (estimator, trust horizon), which is part
     of its key and cannot be taken from the model.
 
+    Args:
+        cfg: The validated run config.
+        flow_settings: The run's decision flow from ``cfg``
+            (:func:`sabench.config.flow_settings`); called only for an adopted controller, as
+            ``trust_horizon=auto`` may read (or make) a calibration.
+
     Raises:
         ConfigError: naming the key and the two flows.
     """
     from sabench import models
-    from sabench.config import flow_settings
 
     for group in ("estimator", "controller"):
         part = getattr(cfg, group)

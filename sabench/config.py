@@ -211,7 +211,7 @@ def to_run_config(cfg: DictConfig) -> RunConfig:
         raise ConfigError(f"the config is not a RunConfig (got {type(plain).__name__})")
     plugins_of(plain)  # a YAML with _target_: the user's own class (sabench.plugins)
     validate(plain)
-    check_adopted(plain)
+    check_adopted(plain, flow_settings)
     return plain
 
 

@@ -24,6 +24,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from sabench.config import RunConfig, flow_settings, register_configs, to_run_config
 from sabench.errors import ConfigError, ResultsError
+from sabench.jobfolder import check_folder, recorded_git
 from sabench.paths import CONF_DIR
 from sabench.sweeps import (
     check_swept_group_keys,
@@ -275,7 +276,7 @@ class Plan:
         folder: The sweep folder (or the single run's folder; None: a new timestamped one).
         sweep_dir_given: Whether the command line named the folder itself.
         job_dirs: Each job's folder (empty for a single run in a new folder).
-        states: Each job folder's state (:func:`sabench.runner.status.job_state`).
+        states: Each job folder's state (:func:`sabench.jobfolder.job_state`).
         kept_commits: The git commits the complete (kept) jobs were run at, with their counts.
         notes: One line each about settings that change nothing (said once per command).
     """
@@ -313,9 +314,7 @@ def _given_dir(overrides: list[str], key: str) -> Path | None:
 
 
 def _check_existing(job_dir: Path, cfg: DictConfig, where: str) -> str:
-    """The state of an existing job folder (:func:`sabench.runner.status.check_folder`)."""
-    from sabench.runner.status import check_folder  # see plan: the runner after the checks
-
+    """The state of an existing job folder (:func:`sabench.jobfolder.check_folder`)."""
     try:
         config = OmegaConf.to_container(cfg, resolve=True)
         return check_folder(job_dir, config).state  # type: ignore[arg-type]
@@ -490,7 +489,7 @@ def plan(argv: Sequence[str]) -> Plan | None:
                     "a sweep relies on it; move the sweep with hydra.sweep.dir instead"
                 )
         # Every point's config first, then the folders: a bad key or value is reported before
-        # the job folders are read (and before the runner that reads them is imported).
+        # the job folders are read.
         checked: set[tuple[str, ...]] = set()
         bases: dict[tuple[str, ...], DictConfig] = {}
         composed: list[tuple[list[str], DictConfig, str]] = []
@@ -587,8 +586,6 @@ def _read_job_folders(
     Raises:
         ConfigError: a job folder that holds a complete job of another config.
     """
-    from sabench.runner.status import recorded_git  # the runner package imports pandas
-
     assert result.folder is not None  # the caller checks
     for point, cfg, where in composed:
         if result.multirun:

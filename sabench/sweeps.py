@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from sabench.errors import ConfigError
+from sabench.jobfolder import RESUME_NEUTRAL
 
 _ABSENT = object()
 #: The config groups of conf/ (each a folder of options; ``base_*`` are their schemas).
@@ -83,10 +84,6 @@ def sweep_name(overrides: list[str]) -> str:
     The same command line always names the same folder, so running it again resumes the sweep.
     Keys that change no result (``progress``, ``compress``) and Hydra's own keys stay out.
     """
-    # Here, not at the top: the runner package imports pandas, and the preflight calls this
-    # only once every point is valid (a bad value is reported before the runner is loaded).
-    from sabench.runner.status import RESUME_NEUTRAL
-
     kept = sorted(
         o
         for o in overrides

@@ -1,6 +1,6 @@
 """Who still runs a ``running`` job: its pid on this host, Slurm for a job under Slurm, and a
 refusal for a marker from another host that names no Slurm job. No Slurm needed: ``squeue`` is
-faked (``status._squeue``, or a script named ``squeue`` on PATH); ``make test-cluster`` runs the
+faked (``jobfolder._squeue``, or a script named ``squeue`` on PATH); ``make test-cluster`` runs the
 real one (tests/test_cluster.py)."""
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from sabench import jobfolder
 from sabench.errors import ConfigError, ResultsError
+from sabench.jobfolder import JobState, check_folder, job_state, live_owner, owner
 from sabench.runner import job as job_module
 from sabench.runner import run_job
-from sabench.runner import status as status_module
-from sabench.runner.status import JobState, check_folder, job_state, live_owner, owner
 from tests.helpers import tiny_config
 
 FOREIGN = "node-elsewhere-17"
@@ -65,7 +65,7 @@ def _squeue(
         asked.append(spec)
         return subprocess.CompletedProcess(["squeue"], returncode, stdout, stderr)
 
-    monkeypatch.setattr(status_module, "_squeue", fake)
+    monkeypatch.setattr(jobfolder, "_squeue", fake)
     return asked
 
 
@@ -73,7 +73,7 @@ def _no_squeue(monkeypatch: pytest.MonkeyPatch) -> None:
     def fail(spec: str) -> None:
         raise AssertionError(f"squeue must not be asked (about {spec})")
 
-    monkeypatch.setattr(status_module, "_squeue", fail)
+    monkeypatch.setattr(jobfolder, "_squeue", fail)
 
 
 def test_a_job_under_slurm_records_its_slurm_job(
@@ -185,10 +185,10 @@ def test_a_job_id_of_another_cluster_is_refused(
     _squeue(monkeypatch, 1, "", "slurm_load_jobs error: Invalid job id specified")
     folder = tmp_path / "job"
     state = _running(folder, host=FOREIGN, pid=1, slurm={"job_id": "77", "cluster": "big"})
-    monkeypatch.setattr(status_module, "_slurm_cluster", lambda: "small")
+    monkeypatch.setattr(jobfolder, "_slurm_cluster", lambda: "small")
     with pytest.raises(ResultsError, match="of cluster big, but the Slurm reached from here is sm"):
         live_owner(state, folder)
-    monkeypatch.setattr(status_module, "_slurm_cluster", lambda: "big")
+    monkeypatch.setattr(jobfolder, "_slurm_cluster", lambda: "big")
     assert live_owner(state, folder) is None
 
 

@@ -18,7 +18,7 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from sabench.errors import ResultsError
-from sabench.runner.status import job_state
+from sabench.jobfolder import job_state
 
 #: Columns that identify one paired episode within a cell; a duplicate is refused.
 EPISODE_KEY: tuple[str, ...] = (

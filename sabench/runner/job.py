@@ -8,7 +8,7 @@ A job folder holds, once complete:
   torch threads, machine, and the job's own psutil figures;
 - ``status.json``: ``{"status": "complete", "files": {name: sha256}}``, written last. While the
   job runs it says ``running``; a job that raised says ``failed`` with the traceback, one stopped
-  by Ctrl-C ``interrupted`` (:mod:`sabench.runner.status`).
+  by Ctrl-C ``interrupted`` (:mod:`sabench.jobfolder`, :mod:`sabench.runner.status`).
 
 Every file is written atomically, so a killed job never leaves a file that looks complete. A
 folder that already holds a complete job of the same config is kept as it is (a resumed sweep
@@ -22,9 +22,7 @@ import datetime as dt
 import io
 import lzma
 import sys
-import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,13 +40,15 @@ from sabench.config import (
 from sabench.conformal.study import CoverageScorer
 from sabench.controllers import SituationalAgent
 from sabench.io import atomic_write_bytes, atomic_write_json, atomic_write_text, sha256
+from sabench.jobfolder import check_folder, owner
 from sabench.monitor import EpisodeMonitor, ProcessMonitor
 from sabench.provenance import git_info, machine_info, package_versions
 from sabench.runner.calibrated import coverage_tally, region_beliefs, regions_record, sensing_policy
 from sabench.runner.danger import DangerTally
 from sabench.runner.episode import TIMING_COLUMNS, EpisodeLabels, run_episode
 from sabench.runner.horizon import evaluate, horizon_table, per_episode
-from sabench.runner.status import check_folder, clear_job, mark_failed, owner
+from sabench.runner.parts import INTERRUPT, WARMUP_EPISODE, EpisodeParts
+from sabench.runner.status import clear_job, mark_failed
 
 #: Version of the result files' layout per task; the report refuses to mix versions.
 RESULT_SCHEMA = "sabench.navigate/1"
@@ -63,16 +63,6 @@ HORIZON_FILES: tuple[str, ...] = (
 )
 
 
-#: Episode index of the untimed warm-up episode (never recorded).
-WARMUP_EPISODE = 2**31 - 1
-
-
-#: Set by the command line's Ctrl-C handler (:mod:`sabench.run`) and checked between episodes:
-#: a KeyboardInterrupt raised while Python runs a finalizer is only printed, never propagated, so
-#: without this a Ctrl-C could be lost and the sweep run on to its end.
-INTERRUPT = threading.Event()
-
-
 def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
@@ -84,7 +74,7 @@ def prepare_job_dir(out_dir: Path, config: dict[str, Any]) -> bool:
     the caller skips it. An unfinished, failed, interrupted or corrupt one is cleared for a re-run.
 
     Raises:
-        ResultsError: from :func:`sabench.runner.status.check_folder`.
+        ResultsError: from :func:`sabench.jobfolder.check_folder`.
     """
     state = check_folder(out_dir, config)
     if state.state == "complete":
@@ -153,27 +143,6 @@ def run_job(
         mark_failed(out_dir, err, started)
         raise
     return table
-
-
-@dataclass
-class EpisodeParts:
-    """What every episode of a navigation job runs with (:func:`episode_parts`).
-
-    Attributes:
-        env: The environment.
-        agent: The o-agent (its controller, estimator, trust horizon and calibrated regions).
-        labels: The config columns of each episodes.csv row.
-        sensing: The sensing policy (None: the whole window every step).
-        trust: The trust horizon in steps.
-        trust_source: Where it came from (``trust_horizon=auto``: the calibration).
-    """
-
-    env: Any
-    agent: SituationalAgent
-    labels: EpisodeLabels
-    sensing: Any
-    trust: int
-    trust_source: dict[str, Any]
 
 
 def episode_parts(cfg: RunConfig) -> EpisodeParts:

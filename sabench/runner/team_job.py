@@ -19,11 +19,11 @@ from sabench.controllers.dqn import DQNController
 from sabench.monitor import EpisodeMonitor
 from sabench.runner.calibrated import region_beliefs, sensing_policy
 from sabench.runner.danger import DangerTally
+from sabench.runner.parts import INTERRUPT, WARMUP_EPISODE, EpisodeParts
 from sabench.runner.team import run_team_episode
 
 if TYPE_CHECKING:
     from sabench.conformal.inloop import InloopCoverage
-    from sabench.runner.job import EpisodeParts
 
 
 def team_agents(cfg: RunConfig, parts: EpisodeParts) -> tuple[list[SituationalAgent], list[Any]]:
@@ -63,8 +63,6 @@ def team_episodes(
 ) -> list[dict[str, Any]]:
     """Run the job's episodes; return the team rows and append the o-agents' rows to
     ``agent_rows`` (and, with regions, tally their in-loop coverage into ``coverage``)."""
-    from sabench.runner.job import INTERRUPT, WARMUP_EPISODE
-
     env = cfg.env.build_team(cfg.size, parts.labels.radius)
     agents, sensing = team_agents(cfg, parts)
     policies = None if sensing[0] is None else sensing
