@@ -19,11 +19,12 @@ PAPER    := paper_fig4 paper_fig5 paper_fig6
 PAPER_OUT = $(foreach e,$(PAPER),outputs/paper/$(e))
 # What `make frontier` and `make baseline` add to each frontier preset (one sweep per quoted
 # group, same sizes and episodes): fixed r = 0, the blind baseline (every other policy at r = 0
-# plays the same episodes, so none is run). The preset runs on each of FRONTIER_SEEDS: the first
-# selects each family's cheapest setting as safe as the widest, the second confirms it on other
-# worlds.
+# plays the same episodes, so none is run). The preset and its extras run on seed 0, the
+# selection; `python -m sabench.report.confirm` then lists the settings the selection chose
+# (per size the widest fixed radius, r* and each family's cheapest setting as safe as the
+# widest), and each runs again on FRONTIER_CONFIRM_SEED, other worlds: the confirmation.
 FRONTIER_EXTRA := "sensing=fixed radius=0 size=15,30,60"
-FRONTIER_SEEDS := 0 1
+FRONTIER_CONFIRM_SEED := 1
 # The confirmation of `make awareness`: the two regimes its checks read, the two budgets, on a
 # second seed (a choice made on seed 0 is confirmed on fresh episodes).
 AWARENESS_CONFIRM := seed=1 regime=fixed_r3,periodic_k2 controller.max_risk=0.05,0.01
@@ -88,13 +89,18 @@ awareness: $(STAMP) ## Run the value of awareness (5 sensing regimes, sizes 15 a
 	$(PY) -m sabench.run experiment=awareness_region $(AWARENESS_CONFIRM_REGION) $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/awareness
 	$(PY) -m sabench.report outputs/awareness --out outputs/awareness/report
-frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and noisy (sizes 15-60; selection on seed 0, confirmation on seed 1), then its report
-	for e in frontier frontier_noise; do for s in $(FRONTIER_SEEDS); do \
-	  $(PY) -m sabench.run experiment=$$e seed=$$s $(LAUNCHER) progress=false \
+frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and noisy (sizes 15-60; selection on seed 0, then its choices confirmed on seed 1), then its report
+	for e in frontier frontier_noise; do \
+	  $(PY) -m sabench.run experiment=$$e seed=0 $(LAUNCHER) progress=false \
 	    hydra.sweep.dir=outputs/frontier/$$e || exit 1; \
 	  for extra in $(FRONTIER_EXTRA); do \
-	    $(PY) -m sabench.run experiment=$$e seed=$$s -m $$extra $(LAUNCHER) progress=false \
-	      hydra.sweep.dir=outputs/frontier/$$e || exit 1; done; done; done
+	    $(PY) -m sabench.run experiment=$$e seed=0 -m $$extra $(LAUNCHER) progress=false \
+	      hydra.sweep.dir=outputs/frontier/$$e || exit 1; done; \
+	  $(PY) -m sabench.report.confirm outputs/frontier/$$e > outputs/frontier/$$e.confirm || exit 1; \
+	  while read -r line; do \
+	    $(PY) -m sabench.run experiment=$$e seed=$(FRONTIER_CONFIRM_SEED) $$line progress=false \
+	      hydra.sweep.dir=outputs/frontier/$$e < /dev/null || exit 1; \
+	  done < outputs/frontier/$$e.confirm; done
 	$(PY) -m sabench.report outputs/frontier/frontier outputs/frontier/frontier_noise \
 	  --out outputs/frontier/report
 team: $(STAMP) ## Run many o-agents (m = 1, 2, 4, 8, each perception setting, every controller), then its report
@@ -155,14 +161,19 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	    hydra.sweep.dir=baselines/trust/$$d || exit 1; \
 	  $(PY) -m sabench.run -m estimator=none size=15,30 radius=3 episodes=500 $(LAUNCHER) \
 	    compress=true progress=false hydra.sweep.dir=baselines/trust/$$d || exit 1; done
-	@# The safety-versus-sensing frontier, noiseless and noisy, with the extras and seeds of
-	@# `make frontier`.
-	for e in frontier frontier_noise; do for s in $(FRONTIER_SEEDS); do \
-	  $(PY) -m sabench.run experiment=$$e seed=$$s $(LAUNCHER) compress=true progress=false \
+	@# The safety-versus-sensing frontier, noiseless and noisy, with the extras, selection and
+	@# confirmation of `make frontier`.
+	for e in frontier frontier_noise; do \
+	  $(PY) -m sabench.run experiment=$$e seed=0 $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || exit 1; \
 	  for extra in $(FRONTIER_EXTRA); do \
-	    $(PY) -m sabench.run experiment=$$e seed=$$s -m $$extra $(LAUNCHER) compress=true \
-	      progress=false hydra.sweep.dir=baselines/$$e || exit 1; done; done; done
+	    $(PY) -m sabench.run experiment=$$e seed=0 -m $$extra $(LAUNCHER) compress=true \
+	      progress=false hydra.sweep.dir=baselines/$$e || exit 1; done; \
+	  $(PY) -m sabench.report.confirm baselines/$$e > baselines/$$e.confirm || exit 1; \
+	  while read -r line; do \
+	    $(PY) -m sabench.run experiment=$$e seed=$(FRONTIER_CONFIRM_SEED) $$line compress=true \
+	      progress=false hydra.sweep.dir=baselines/$$e < /dev/null || exit 1; \
+	  done < baselines/$$e.confirm; rm baselines/$$e.confirm; done
 	@# Many o-agents.
 	$(PY) -m sabench.run experiment=team $(LAUNCHER) compress=true progress=false \
 	  hydra.sweep.dir=baselines/team

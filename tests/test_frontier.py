@@ -183,3 +183,19 @@ def test_the_committed_verdicts_do_not_move_with_the_seed() -> None:
         assert table[cols].equals(ref), seed
         choice = frontier.selection_table(table)
         pd.testing.assert_frame_equal(choice, ref_choice)
+
+
+def test_the_confirmation_runs_what_the_selection_chose() -> None:
+    """``python -m sabench.report.confirm`` lists, per size, the widest fixed radius, r* and
+    each family's choice, as Hydra overrides, from the selection seed's episodes only."""
+    from sabench.report.confirm import overrides
+
+    eps = _episodes(SETTINGS, seeds=(0,))
+    lines = overrides(eps)
+    assert lines == [
+        "size=15 radius=3 sensing=fixed",
+        "size=15 radius=2 sensing=fixed",
+        "size=15 radius=3 sensing=periodic sensing.k=2",
+    ]
+    # A confirmation seed already present changes nothing: the choice is the selection's.
+    assert overrides(_episodes(SETTINGS)) == lines

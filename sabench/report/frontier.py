@@ -273,12 +273,15 @@ def _confirm(conf: pd.DataFrame, size: int, choice: pd.Series | None) -> pd.Seri
 
 def power_lines(table: pd.DataFrame) -> list[str]:
     """Per stage and size: the margin, the pairs per comparison, the median discordance rate
-    over the comparisons with the widest, the power there and the episodes for 0.8."""
+    over the contenders' comparisons with the widest (those not found worse: the settings whose
+    excess may be 0), the power there and the episodes for 0.8."""
     out = []
     for (stage, size), g in table.groupby(["stage", "size"], sort=False):
         tested = g[g["policy"] != g["widest"]]
         if tested.empty:
             continue
+        if (tested["verdict"] != ni.WORSE).any():
+            tested = tested[tested["verdict"] != ni.WORSE]
         rate = float(
             ((tested["discordant_up"] + tested["discordant_down"]) / tested["pairs"]).median()
         )
@@ -286,7 +289,7 @@ def power_lines(table: pd.DataFrame) -> list[str]:
         power = ni.power(pairs, rate)
         out.append(
             f"- {stage}, size {size}: margin {ni.MARGIN} agent collisions per episode, "
-            f"{pairs:,} paired episodes per comparison, median discordance "
+            f"{pairs:,} paired episodes per comparison, median discordance of the contenders "
             f"{rate:.4f} collisions per episode, power {power:.2f} against a true excess of 0 "
             f"there (about {ni.episodes_for(rate):,} episodes for 0.8)"
         )
