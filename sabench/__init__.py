@@ -37,8 +37,12 @@ def parallel_env(**kwargs: Any) -> GridWorldParallelEnv:
     """m o-agents among n x-agents as a PettingZoo ``ParallelEnv``.
 
     Takes the Gymnasium env's keyword arguments (``size``, ``radius``, ``obstacle_density``,
-    ``n_xagents``, ``max_steps``, ...) plus ``n_oagents`` (default 2); see
-    :class:`sabench.envs.parallel.GridWorldParallelEnv`. PettingZoo is imported on the first call.
+    ``n_xagents``, ``max_steps``, ...) plus ``n_oagents`` (default 2), ``max_cycles`` (PettingZoo's
+    name of ``max_steps``), ``info_truth`` (default False: no info holds the x-agents' true cells)
+    and ``render_mode`` (``human``, ``ansi``, ``rgb_array``); see
+    :class:`sabench.envs.parallel.GridWorldParallelEnv`. PettingZoo's module layout (``env``,
+    ``parallel_env``, ``raw_env``) is :mod:`sabench.envs.team`'s. PettingZoo is imported on the
+    first call.
     """
     from sabench.envs.parallel import GridWorldParallelEnv
 

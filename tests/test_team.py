@@ -156,7 +156,7 @@ def test_parallel_env_passes_pettingzoo_api_and_seed_tests() -> None:
 
 
 def test_parallel_env_state_infos_and_agent_zero_match_the_single_agent_env() -> None:
-    env = sabench.parallel_env(size=12, radius=3, n_oagents=3, n_xagents=2)
+    env = sabench.parallel_env(size=12, radius=3, n_oagents=3, n_xagents=2, info_truth=True)
     single = GridWorldEnv(size=12, radius=3, n_xagents=2)
     obs, infos = env.reset(seed=7)
     first, info = single.reset(seed=7)

@@ -24,6 +24,7 @@ env's only; this world senses perfectly.
 
 from __future__ import annotations
 
+import copy
 from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
 from typing import Any
@@ -278,8 +279,9 @@ class TeamGridWorld:
         # As GridWorldEnv.reset: the x-agents' one stream is drawn from the episode's generator
         # right after the world.
         self._xpolicies = spawn_xagents(world, rng, self.xagent_policy, self.epsilon)
-        # The extra o-agents' child stream, drawn after every other draw of the episode.
-        child = np.random.default_rng(rng.integers(2**63))
+        # The extra o-agents' child stream, seeded by the episode's next draw, peeked at on a copy:
+        # the episode's stream (so the next unseeded reset) stays GridWorldEnv.reset's.
+        child = np.random.default_rng(copy.deepcopy(rng).integers(2**63))
         starts, goals, fields = draw_extra_oagents(world, child, self.n_oagents - 1)
         self._world = world
         size = self.size
@@ -419,8 +421,9 @@ class TeamGridWorld:
             rewards[k] = reward
         return rewards, collisions, arrived, truncated
 
-    def observe(self) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
-        """Every o-agent's observation and the agents it sees now.
+    def observe(self, also: Sequence[int] = ()) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
+        """Every o-agent's observation and the agents it sees now (``also``: arrived o-agents
+        that look once more, from their goal, while nobody sees them: their last observation).
 
         Returns:
             An array ``(n_oagents, (2r+1)**2 + 2)`` (an arrived o-agent's row is that of its last
@@ -435,7 +438,8 @@ class TeamGridWorld:
         obs[:, :ww] = self._occ[self._win[None, :] + self._corner_of[cells_now][:, None]]
         obs[:, ww:] = self._drel_of[self._karange, cells_now]
         active = self._active
-        seen: list[dict[int, Cell] | None] = [{} if a else None for a in active]
+        looks = [a or k in also for k, a in enumerate(active)]
+        seen: list[dict[int, Cell] | None] = [{} if a else None for a in looks]
         if rad == 0:
             return obs, seen
         size, n = self.size, self.n_xagents
@@ -454,7 +458,7 @@ class TeamGridWorld:
         width = size + 2
         left, right = bisect_left, bisect_right
         for k in range(m):
-            if not active[k]:
+            if not looks[k]:
                 continue
             r, c = rc[k]
             me = n + k
@@ -476,3 +480,20 @@ class TeamGridWorld:
             if len(vis) > 1:  # type: ignore[arg-type]
                 seen[k] = dict(sorted(vis.items()))  # type: ignore[union-attr]  # index order
         return obs, seen
+
+
+def parallel_env(**kwargs: Any) -> Any:
+    """:func:`sabench.parallel_env`, in PettingZoo's module layout (``env``, ``raw_env`` too)."""
+    import sabench  # the package: sabench.envs.parallel imports this module
+
+    return sabench.parallel_env(**kwargs)
+
+
+def env(**kwargs: Any) -> Any:
+    """The AEC env: ``parallel_to_aec`` of :func:`parallel_env` (in ``OrderEnforcingWrapper``)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+raw_env = env
