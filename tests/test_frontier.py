@@ -167,22 +167,32 @@ def test_no_fixed_radius_below_the_widest_says_so() -> None:
     assert pd.isna(chosen.loc["diamond", "iso_safety_ratio"])
 
 
-def test_the_committed_verdicts_do_not_move_with_the_seed() -> None:
-    """The committed frontier's verdicts and choices under 10 bootstrap seeds and a shuffled
-    order of the episodes: identical."""
-    from sabench.report.collect import find_jobs, load_episodes
+def _committed(name: str) -> pd.DataFrame:
+    """The committed frontier's episodes, only the columns the verdicts read (fast)."""
+    columns = {
+        "seed", "episode", "size", "sensing", "radius", "collisions_agent", "sensing_cells",
+        "steps", "decision_cpu_s", *frontier.PARAM_COLUMNS,
+    }  # fmt: skip
+    frames = []
+    for status in sorted((ROOT / "baselines" / name).glob("*/status.json")):
+        found = list(status.parent.glob("episodes.csv*"))
+        frames.append(pd.read_csv(found[0], usecols=lambda c: c in columns))
+    return pd.concat(frames, ignore_index=True)
 
-    jobs = find_jobs(ROOT / "baselines" / "frontier")
-    episodes = load_episodes(jobs)
+
+@pytest.mark.parametrize("name", ["frontier", "frontier_noise"])
+def test_the_committed_verdicts_do_not_move_with_the_seed(name: str) -> None:
+    """The committed frontier's verdicts and choices under 10 bootstrap seeds, each with the
+    episodes in another order: identical."""
+    episodes = _committed(name)
     cols = ["stage", "size", "policy", "verdict"]
-    ref = frontier.frontier_table(episodes, seed=0, n_boot=20)[cols]
-    ref_choice = frontier.selection_table(frontier.frontier_table(episodes, seed=0, n_boot=20))
+    ref = frontier.frontier_table(episodes, seed=0, n_boot=20)
+    ref_choice = frontier.selection_table(ref)
     for seed in range(1, 10):
         shuffled = episodes.sample(frac=1.0, random_state=seed)
         table = frontier.frontier_table(shuffled, seed=seed, n_boot=20)
-        assert table[cols].equals(ref), seed
-        choice = frontier.selection_table(table)
-        pd.testing.assert_frame_equal(choice, ref_choice)
+        assert table[cols].equals(ref[cols]), seed
+        pd.testing.assert_frame_equal(frontier.selection_table(table), ref_choice)
 
 
 def test_the_confirmation_runs_what_the_selection_chose() -> None:

@@ -71,10 +71,13 @@ def _family(row: pd.Series) -> str:
 
 def _boot(values: np.ndarray, key: str, seed: int, n_boot: int) -> tuple[float, float]:
     """A percentile bootstrap CI of the mean, its draw seeded by ``key`` itself (display only:
-    no verdict reads it, and no other interval's draw moves it)."""
+    no verdict reads it, and no other interval's draw moves it). Resampling ``n`` values is
+    drawing how often each distinct value comes up (a multinomial over the distinct values,
+    exactly the law of the resampled mean), so a few distinct counts cost a few numbers."""
     rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
-    counts = rng.multinomial(len(values), np.full(len(values), 1 / len(values)), size=n_boot)
-    means = counts @ values / len(values)
+    distinct, counts = np.unique(values, return_counts=True)
+    draws = rng.multinomial(len(values), counts / len(values), size=n_boot)
+    means = draws @ distinct / len(values)
     lo, hi = np.quantile(means, [0.025, 0.975])
     return float(lo), float(hi)
 
@@ -111,16 +114,12 @@ def frontier_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 1000) ->
         return table
     table["pareto"] = False
     for _key, g in table.groupby(["stage", "size"]):
-        for i, r in g.iterrows():
-            beaten = (
-                (g["collisions_agent"] <= r.collisions_agent)
-                & (g["cells_per_step"] <= r.cells_per_step)
-                & (
-                    (g["collisions_agent"] < r.collisions_agent)
-                    | (g["cells_per_step"] < r.cells_per_step)
-                )
-            )
-            table.loc[i, "pareto"] = not beaten.any()
+        coll = g["collisions_agent"].to_numpy()
+        cells = g["cells_per_step"].to_numpy()
+        # Beaten: another point no worse on both and better on one.
+        le = (coll[None, :] <= coll[:, None]) & (cells[None, :] <= cells[:, None])
+        lt = (coll[None, :] < coll[:, None]) | (cells[None, :] < cells[:, None])
+        table.loc[g.index, "pareto"] = ~(le & lt).any(axis=1)
     order = {s: i for i, s in enumerate(STAGES)}
     table["_stage"] = table["stage"].map(order)
     table = table.sort_values(["_stage", "size", "cells_per_step"]).drop(columns="_stage")

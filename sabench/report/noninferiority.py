@@ -147,10 +147,16 @@ class Comparison:
         return (self.up + self.down) / max(self.pairs, 1)
 
 
+@functools.lru_cache(maxsize=16)
+def _z(p: float) -> float:
+    """The normal quantile (cached: scipy's call costs more than everything else here)."""
+    return float(stats.norm.ppf(p))
+
+
 def _score_bound(u: int, v: int, n: int, upper: bool, alpha: float) -> float:
     """The score interval's bound: the ``d0 / n`` at which ``Z`` crosses ``-z`` (upper) or
     ``+z`` (lower), ``z`` the normal ``1 - alpha`` quantile; ``Z`` falls as ``d0`` rises."""
-    zc = float(stats.norm.ppf(1 - alpha))
+    zc = _z(1 - alpha)
     target = -zc if upper else zc
     reach = u + v + 10.0 + 5.0 * math.sqrt(u + v + 1.0)
     lo, hi = -reach, reach
@@ -200,8 +206,8 @@ def episodes_for(
     """About how many pairs give :func:`power` ``target`` at ``rate``: the normal
     approximation ``n = rate (z_alpha + z_power)^2 / margin^2``, to the next 50 (the exact
     power at the ``n`` used is :func:`power`)."""
-    za = float(stats.norm.ppf(1 - alpha))
-    z = za + float(stats.norm.ppf(target))
+    za = _z(1 - alpha)
+    z = za + _z(target)
     # With no discordance at all the test still needs n * margin > za^2 to pass.
     n = max(rate * z * z / (margin * margin), za * za / margin)
     return int(50 * math.ceil(n / 50))
@@ -222,7 +228,7 @@ def compare(
     z = _scalar_score(u, v, d0)
     if z <= critical(round(d0, 9), alpha):
         verdict = AS_SAFE
-    elif z >= stats.norm.ppf(1 - alpha):  # the mirror test, normal critical value
+    elif z >= _z(1 - alpha):  # the mirror test, normal critical value
         verdict = WORSE
     else:
         verdict = INCONCLUSIVE
