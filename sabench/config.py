@@ -64,19 +64,20 @@ class EnvConfig:
     #: Give the o-agent a fifth action, 4 = stay in place (POGEMA's idle action); false: the
     #: paper's four moves. x-agents never stay.
     stay_action: bool = False
+    #: When two o-agents collide: meet or every_step (sabench.envs.meetings).
+    oagent_conflicts: str = "meet"
 
-    def _world_keys(self) -> dict[str, Any]:
-        """The keys both worlds take: all but the imperfect sensors and ``n_oagents``."""
-        own = ("detect_prob", "position_noise", "sensing_delay", "n_oagents")
-        return {k: v for k, v in asdict(self).items() if k not in own}
+    def _world_keys(self, team: bool = False) -> dict[str, Any]:
+        """The world's keys: all but the imperfect sensors, the team's own only for a team."""
+        own = ("detect_prob", "position_noise", "sensing_delay")
+        skip = own if team else (*own, "n_oagents", "oagent_conflicts")
+        return {k: v for k, v in asdict(self).items() if k not in skip}
 
     def build_team(self, size: int, radius: int) -> TeamGridWorld:
         """The world of ``n_oagents`` o-agents (:class:`~sabench.envs.team.TeamGridWorld`)."""
         from sabench.envs.team import TeamGridWorld
 
-        return TeamGridWorld(
-            size=size, radius=radius, n_oagents=self.n_oagents, **self._world_keys()
-        )
+        return TeamGridWorld(size=size, radius=radius, **self._world_keys(team=True))
 
     def build(self, size: int, radius: int) -> GridWorldEnv:
         """The environment for grid side ``size`` and observation radius ``radius``."""
@@ -229,6 +230,7 @@ def validate(cfg: RunConfig) -> None:
         ConfigError: on the first bad value.
     """
     from sabench.envs.grid import check_env_args, check_sensor_args, check_stay_action
+    from sabench.envs.meetings import check_conflicts
     from sabench.envs.team import check_team_args
 
     if cfg.task not in TASKS:
@@ -264,8 +266,10 @@ def validate(cfg: RunConfig) -> None:
             raise ConfigError(f"'env.{key}' must be finite (got {value})")
     try:
         check_stay_action(cfg.env.stay_action)
+        check_conflicts(cfg.env.oagent_conflicts)
     except ConfigError as err:
-        raise ConfigError(str(err).replace("'stay_action'", "'env.stay_action'")) from None
+        message = str(err).replace("'stay_action'", "'env.stay_action'")
+        raise ConfigError(message.replace("'oagent_", "'env.oagent_")) from None
     check_actions = getattr(cfg.controller, "check_actions", None)
     if check_actions is not None:  # a learned controller's action space is its model's
         check_actions(cfg.env.stay_action)

@@ -159,7 +159,12 @@ ADDED_DEFAULTS: dict[str, Any] = {
     "estimator.max_gap": 0,
     "env.stay_action": False,
     "perception.name": "independent",
+    # Before meetings were events a shared ride collided at every step.
+    "env.oagent_conflicts": "every_step",
 }
+#: Keys added since that change no episode while another key has a value: the same job at any
+#: value then (the o-agent conflict rule with one o-agent).
+ADDED_NEUTRAL_WHEN: dict[str, tuple[str, Any]] = {"env.oagent_conflicts": ("env.n_oagents", 1)}
 
 
 def config_changes(old: dict[str, Any], new: dict[str, Any], limit: int = 3) -> list[str]:
@@ -178,6 +183,10 @@ def config_changes(old: dict[str, Any], new: dict[str, Any], limit: int = 3) -> 
             and ADDED_DEFAULTS[key] in (old_value, new_value)
         ):
             continue  # a key added since, at the value that gives the jobs of before
+        if "<absent>" in (old_value, new_value) and key in ADDED_NEUTRAL_WHEN:
+            other, value = ADDED_NEUTRAL_WHEN[key]
+            if a.get(other, value) == value and b.get(other, value) == value:
+                continue  # a key added since that changes nothing here
         if old_value != new_value:
             changes.append(f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}")
     return (

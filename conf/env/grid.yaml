@@ -32,3 +32,7 @@ sensing_delay: 0
 stay_action: false
 # Number of o-agents, each with its own start, goal, controller and estimator (1: the paper's).
 n_oagents: 1
+# When two o-agents collide (many o-agents only): meet, when they come together (end a step on
+# a cell they did not share before it, or swap cells); every_step, each step they share a cell
+# (a shared ride then collides again every step: the rule of the results before 2026-12-20).
+oagent_conflicts: meet

@@ -34,6 +34,7 @@ from gymnasium.utils import seeding
 
 from sabench.envs.grid import check_env_args, check_stay_action
 from sabench.envs.maps import GridMap, MapGenerationError, NextHopField, World, draw_world
+from sabench.envs.meetings import check_conflicts, oagent_meetings
 from sabench.envs.sight import sight_offsets
 from sabench.envs.xagents import XAgentPolicy, spawn_xagents
 from sabench.errors import ConfigError
@@ -129,6 +130,8 @@ class TeamGridWorld:
             the single-agent env's (an ``oagent`` collision costs ``reward_collision`` too).
         stay_action: Each o-agent may also take 4 = stay (keep its cell), as in the
             single-agent env; False: four moves.
+        oagent_conflicts: When two o-agents collide: ``meet`` (when they come together) or
+            ``every_step`` (:mod:`sabench.envs.meetings`).
 
     Raises:
         ConfigError: if an argument is out of range (before anything is built).
@@ -149,10 +152,13 @@ class TeamGridWorld:
         reward_collision: float = 10.0,
         reward_goal: float = 10.0,
         stay_action: bool = False,
+        oagent_conflicts: str = "meet",
     ) -> None:
         check_env_args(size, radius, obstacle_density, n_xagents, epsilon, max_steps, xagent_policy)
         check_team_args(n_oagents, size, obstacle_density, n_xagents)
         check_stay_action(stay_action)
+        check_conflicts(oagent_conflicts)
+        self.oagent_conflicts = oagent_conflicts
         self.stay_action = stay_action
         self._deltas = _DELTAS_STAY if stay_action else _DELTAS
         self.size = int(size)
@@ -388,18 +394,9 @@ class TeamGridWorld:
                 collisions[k] += ("agent",)
         if len(movers) > 1 and (
             len(at) < len(movers) or not at.keys().isdisjoint([old[k] for k in movers])
-        ):
-            # o-agent meetings: the others on its new cell, and a swap with one that moved from
-            # its new cell onto its old one (the two never both hold for one pair).
-            for k in movers:
-                nk, ok = o[k], old[k]
-                met = len(at[nk]) - 1
-                if ok != nk:
-                    for j in at.get(ok, ()):
-                        if old[j] == nk:
-                            met += 1
-                if met:
-                    collisions[k] += ("oagent",) * met
+        ):  # some o-agents share a cell or swapped: who met whom (sabench.envs.meetings)
+            for k, met in oagent_meetings(movers, o, old, at, self.oagent_conflicts).items():
+                collisions[k] += ("oagent",) * met
         self._t += 1
         truncated = self._t >= self.max_steps
         w_prog, w_step, w_col, w_goal = self.rewards
