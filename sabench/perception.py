@@ -5,8 +5,9 @@
   percept index -> cell) to the active o-agents within ``perception.range`` cells (Chebyshev
   distance, the metric of the square window), at most ``perception.budget_cells`` cells a step:
   x-agents first, then the other o-agents, each nearest to the sender first (ties: lower index
-  first); a receiver's own cell is not sent (it knows it). A receiver adds what it does not see
-  itself; nothing is relayed further. What was sent and what was new to its receivers is
+  first), one broadcast for all its receivers. A receiver adds what it does not see itself,
+  its own cell excepted (it knows where it is), so it learns where the other o-agents are;
+  nothing is relayed further. What was sent and what was new to its receivers is
   counted (``comm_cells_sent``, ``comm_cells_new`` in oagents.csv and, summed, episodes.csv;
   with ``record_steps``, ``steps.csv`` lists each step's cells sent).
 
@@ -114,13 +115,14 @@ def pool(
         ]
         if not receivers:
             continue
-        skip = {n_xagents + j for j in receivers}  # a receiver knows its own cell
 
         def rank(item: tuple[int, Cell], r: int = r, c: int = c) -> tuple[bool, int, int]:
             index, (xr, xc) = item
             return index >= n_xagents, max(abs(xr - r), abs(xc - c)), index
 
-        items = sorted(((i, cell) for i, cell in own.items() if i not in skip), key=rank)
+        # One broadcast to every receiver; each skips only its own cell (it knows where it is),
+        # so a receiver learns where the other o-agents are.
+        items = sorted(own.items(), key=rank)
         if budget is not None:
             items = items[:budget]
         if not items:
@@ -130,7 +132,7 @@ def pool(
             mine = out[j]
             assert mine is not None
             for index, cell in items:
-                if index not in mine:
+                if index not in mine and index != n_xagents + j:
                     if mine is seen[j]:
                         mine = out[j] = dict(mine)
                     mine[index] = cell

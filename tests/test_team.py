@@ -202,14 +202,17 @@ def test_pooling_sends_within_range_on_a_budget() -> None:
     assert merged[1] == {0: (1, 1)} and sent[0] == ((0, (1, 1)),)  # the nearest first
     merged, sent, _ = pool(seen, cells, n_xagents=2, reach=3, budget=0)
     assert merged[1] == {} and sent == [(), (), (), ()]
-    # x-agents before o-agents on a budget; a receiver is not sent its own cell, and what it
-    # sees itself stays its own.
+    # x-agents before o-agents on a budget; each receiver skips only its own cell (before
+    # 2026-12-20 every receiver's cell was dropped from every message, so no o-agent's cell
+    # was ever sent), and what it sees itself stays its own.
     three = [{3: (0, 1), 4: (1, 0), 1: (5, 5)}, {0: (4, 4)}, {}]
     merged, sent, new = pool(three, [(0, 0), (0, 1), (1, 0)], 2, 5, 1)
     assert sent[0] == ((1, (5, 5)),)
     merged, sent, new = pool(three, [(0, 0), (0, 1), (1, 0)], 2, 5, None)
-    assert sent[0] == ((1, (5, 5)),)  # o-agents 1 and 2 (indices 3, 4) are the receivers
-    assert merged[1] == {0: (4, 4), 1: (5, 5)} and new == [1, 1, 2]
+    # o-agents 1 and 2 (indices 3, 4) are the receivers: each learns where the other is.
+    assert sent[0] == ((1, (5, 5)), (3, (0, 1)), (4, (1, 0)))
+    assert merged[1] == {0: (4, 4), 1: (5, 5), 4: (1, 0)}
+    assert merged[2] == {1: (5, 5), 3: (0, 1), 0: (4, 4)} and new == [1, 2, 3]
 
 
 def test_untracked_oagents_are_seen_but_not_estimated() -> None:
