@@ -175,6 +175,8 @@ def _committed(name: str) -> pd.DataFrame:
     }  # fmt: skip
     frames = []
     for status in sorted((ROOT / "baselines" / name).glob("*/status.json")):
+        if '"complete"' not in status.read_text():
+            continue  # a job still running (when the baselines are being made)
         found = list(status.parent.glob("episodes.csv*"))
         frames.append(pd.read_csv(found[0], usecols=lambda c: c in columns))
     return pd.concat(frames, ignore_index=True)
