@@ -1,6 +1,0 @@
-- size=60
-- radius=0
-- sensing=risk
-- experiment=frontier
-- compress=True
-- progress=False

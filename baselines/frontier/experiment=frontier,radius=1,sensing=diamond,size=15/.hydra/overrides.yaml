@@ -1,6 +1,0 @@
-- size=15
-- radius=1
-- sensing=diamond
-- experiment=frontier
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=15
-- radius=2
-- sensing=risk
-- experiment=frontier
-- compress=True
-- progress=False

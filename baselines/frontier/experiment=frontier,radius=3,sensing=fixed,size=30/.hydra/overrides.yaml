@@ -1,6 +1,0 @@
-- size=30
-- radius=3
-- sensing=fixed
-- experiment=frontier
-- compress=True
-- progress=False

@@ -1,7 +1,0 @@
-- size=15
-- radius=5
-- sensing=heading
-- experiment=frontier
-- sensing.shape=square
-- compress=True
-- progress=False

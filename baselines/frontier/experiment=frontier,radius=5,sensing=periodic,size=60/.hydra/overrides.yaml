@@ -1,6 +1,0 @@
-- size=60
-- radius=5
-- sensing=periodic
-- experiment=frontier
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=15
-- radius=7
-- sensing=heading
-- experiment=frontier
-- compress=True
-- progress=False
