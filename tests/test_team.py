@@ -390,3 +390,34 @@ def test_the_team_example_runs() -> None:
     lines = done.stdout.splitlines()
     assert [line.split()[0] for line in lines] == ["greedy", "sidestep"]
     assert all("o-agent meetings per episode" in line for line in lines)
+
+
+def test_what_an_oagent_receives_is_marked_in_its_window() -> None:
+    """Under shared perception a received cell (in the window) is marked in the receiver's
+    observation, as what it sees is: before, it switched the DQN to its observed branch with an
+    empty window."""
+    cfg = _cfg("size=10", "radius=2", "env.n_oagents=6", "env.n_xagents=6", "perception=shared")
+    parts = episode_parts(cfg)
+    agents, _ = team_agents(cfg, parts)
+    env = cfg.env.build_team(cfg.size, parts.labels.radius)
+    checked = 0
+    for agent in agents:
+        act = agent.act
+
+        def recording(percept, act=act):  # type: ignore[no-untyped-def]
+            nonlocal checked
+            w, rad = 5, 2
+            grid = percept.obs[: w * w].reshape(w, w)
+            for r, c in percept.visible.values():
+                dr, dc = r - percept.pos[0], c - percept.pos[1]
+                if abs(dr) <= rad and abs(dc) <= rad:
+                    assert grid[dr + rad, dc + rad] == 1.0
+                    checked += 1
+            return act(percept)
+
+        agent.act = recording  # type: ignore[method-assign]
+    rows = [
+        run_team_episode(env, agents, 0, i, parts.labels, EpisodeMonitor(), cfg.perception)[0]
+        for i in range(8)
+    ]
+    assert sum(r["comm_cells_new"] for r in rows) > 0 and checked > 0

@@ -184,10 +184,13 @@ def run_team_episode(
         own_counts = [len(s) if s is not None else 0 for s in seen]
         sent: list[tuple[tuple[int, Cell], ...]] = [()] * m
         if shared:
+            mine = seen
             seen, sent, new = pool(seen, pos, n, perception.range, perception.budget_cells)
             for k in range(m):
                 tallies[k].comm_sent += len(sent[k])
                 tallies[k].comm_new += new[k]
+                if new[k]:  # what it received is marked in its window, as what it sees is
+                    mark_received(obs[k], pos[k], mine[k], seen[k], radius)
         actions: list[int | None] = [None] * m
         branches: list[int] = [Branch.SHORTEST] * m
         for k in range(m):
@@ -268,6 +271,27 @@ def run_team_episode(
     rows = [_agent_row(base, k, tallies[k], agents[k], shortest[k]) for k in range(m)]
     decision = sum(r["decision_cpu_s"] for r in rows)
     return team_row(base, rows, t, sample, decision), rows
+
+
+def mark_received(
+    row: np.ndarray,
+    pos: Cell,
+    own: dict[int, Cell] | None,
+    merged: dict[int, Cell] | None,
+    radius: int,
+) -> None:
+    """Mark in an o-agent's observation ``row`` the cells it received from teammates (in
+    ``merged``, not in ``own``) that lie inside its window: a DQN reads them as it reads the
+    agents it sees."""
+    if own is None or merged is None:
+        return
+    w = 2 * radius + 1
+    for i, (r, c) in merged.items():
+        if i in own:
+            continue
+        dr, dc = r - pos[0], c - pos[1]
+        if -radius <= dr <= radius and -radius <= dc <= radius:
+            row[(dr + radius) * w + dc + radius] = 1.0
 
 
 def unscan(
