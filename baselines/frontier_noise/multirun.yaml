@@ -5,24 +5,13 @@ hydra:
     dir: baselines/frontier_noise
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
-    _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
-    n_jobs: -1
-    backend: null
-    prefer: processes
-    require: null
-    verbose: 0
-    timeout: null
-    pre_dispatch: 2*n_jobs
-    batch_size: auto
-    temp_folder: null
-    max_nbytes: null
-    mmap_mode: r
+    _target_: hydra._internal.core_plugins.basic_launcher.BasicLauncher
   sweeper:
     _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper
     max_batch_size: null
     params:
       size: 15,30,60
-      radius: range(0,8)
+      radius: range(1,8)
       sensing: fixed,periodic,risk,heading,diamond
   help:
     app_name: ${hydra.job.name}
@@ -124,19 +113,24 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra/launcher=joblib
     - hydra.sweep.dir='baselines/frontier_noise'
     task:
     - experiment=frontier_noise
-    - sensing=risk,heading
-    - sensing.shape=choice(square)
-    - radius=range(0,8)
+    - seed=1
+    - size=60
+    - radius=4
+    - sensing=risk
+    - sensing.r_min=0
+    - sensing.reach=2
+    - sensing.hold=3
+    - sensing.grow_every=4
+    - sensing.shape=diamond
     - compress=true
     - progress=false
   job:
     name: run
     chdir: false
-    override_dirname: experiment=frontier_noise,radius=range(0,8),sensing.shape=choice(square),sensing=risk,heading
+    override_dirname: experiment=frontier_noise,radius=4,seed=1,sensing.grow_every=4,sensing.hold=3,sensing.r_min=0,sensing.reach=2,sensing.shape=diamond,sensing=risk,size=60
     id: ???
     num: ???
     config_name: config
@@ -149,15 +143,16 @@ hydra:
         exclude_keys:
         - progress
         - compress
+        - objective
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/wt2
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /work/main/conf
+    - path: /tmp/wt2/conf
       schema: file
       provider: main
     - path: ''
@@ -166,7 +161,9 @@ hydra:
     output_dir: ???
     choices:
       experiment: frontier_noise
-      sensing: fixed
+      regime: null
+      perception: independent
+      sensing: risk
       estimator: gru
       controller: game
       env: grid
@@ -177,19 +174,20 @@ hydra:
       hydra/hydra_help: default
       hydra/help: default
       hydra/sweeper: basic
-      hydra/launcher: joblib
+      hydra/launcher: basic
       hydra/output: default
   verbose: false
 task: navigate
-seed: 0
-episodes: 500
-size: 15
-radius: 3
+seed: 1
+episodes: 3000
+size: 60
+radius: 4
 trust_horizon: 7
 record_steps: false
 torch_threads: 1
 progress: false
 compress: true
+objective: null
 env:
   obstacle_density: 0.1
   n_xagents: 1
@@ -203,11 +201,16 @@ env:
   detect_prob: 0.8
   position_noise: 0.1
   sensing_delay: 0
+  n_oagents: 1
+  stay_action: false
+  oagent_conflicts: meet
 horizon_study:
   episodes: 100
   length: null
   anchor_every: 1
   min_history: 4
+  scan_every: 1
+  detect_prob: 1.0
 risk:
   severities:
   - 0.0
@@ -237,10 +240,13 @@ controller:
   name: game
   chi: 10.0
   belief: distribution
+  max_risk: 0.05
 estimator:
   name: gru
   horizon: 10
   update_every: 1
+  track_oagents: true
+  max_gap: null
   hidden: 64
   history: 16
   loss: mse
@@ -256,11 +262,30 @@ estimator:
     obstacle_density: 0.1
     epsilon: 0.1
     xagent_policy: epsilon_shortest
-    n_train: 400
-    n_val: 100
+    n_train: 2000
+    n_val: 300
     length: 96
+    scan_every:
+    - 1
+    - 2
+    - 3
+    detect_prob:
+    - 1.0
+    - 0.8
+    - 0.5
+    hide_prob: 0.05
+    hide_max: 10
   model_dir: null
   train_if_missing: true
+  model: null
 sensing:
-  name: fixed
+  name: risk
   r_max: null
+  r_min: 0
+  r_track: null
+  reach: 2
+  hold: 3
+  grow_every: 4
+  shape: diamond
+perception:
+  name: independent

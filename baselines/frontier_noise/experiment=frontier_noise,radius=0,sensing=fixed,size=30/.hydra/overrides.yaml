@@ -1,6 +1,0 @@
-- size=30
-- radius=0
-- sensing=fixed
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=60
-- radius=0
-- sensing=periodic
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,0 +1,7 @@
+- size=60
+- radius=1
+- sensing=periodic
+- experiment=frontier_noise
+- seed=0
+- compress=True
+- progress=False

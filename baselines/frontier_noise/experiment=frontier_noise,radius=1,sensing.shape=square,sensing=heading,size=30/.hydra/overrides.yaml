@@ -1,7 +1,0 @@
-- size=30
-- radius=1
-- sensing=heading
-- experiment=frontier_noise
-- sensing.shape=square
-- compress=True
-- progress=False

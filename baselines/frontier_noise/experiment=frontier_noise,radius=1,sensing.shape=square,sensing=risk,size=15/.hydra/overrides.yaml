@@ -1,7 +1,0 @@
-- size=15
-- radius=1
-- sensing=risk
-- experiment=frontier_noise
-- sensing.shape=square
-- compress=True
-- progress=False

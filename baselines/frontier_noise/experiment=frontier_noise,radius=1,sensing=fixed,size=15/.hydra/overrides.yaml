@@ -1,6 +1,0 @@
-- size=15
-- radius=1
-- sensing=fixed
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=60
-- radius=1
-- sensing=heading
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,0 +1,7 @@
+- size=60
+- radius=2
+- sensing=fixed
+- experiment=frontier_noise
+- seed=1
+- compress=True
+- progress=False

@@ -1,7 +1,0 @@
-- size=30
-- radius=2
-- sensing=risk
-- experiment=frontier_noise
-- sensing.shape=square
-- compress=True
-- progress=False

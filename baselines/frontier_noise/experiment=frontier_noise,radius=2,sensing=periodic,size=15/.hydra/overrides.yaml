@@ -1,6 +1,0 @@
-- size=15
-- radius=2
-- sensing=periodic
-- experiment=frontier_noise
-- compress=True
-- progress=False

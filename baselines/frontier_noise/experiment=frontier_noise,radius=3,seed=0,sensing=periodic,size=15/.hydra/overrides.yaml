@@ -1,0 +1,7 @@
+- size=15
+- radius=3
+- sensing=periodic
+- experiment=frontier_noise
+- seed=0
+- compress=True
+- progress=False

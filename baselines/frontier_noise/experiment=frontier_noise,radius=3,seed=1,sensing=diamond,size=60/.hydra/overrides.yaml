@@ -1,0 +1,7 @@
+- size=60
+- radius=3
+- sensing=diamond
+- experiment=frontier_noise
+- seed=1
+- compress=True
+- progress=False

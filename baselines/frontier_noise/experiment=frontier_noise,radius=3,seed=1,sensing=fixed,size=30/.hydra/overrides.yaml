@@ -1,0 +1,7 @@
+- size=30
+- radius=3
+- sensing=fixed
+- experiment=frontier_noise
+- seed=1
+- compress=True
+- progress=False

@@ -1,7 +1,0 @@
-- size=30
-- radius=3
-- sensing=periodic
-- experiment=frontier_noise
-- sensing.k=4
-- compress=True
-- progress=False

@@ -1,7 +1,0 @@
-- size=60
-- radius=3
-- sensing=heading
-- experiment=frontier_noise
-- sensing.shape=square
-- compress=True
-- progress=False

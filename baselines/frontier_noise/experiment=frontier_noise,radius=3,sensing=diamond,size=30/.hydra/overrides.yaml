@@ -1,6 +1,0 @@
-- size=30
-- radius=3
-- sensing=diamond
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=30
-- radius=3
-- sensing=periodic
-- experiment=frontier_noise
-- compress=True
-- progress=False

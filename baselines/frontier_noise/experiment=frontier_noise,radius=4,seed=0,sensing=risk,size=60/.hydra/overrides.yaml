@@ -1,0 +1,7 @@
+- size=60
+- radius=4
+- sensing=risk
+- experiment=frontier_noise
+- seed=0
+- compress=True
+- progress=False

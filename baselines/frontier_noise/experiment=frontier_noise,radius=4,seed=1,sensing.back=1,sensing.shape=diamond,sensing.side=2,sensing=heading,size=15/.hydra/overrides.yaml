@@ -1,0 +1,10 @@
+- size=15
+- radius=4
+- sensing=heading
+- experiment=frontier_noise
+- seed=1
+- sensing.shape=diamond
+- sensing.back=1
+- sensing.side=2
+- compress=True
+- progress=False

@@ -1,0 +1,12 @@
+- size=60
+- radius=4
+- sensing=risk
+- experiment=frontier_noise
+- seed=1
+- sensing.r_min=0
+- sensing.reach=2
+- sensing.hold=3
+- sensing.grow_every=4
+- sensing.shape=diamond
+- compress=True
+- progress=False

@@ -1,6 +1,0 @@
-- size=15
-- radius=4
-- sensing=fixed
-- experiment=frontier_noise
-- compress=True
-- progress=False

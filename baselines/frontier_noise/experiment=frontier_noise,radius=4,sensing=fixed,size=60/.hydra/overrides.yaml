@@ -1,6 +1,0 @@
-- size=60
-- radius=4
-- sensing=fixed
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=30
-- radius=4
-- sensing=heading
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=15
-- radius=5
-- sensing=risk
-- experiment=frontier_noise
-- compress=True
-- progress=False

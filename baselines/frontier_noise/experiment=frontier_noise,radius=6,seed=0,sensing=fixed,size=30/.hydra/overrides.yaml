@@ -1,0 +1,7 @@
+- size=30
+- radius=6
+- sensing=fixed
+- experiment=frontier_noise
+- seed=0
+- compress=True
+- progress=False

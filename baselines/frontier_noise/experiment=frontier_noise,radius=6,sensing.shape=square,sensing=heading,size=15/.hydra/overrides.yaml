@@ -1,7 +1,0 @@
-- size=15
-- radius=6
-- sensing=heading
-- experiment=frontier_noise
-- sensing.shape=square
-- compress=True
-- progress=False

@@ -1,7 +1,0 @@
-- size=60
-- radius=6
-- sensing=risk
-- experiment=frontier_noise
-- sensing.shape=square
-- compress=True
-- progress=False

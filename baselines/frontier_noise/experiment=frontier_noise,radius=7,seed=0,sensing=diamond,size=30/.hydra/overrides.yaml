@@ -1,0 +1,7 @@
+- size=30
+- radius=7
+- sensing=diamond
+- experiment=frontier_noise
+- seed=0
+- compress=True
+- progress=False

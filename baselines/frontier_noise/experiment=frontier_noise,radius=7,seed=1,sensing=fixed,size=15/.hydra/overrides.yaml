@@ -1,0 +1,7 @@
+- size=15
+- radius=7
+- sensing=fixed
+- experiment=frontier_noise
+- seed=1
+- compress=True
+- progress=False

@@ -1,7 +1,0 @@
-- size=60
-- radius=7
-- sensing=periodic
-- experiment=frontier_noise
-- sensing.k=4
-- compress=True
-- progress=False

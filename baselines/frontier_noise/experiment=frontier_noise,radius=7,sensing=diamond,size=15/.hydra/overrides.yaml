@@ -1,6 +1,0 @@
-- size=15
-- radius=7
-- sensing=diamond
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=15
-- radius=7
-- sensing=heading
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=15
-- radius=7
-- sensing=risk
-- experiment=frontier_noise
-- compress=True
-- progress=False

@@ -1,6 +1,0 @@
-- size=60
-- radius=7
-- sensing=risk
-- experiment=frontier_noise
-- compress=True
-- progress=False
