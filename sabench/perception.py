@@ -23,6 +23,9 @@ from typing import Any
 from sabench.errors import ConfigError
 from sabench.types import Cell
 
+#: The values of ``perception.share``.
+SHARES: tuple[str, ...] = ("detections", "tracks")
+
 
 @dataclass
 class IndependentPerceptionConfig:
@@ -49,6 +52,9 @@ class SharedPerceptionConfig:
     range: int = 5
     #: Cells an o-agent may send per step (null: no limit; 0: nothing is sent).
     budget_cells: int | None = None
+    #: What is sent: ``detections`` (the agents it sees now) or ``tracks`` (also the last
+    #: sighting of each x-agent its estimator holds, with its age, up to its trust horizon).
+    share: str = "detections"
 
     def validate(self) -> None:
         """Check the ranges.
@@ -56,6 +62,10 @@ class SharedPerceptionConfig:
         Raises:
             ConfigError: naming the key, the value and the rule.
         """
+        if self.share not in SHARES:
+            raise ConfigError(
+                f"'perception.share' must be one of {', '.join(SHARES)} (got {self.share!r})"
+            )
         r = self.range
         if isinstance(r, bool) or not isinstance(r, int) or r < 0:
             raise ConfigError(f"'perception.range' must be an integer >= 0 (got {r!r})")
@@ -136,5 +146,66 @@ def pool(
                     if mine is seen[j]:
                         mine = out[j] = dict(mine)
                     mine[index] = cell
+                    new[j] += 1
+    return out, sent, new
+
+
+def pool_tracks(
+    held: list[dict[int, tuple[Cell, int]] | None],
+    cells: list[Cell],
+    n_xagents: int,
+    reach: int,
+    budget: int | None,
+) -> tuple[
+    list[dict[int, tuple[Cell, int]] | None], list[tuple[tuple[int, Cell, int], ...]], list[int]
+]:
+    """``perception.share=tracks``: pool what each o-agent knows, sightings with their ages.
+
+    Args:
+        held: Per o-agent (None: arrived) percept index -> (cell, age): the agents it sees now
+            (age 0) and, for the x-agents its estimator tracks, the last sighting and its age.
+        cells, n_xagents, reach, budget: As :func:`pool`; the budget ranks x-agents first, then
+            the freshest, then the nearest to the sender.
+
+    Returns:
+        Per o-agent what it then knows (a received sighting replaces its own only where it is
+        fresher; its own cell is never taken), what each sent (index, cell, age) and how many
+        entries each received that were new or fresher.
+    """
+    m = len(held)
+    sent: list[tuple[tuple[int, Cell, int], ...]] = [()] * m
+    new = [0] * m
+    live = [k for k in range(m) if held[k] is not None]
+    if len(live) < 2 or budget == 0:
+        return held, sent, new
+    out = [dict(h) if h is not None else None for h in held]
+    for k in live:
+        own = held[k]
+        if not own:
+            continue
+        r, c = cells[k]
+        receivers = [
+            j for j in live if j != k and max(abs(cells[j][0] - r), abs(cells[j][1] - c)) <= reach
+        ]
+        if not receivers:
+            continue
+
+        def rank(item: tuple[int, Cell, int], r: int = r, c: int = c) -> tuple[bool, int, int, int]:
+            index, (xr, xc), age = item
+            return index >= n_xagents, age, max(abs(xr - r), abs(xc - c)), index
+
+        items = sorted(((i, cell, age) for i, (cell, age) in own.items()), key=rank)
+        if budget is not None:
+            items = items[:budget]
+        sent[k] = tuple(items)
+        for j in receivers:
+            mine = out[j]
+            assert mine is not None
+            for index, cell, age in items:
+                if index == n_xagents + j:
+                    continue
+                have = mine.get(index)
+                if have is None or have[1] > age:
+                    mine[index] = (cell, age)
                     new[j] += 1
     return out, sent, new

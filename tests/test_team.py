@@ -421,3 +421,50 @@ def test_what_an_oagent_receives_is_marked_in_its_window() -> None:
         for i in range(8)
     ]
     assert sum(r["comm_cells_new"] for r in rows) > 0 and checked > 0
+
+
+def test_shared_tracks_make_a_hidden_xagent_known_from_a_teammate() -> None:
+    """perception.share=tracks: a teammate's last sighting (with its age) reaches a receiver
+    that never saw the x-agent, as a sighting of that age (its flow then estimates it)."""
+    from sabench.perception import pool_tracks
+
+    held = [{0: ((2, 2), 3), 5: ((1, 1), 0)}, {0: ((4, 4), 5)}, {}, None]
+    cells = [(0, 0), (1, 1), (9, 9), (0, 1)]
+    merged, sent, new = pool_tracks(held, cells, n_xagents=4, reach=3, budget=None)
+    # o-agent 1 (index 5) skips its own cell and takes the fresher sighting of x-agent 0.
+    assert merged[1] == {0: ((2, 2), 3)} and new[1] == 1
+    assert merged[0] == {0: ((2, 2), 3), 5: ((1, 1), 0)}  # its own is fresher than 1's
+    assert merged[2] == {} and merged[3] is None  # out of range; arrived
+    assert sent[0] == ((0, (2, 2), 3), (5, (1, 1), 0)) and sent[1] == ((0, (4, 4), 5),)
+    merged, sent, _ = pool_tracks(held, cells, n_xagents=4, reach=3, budget=1)
+    assert sent[0] == ((0, (2, 2), 3),)  # x-agents first on a budget
+    # In the loop: received sightings older than now reach percepts with their ages.
+    cfg = _cfg(
+        "size=12", "radius=1", "env.n_oagents=4", "env.n_xagents=4", "perception=shared",
+        "perception.range=10", "perception.share=tracks", "env.obstacle_density=0.3",
+    )  # fmt: skip
+    parts = episode_parts(cfg)
+    agents, _ = team_agents(cfg, parts)
+    env = cfg.env.build_team(cfg.size, parts.labels.radius)
+    aged = 0
+    for agent in agents:
+        act = agent.act
+
+        def recording(percept, act=act):  # type: ignore[no-untyped-def]
+            nonlocal aged
+            aged += sum(1 for a in percept.ages.values() if a > 0)
+            return act(percept)
+
+        agent.act = recording  # type: ignore[method-assign]
+    rows = [
+        run_team_episode(env, agents, 0, i, parts.labels, EpisodeMonitor(), cfg.perception)[0]
+        for i in range(10)
+    ]
+    assert aged > 0 and sum(r["comm_cells_new"] for r in rows) > 0
+
+
+def test_bad_share_is_refused() -> None:
+    from sabench.perception import SharedPerceptionConfig
+
+    with pytest.raises(ConfigError, match=r"'perception\.share' must be one of detections, tracks"):
+        SharedPerceptionConfig(share="beliefs").validate()

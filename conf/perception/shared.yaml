@@ -10,3 +10,8 @@ name: shared
 range: 5
 # Cells an o-agent may send per step; null: no limit, 0: nothing is sent.
 budget_cells: null
+# What is sent: detections (the agents it sees now), or tracks (also the last sighting of every
+# x-agent its estimator holds within its trust horizon, with its age: a receiver takes one
+# fresher than its own as a sighting of that age, so a hidden x-agent can be known from a
+# teammate's sighting).
+share: detections

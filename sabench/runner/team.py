@@ -28,7 +28,7 @@ from sabench.controllers import BRANCH_NAMES, Branch, Briefing, Percept, Situati
 from sabench.envs.sight import sight_offsets
 from sabench.envs.team import TEAM_COLLISION_KINDS, TeamGridWorld
 from sabench.monitor import Monitor
-from sabench.perception import pool
+from sabench.perception import pool, pool_tracks
 from sabench.runner.danger import DangerTally
 from sabench.runner.episode import EpisodeLabels, process_columns
 from sabench.runner.seeding import episode_seed
@@ -152,6 +152,7 @@ def run_team_episode(
         for policy in sensing:
             policy.reset()
     shared = perception is not None and getattr(perception, "name", "independent") == "shared"
+    tracks = shared and getattr(perception, "share", "detections") == "tracks"
     blocked, width = grid.blocked, size + 2
     full = Window.square(radius)
     t = 0
@@ -183,14 +184,19 @@ def run_team_episode(
                 windows[k] = window
         own_counts = [len(s) if s is not None else 0 for s in seen]
         sent: list[tuple[tuple[int, Cell], ...]] = [()] * m
-        if shared:
+        ages: list[dict[int, int]] = [{}] * m
+        if tracks:
+            mine = seen
+            seen, ages, sent, new = share_tracks(seen, agents, t, n, pos, perception)
+        elif shared:
             mine = seen
             seen, sent, new = pool(seen, pos, n, perception.range, perception.budget_cells)
+        if shared:
             for k in range(m):
                 tallies[k].comm_sent += len(sent[k])
                 tallies[k].comm_new += new[k]
-                if new[k]:  # what it received is marked in its window, as what it sees is
-                    mark_received(obs[k], pos[k], mine[k], seen[k], radius)
+                if new[k]:  # what it received now is marked in its window, as what it sees is
+                    mark_received(obs[k], pos[k], mine[k], seen[k], radius, ages[k])
         actions: list[int | None] = [None] * m
         branches: list[int] = [Branch.SHORTEST] * m
         for k in range(m):
@@ -201,7 +207,8 @@ def run_team_episode(
             if visible:
                 tally.last_sensed = t
             t0 = clock()
-            action, branch = agent.act(Percept(t, obs[k], pos[k], visible))
+            percept = Percept(t, obs[k], pos[k], visible, ages[k]) if ages[k] else None
+            action, branch = agent.act(percept or Percept(t, obs[k], pos[k], visible))
             tally.decision_s += clock() - t0
             actions[k], branches[k] = action, branch
             _sensing_cost(tally, windows[k], pos[k], cells, n + k, blocked, width)
@@ -273,21 +280,74 @@ def run_team_episode(
     return team_row(base, rows, t, sample, decision), rows
 
 
+def share_tracks(
+    seen: list[dict[int, Cell] | None],
+    agents: Sequence[SituationalAgent],
+    t: int,
+    n: int,
+    pos: list[Cell],
+    perception: Any,
+) -> tuple[
+    list[dict[int, Cell] | None],
+    list[dict[int, int]],
+    list[tuple[tuple[int, Cell], ...]],
+    list[int],
+]:
+    """``perception.share=tracks``: each o-agent sends what it sees now and the last sighting of
+    every x-agent its estimator holds within its trust horizon, with its age; a receiver takes a
+    sighting fresher than its own (:func:`~sabench.perception.pool_tracks`) and hands it to its
+    flow as a sighting of that age (an estimate when older than now).
+
+    Returns:
+        Per o-agent the percept's cells and their ages (received sightings older than now),
+        what each sent (index, cell) and how many entries each received that were new.
+    """
+    held: list[dict[int, tuple[Cell, int]] | None] = []
+    for k, own in enumerate(seen):
+        if own is None:
+            held.append(None)
+            continue
+        mine = {i: (cell, 0) for i, cell in own.items()}
+        agent = agents[k]
+        for i, track in getattr(agent.estimator, "tracks", {}).items():
+            age = t - track.t
+            if i < n and i not in mine and 0 < age <= agent.trust_horizon:
+                mine[i] = (track.cell, age)
+        held.append(mine)
+    merged, sent3, new = pool_tracks(held, pos, n, perception.range, perception.budget_cells)
+    visible: list[dict[int, Cell] | None] = []
+    ages: list[dict[int, int]] = []
+    for k, out in enumerate(merged):
+        if out is None:
+            visible.append(None)
+            ages.append({})
+            continue
+        before = held[k] or {}
+        cells = {
+            i: cell for i, (cell, age) in out.items() if age == 0 or before.get(i) != (cell, age)
+        }
+        visible.append(cells)
+        ages.append({i: out[i][1] for i in cells if out[i][1] > 0})
+    sent = [tuple((i, cell) for i, cell, _age in items) for items in sent3]
+    return visible, ages, sent, new
+
+
 def mark_received(
     row: np.ndarray,
     pos: Cell,
     own: dict[int, Cell] | None,
     merged: dict[int, Cell] | None,
     radius: int,
+    ages: dict[int, int] | None = None,
 ) -> None:
     """Mark in an o-agent's observation ``row`` the cells it received from teammates (in
-    ``merged``, not in ``own``) that lie inside its window: a DQN reads them as it reads the
-    agents it sees."""
+    ``merged``, not in ``own``, sensed now: an older sighting is an estimate) that lie inside
+    its window: a DQN reads them as it reads the agents it sees."""
     if own is None or merged is None:
         return
     w = 2 * radius + 1
     for i, (r, c) in merged.items():
-        if i in own:
+        if i in own or (ages and ages.get(i)):
             continue
         dr, dc = r - pos[0], c - pos[1]
         if -radius <= dr <= radius and -radius <= dc <= radius:
