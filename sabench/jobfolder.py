@@ -159,6 +159,7 @@ ADDED_DEFAULTS: dict[str, Any] = {
     "estimator.max_gap": 0,
     "env.stay_action": False,
     "perception.name": "independent",
+    "perception.share": "detections",
     # Before meetings were events a shared ride collided at every step.
     "env.oagent_conflicts": "every_step",
 }
