@@ -232,12 +232,13 @@ def selection_table(table: pd.DataFrame) -> pd.DataFrame:
             if conf.empty:
                 note = "no confirmation episodes"
             elif family != "fixed":
+                star_ok = star_conf is not None and star_conf["verdict"] == ni.AS_SAFE
                 if star is None:
                     note = "no r*: no fixed radius below the widest is as safe"
-                elif star_conf is None or star_conf["verdict"] != ni.AS_SAFE:
-                    note = "r* not confirmed"
                 elif not confirmed:
-                    note = "not confirmed"
+                    note = "not confirmed" + ("" if star_ok else "; nor is r*")
+                elif not star_ok:
+                    note = "r* not confirmed"
                 elif star_conf["cells_per_step"] <= 0:
                     note = "r* senses nothing: no ratio"
                 else:
