@@ -138,10 +138,10 @@ bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tabl
 
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)
 	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) baselines/trust/trust \
-	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports
-	$(PY) -m sabench.report baselines/controllers --out reports/controllers
-	$(PY) -m sabench.report baselines/team --out reports/team
-	$(PY) -m sabench.report baselines/awareness --out reports/awareness
+	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports \
+	  --then baselines/controllers --out reports/controllers \
+	  --then baselines/team --out reports/team \
+	  --then baselines/awareness --out reports/awareness
 
 baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference runs in baselines/, then reports/
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \

@@ -4,303 +4,21 @@ from __future__ import annotations
 
 import io
 import json
-import math
+import sys
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from sabench.errors import ResultsError
 from sabench.io import atomic_write_text
-from sabench.report import (
-    awareness,
-    coverage,
-    frontier,
-    horizons,
-    lead,
-    manifest,
-    paper,
-    scorecard,
-    sweep,
-    team,
-)
-from sabench.report import trust as trust_evidence
-from sabench.report.aggregate import (
-    CELL_KEYS,
-    METRICS,
-    bootstrap_ci,
-    paired_baseline,
-    paired_differences,
-    summarize,
-)
+from sabench.report import clock, coverage, drawer, manifest, paper, scorecard, team
+from sabench.report.aggregate import CELL_KEYS, METRICS, bootstrap_ci, summarize
 from sabench.report.collect import Job, find_jobs, load_episodes
-from sabench.report.render import (
-    markdown_table,
-    paired_markdown,
-    results_markdown,
-    write_summary,
-)
-
-
-def _cell_of(job: Job) -> dict[str, object]:
-    cfg = job.config or {}
-    env = cfg.get("env") or {}
-    return {
-        "controller": (cfg.get("controller") or {}).get("name"),
-        "estimator": (cfg.get("estimator") or {}).get("name"),
-        "size": cfg.get("size"),
-        "radius": cfg.get("radius"),
-        "n_xagents": env.get("n_xagents"),
-        "obstacle_density": env.get("obstacle_density"),
-        "epsilon": env.get("epsilon"),
-        "xagent_policy": env.get("xagent_policy"),
-        "trust_horizon": cfg.get("trust_horizon"),
-    }
-
-
-def mark_incomplete(summary: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
-    """Add a ``status`` column; blank the numbers of cells that a failed or missing job belongs to.
-
-    A cell with a failed job is not averaged over its remaining jobs: its numbers would describe
-    a different sample than the one asked for.
-    """
-    summary = summary.copy()
-    summary["status"] = "ok"
-    bad = [j for j in jobs if j.status != "complete"]
-    metric_cols = [c for c in summary.columns if any(c.startswith(m.column + "_") for m in METRICS)]
-    extra = []
-    for job in bad:
-        cell = {k: v for k, v in _cell_of(job).items() if v is not None}
-        if not {"controller", "estimator", "size", "radius"} <= set(cell) or summary.empty:
-            continue
-        match = pd.Series(True, index=summary.index)
-        for key, value in cell.items():
-            if key in summary.columns:
-                match &= summary[key].astype(str) == str(value)
-        if match.any():
-            summary.loc[match, metric_cols] = math.nan
-            summary.loc[match, "status"] = f"incomplete ({job.status} job)"
-        else:
-            shown = {k: v for k, v in cell.items() if k in summary.columns}
-            extra.append({**shown, "episodes": 0, "jobs": 0, "status": f"{job.status} job"})
-    if extra:
-        summary = pd.concat([summary, pd.DataFrame(extra)], ignore_index=True)
-    return summary
-
-
-def _horizon_section(
-    jobs: list[Job], out_dir: Path, seed: int
-) -> tuple[str, pd.DataFrame, float, str]:
-    """Write the estimator CSVs and figures; return the Markdown section ('' if no such job),
-    the trust horizons, R_max and the lead's part (:func:`lead.horizon_lead`)."""
-    done = horizons.horizon_jobs(jobs)
-    if not done:
-        return "", pd.DataFrame(), 0.3, ""
-    table, cov = coverage.split_methods(horizons.load_with_settings(done, "horizons.csv"))
-    keys = [*horizons.split_keys(table), "horizon"]
-    dup = table.duplicated(subset=keys, keep=False)
-    if dup.any():
-        names = sorted(set(table.loc[dup, "job"]))
-        raise ResultsError(
-            f"the same estimator and settings appear in several horizon jobs ({', '.join(names)}); "
-            "report them separately"
-        )
-    thresholds, r_max = horizons.thresholds_of(done)
-    trust = horizons.trust_table(table, thresholds)
-    per_traj = horizons.load_with_settings(done, "horizon_episodes.csv")
-    labels = table.drop_duplicates("job").set_index("job")
-    for key in horizons.SPLIT_KEYS:
-        if key in labels and key not in per_traj:
-            per_traj[key] = per_traj["job"].map(labels[key])
-    pairs = horizons.paired(per_traj, seed)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    figs = horizons.figures(table, r_max, out_dir)
-    joint = horizons.load_with_settings(done, "coverage_joint.csv")
-    alpha = float(coverage.meta_alpha(done))
-    frames = [
-        ("horizons.csv", table),
-        ("trust_horizons.csv", trust),
-        ("paired_estimators.csv", pairs),
-    ]
-    coverage_text = ""
-    if not cov.empty:
-        figs.append(coverage.coverage_figure(cov, horizons.split_keys(table), alpha, out_dir))
-        frames += [("coverage.csv", cov), ("coverage_joint.csv", joint)]
-        coverage_text = coverage.coverage_markdown(cov, joint, horizons.split_keys(table), alpha)
-    for name, frame in frames:
-        buf = io.StringIO()
-        frame.to_csv(buf, index=False, float_format="%.6g")
-        atomic_write_text(out_dir / name, buf.getvalue())
-    first = done[0].path
-    meta = json.loads((first / "metadata.json").read_text()) if first else {}
-    risk = meta.get("config", {}).get("risk", {})
-    text = horizons.horizon_markdown(
-        table,
-        trust,
-        pairs,
-        [float(x) for x in risk.get("severities", [0.0, 0.5, 1.0])],
-        int(risk.get("near_distance", 1)),
-        r_max,
-        figs,
-    )
-    return text + coverage_text, trust, r_max, lead.horizon_lead(table, trust, r_max)
-
-
-@dataclass
-class SourceResult:
-    """What one source (a run or sweep folder) gave the report.
-
-    Attributes:
-        source: The folder.
-        jobs: Its jobs, complete or not.
-        episodes: Its navigation episodes (empty: none).
-        figures: Its jobs' whole-job psutil figures (:func:`paper.job_figures`).
-        fig4_cells: Its Fig. 4 cell table (empty unless it has that shape).
-        trust: Its trust horizons (empty unless it holds a horizon study).
-        r_max: The R_max of its horizon study.
-        markdown: Its sections for README.md.
-        danger: Its danger table by age (:func:`coverage.danger_section`).
-        lead: What it varied and its headline, for the top of README.md (:mod:`lead`).
-    """
-
-    source: Path
-    jobs: list[Job]
-    episodes: pd.DataFrame
-    figures: pd.DataFrame
-    fig4_cells: pd.DataFrame
-    trust: pd.DataFrame
-    r_max: float
-    markdown: str
-    danger: pd.DataFrame = field(default_factory=pd.DataFrame)
-    lead: str = ""
-
-    @property
-    def paper_shaped(self) -> bool:
-        """Whether it has the shape of a paper figure: Fig. 4 (sizes x radii), Fig. 5 (sizes
-        beside the shortest path) or Fig. 6 (a horizon study)."""
-        return paper.is_fig4(self.episodes) or paper.is_fig5(self.episodes) or not self.trust.empty
-
-
-def _compile_source(
-    source: Path, out_dir: Path, prefix: str, seed: int, n_boot: int
-) -> SourceResult:
-    """Write one source's files into ``out_dir``; return what the README and scorecard need."""
-    jobs = find_jobs(source)
-    episodes = load_episodes(jobs)
-    summary = (
-        summarize(episodes, seed=seed, n_boot=n_boot) if not episodes.empty else pd.DataFrame()
-    )
-    if not summary.empty:
-        summary = mark_incomplete(summary, jobs)
-    sections = []
-    readme = []
-    fig4 = pd.DataFrame()
-    figures = paper.job_figures(jobs)
-    if paper.is_fig4(episodes):
-        text, fig4 = paper.fig4_section(episodes, jobs, out_dir, prefix)
-        readme.append(text)
-    if paper.is_fig5(episodes):
-        text, _ = paper.fig5_section(episodes, out_dir, prefix, seed=seed, n_boot=n_boot)
-        readme.append(text)
-    elif not episodes.empty and paper.other_keys(episodes) and episodes["size"].nunique() > 1:
-        readme.append(
-            "The Fig. 4 / Fig. 5 analogues and the scorecard leave this source out: besides "
-            f"controller, size and radius, {', '.join(paper.other_keys(episodes))} vary, and "
-            "they would be averaged together. Report each setting as its own sweep; every cell "
-            f"is in `{prefix}summary.md`.\n\n"
-        )
-    is_awareness = awareness.applies(episodes, jobs)
-    # An awareness study varies the sensing regime too, but pairs estimators, not policies.
-    is_frontier = not episodes.empty and not is_awareness and frontier.is_frontier(episodes)
-    if is_frontier:
-        readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
-    if not episodes.empty and team.is_team(episodes):
-        readme.append(team.team_section(episodes, out_dir, prefix, seed, n_boot))
-    if not summary.empty and not paper.is_fig4(episodes) and not paper.is_fig5(episodes):
-        # A sweep of no figure's shape (or a single run): its table, and each swept key (a
-        # frontier's keys are the policies' own parameters: its frontier section shows them).
-        readme.append(results_markdown(summary, prefix))
-        if not is_frontier:
-            text, _ = sweep.sweep_section(episodes, summary, out_dir, prefix, seed, n_boot)
-            readme.append(text)
-    baseline = paired_baseline(episodes) if not episodes.empty else None
-    if baseline is not None:
-        pairs = paired_differences(episodes, baseline=baseline, seed=seed, n_boot=n_boot)
-        if not pairs.empty:
-            buf = io.StringIO()
-            pairs.to_csv(buf, index=False, float_format="%.6g")
-            out_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(out_dir / "paired_controllers.csv", buf.getvalue())
-            sections.append(paired_markdown(pairs))
-            if len(pairs) > 30:  # the README pools sizes; every cell is in the CSV
-                pooled = paired_differences(
-                    episodes, baseline=baseline, seed=seed, n_boot=n_boot, pool=("size",)
-                )
-                readme.append(
-                    paired_markdown(pooled, pooled_over="size")
-                    + f"Per size as well: `{prefix}paired_controllers.csv`.\n\n"
-                )
-            else:
-                readme.append(sections[-1])
-    inloop = horizons.load([j for j in jobs if j.status == "complete"], "inloop.csv")
-    if not inloop.empty:
-        sections.append(horizons.inloop_markdown(inloop))
-    study = awareness.table(episodes, jobs, seed, n_boot) if is_awareness else None
-    if study is not None and not study.empty:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        awareness.write(study, out_dir, atomic_write_text)
-        readme.append(awareness.markdown(study).replace("`awareness.", f"`{prefix}awareness."))
-    # In an awareness study the evidence of each setting against none is the study's table.
-    plain = not episodes.empty and (study is None or study.empty)
-    evidence = trust_evidence.evidence(episodes, jobs, seed, n_boot) if plain else None
-    if evidence is not None and not evidence.empty:
-        buf = io.StringIO()
-        evidence.to_csv(buf, index=False, float_format="%.6g")
-        out_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out_dir / "trust_evidence.csv", buf.getvalue())
-        readme.append(trust_evidence.evidence_markdown(evidence))
-    danger_text, danger_ages = coverage.danger_section(jobs, out_dir, seed)
-    if danger_text:
-        sections.append(danger_text)
-    horizon_text, trust, r_max, horizon_lead = _horizon_section(jobs, out_dir, seed)
-    horizon_text += coverage.inloop_coverage_section(jobs, out_dir)
-    sections.append(horizon_text)
-    readme.append(horizon_text.replace("](fig_", f"]({prefix}fig_"))
-    write_summary(summary, jobs, source, out_dir, extra="".join(sections))
-    bad = [j for j in jobs if j.status != "complete"]
-    if bad:
-        readme.insert(
-            0,
-            "**Jobs not complete** (their cells are marked in the tables and none of their "
-            "numbers is averaged in):\n\n"
-            + markdown_table(
-                ["job", "status", "why"],
-                [[j.name, j.status, (j.error or "–").splitlines()[0]] for j in bad],
-            )
-            + "\n",
-        )
-    navigation_lead = (
-        lead.navigation_lead(episodes, summary, lead.headline(episodes, seed, n_boot))
-        if not episodes.empty and not summary.empty
-        else ""
-    )
-    if bad:
-        navigation_lead += (
-            f"{len(bad)} job(s) not complete: their cells are marked in the tables below.\n\n"
-        )
-    return SourceResult(
-        source,
-        jobs,
-        episodes,
-        figures,
-        fig4,
-        trust,
-        r_max,
-        "".join(readme),
-        danger_ages,
-        lead.source_lead(source, navigation_lead, horizon_lead),
-    )
+from sabench.report.render import markdown_table
+from sabench.report.source import SourceResult, compile_source, mark_incomplete
 
 
 def _section_names(sources: list[Path]) -> list[str]:
@@ -323,6 +41,7 @@ def compile_report(
     n_boot: int = 2000,
     force: bool = False,
     with_scorecard: bool = False,
+    workers: int | None = drawer.WORKERS,
 ) -> list[Job]:
     """Read every job under each source and write the report into ``out_dir``.
 
@@ -345,6 +64,9 @@ def compile_report(
         force: Write into a folder that holds files no report wrote (they are kept, or
             overwritten where the report writes a file of the same name).
         with_scorecard: Write the scorecard even where no source has a paper figure's shape.
+        workers: Processes that compile the sources side by side, or for one source draw its
+            figures while its tables are made (:mod:`sabench.report.drawer`; None or 0: all in
+            this process).
 
     Returns:
         The jobs found, complete or not, of every source.
@@ -355,25 +77,121 @@ def compile_report(
             (and not ``force``). Nothing in ``out_dir`` changes then.
     """
     sources = [source] if isinstance(source, Path) else list(source)
-    if not sources:
+    spec = Report(tuple(sources), out_dir, seed, n_boot, force, with_scorecard)
+    return compile_reports([spec], workers)[0]
+
+
+@dataclass(frozen=True)
+class Report:
+    """One report of :func:`compile_reports`: the arguments of :func:`compile_report`."""
+
+    sources: tuple[Path, ...]
+    out_dir: Path
+    seed: int = 0
+    n_boot: int = 2000
+    force: bool = False
+    with_scorecard: bool = False
+
+
+def compile_reports(
+    reports: Sequence[Report], workers: int | None = drawer.WORKERS
+) -> list[list[Job]]:
+    """Write several reports in one run, each as :func:`compile_report` writes it, their sources
+    compiled side by side (the largest first) by ``workers`` processes.
+
+    Every report is checked before anything is compiled, and nothing is published before every
+    source of every report has compiled: a failure leaves every report folder as it was. The
+    reports are then published last first (``reports/awareness/`` before ``reports/``, which
+    leaves the reports nested in it alone).
+
+    Returns:
+        Per report, the jobs found, complete or not, of every source.
+    """
+    if any(not r.sources for r in reports):
         raise ResultsError("no source folder to report")
-    names = _section_names(sources)
+    names = [_section_names(list(r.sources)) for r in reports]
+    folders: list[Path] = []
+    results: list[dict[int, SourceResult]] = [{} for _ in reports]
+    started = time.perf_counter()
 
-    def build(folder: Path) -> list[Job]:
-        results = []
-        for src, name in zip(sources, names, strict=True):
-            prefix = f"{name}/" if name else ""
-            results.append(_compile_source(src, folder / name, prefix, seed, n_boot))
-        checks = None
-        if with_scorecard or any(r.paper_shaped for r in results):
-            checks = _scorecard(results, seed)
-            buf = io.StringIO()
-            scorecard.table(checks).to_csv(buf, index=False)
-            atomic_write_text(folder / "scorecard.csv", buf.getvalue())
-        atomic_write_text(folder / "README.md", readme_markdown(results, checks))
-        return [job for r in results for job in r.jobs]
+    def compile_all() -> None:
+        calls = [(k, i) for k, r in enumerate(reports) for i in range(len(r.sources))]
+        calls.sort(key=lambda c: -_size(reports[c[0]].sources[c[1]]))  # largest first
+        args = [
+            (
+                reports[k].sources[i],
+                folders[k] / names[k][i],
+                f"{names[k][i]}/" if names[k][i] else "",
+                reports[k].seed,
+                reports[k].n_boot,
+            )
+            for k, i in calls
+        ]
+        # One source: its figures drawn beside its tables; several: side by side, each
+        # source's figures drawn by the next free worker.
+        lone = len(calls) == 1
+        with drawer.workers(workers if lone else None):
+            for j, result, times in drawer.each(_compile, args, None if lone else workers):
+                k, i = calls[j]
+                results[k][i] = result
+                print(_progress(result, times), file=sys.stderr, flush=True)
 
-    return manifest.write_report(out_dir, sources, build, subfolders=names, force=force)
+    def build(k: int, folder: Path) -> list[Job]:
+        folders.append(folder)
+        if k + 1 < len(reports):
+            later = reports[k + 1]
+            jobs[k + 1] = manifest.write_report(
+                later.out_dir,
+                later.sources,
+                lambda f: build(k + 1, f),
+                subfolders=names[k + 1],
+                force=later.force,
+            )
+        else:
+            compile_all()
+        return _finish(
+            reports[k], folder, [results[k][i] for i in range(len(reports[k].sources))], started
+        )
+
+    jobs: dict[int, list[Job]] = {}
+    first = reports[0]
+    jobs[0] = manifest.write_report(
+        first.out_dir, first.sources, lambda f: build(0, f), subfolders=names[0], force=first.force
+    )
+    return [jobs[k] for k in range(len(reports))]
+
+
+def _finish(report: Report, folder: Path, results: list[SourceResult], started: float) -> list[Job]:
+    """The report's scorecard and README, once its sources are compiled; its jobs."""
+    checks = None
+    if report.with_scorecard or any(r.paper_shaped for r in results):
+        checks = _scorecard(results, report.seed)
+        buf = io.StringIO()
+        scorecard.table(checks).to_csv(buf, index=False)
+        atomic_write_text(folder / "scorecard.csv", buf.getvalue())
+    atomic_write_text(folder / "README.md", readme_markdown(results, checks))
+    elapsed = time.perf_counter() - started
+    print(clock.total_line(len(results), elapsed, report.out_dir), file=sys.stderr)
+    return [job for r in results for job in r.jobs]
+
+
+def _compile(source: Path, out_dir: Path, prefix: str, seed: int, n_boot: int) -> SourceResult:
+    """:func:`compile_source`, its figures drawn (:func:`drawer.wait`) before it returns; in a
+    worker process, what the front page reads of it (:meth:`SourceResult.slim`)."""
+    result = compile_source(source, out_dir, prefix, seed, n_boot)
+    drawer.wait()
+    return result.slim() if drawer.in_worker() else result
+
+
+def _size(source: Path) -> int:
+    """Bytes of a source's episodes files: which source takes longest to report."""
+    return sum(f.stat().st_size for f in source.rglob("episodes.csv*") if f.is_file())
+
+
+def _progress(result: SourceResult, times: dict[str, float]) -> str:
+    """The progress line of a source just compiled (:func:`clock.progress_line`)."""
+    read = result.read if result.read >= 0 else len(result.episodes)
+    return clock.progress_line(result.source, len(result.jobs), read, times)
 
 
 def _pick(results: list[SourceResult], ok: Callable[[pd.DataFrame], bool], prefer=None):  # type: ignore[no-untyped-def]
@@ -543,8 +361,11 @@ __all__ = [
     "CELL_KEYS",
     "METRICS",
     "Job",
+    "Report",
+    "SourceResult",
     "bootstrap_ci",
     "compile_report",
+    "compile_reports",
     "find_jobs",
     "load_episodes",
     "mark_incomplete",

@@ -18,6 +18,13 @@ holds files its manifest does not list, naming them, unless ``--force``; a new o
 one holding an earlier report, is fine (the earlier report's files that the new one does not write
 again are removed). A sub-folder holding its own manifest is another report and is left alone.
 
+``--then`` starts another report of the same run: ``PATH... --out DIR --then PATH... --out DIR``
+(``make report`` writes its four reports so). The sources of every report are compiled side by
+side, and nothing is published before all of them have compiled.
+
+While it runs it prints to stderr one line per source as the source is done (jobs, episodes, and
+the seconds spent reading, on tables and on figures) and one per report.
+
 Exit status: 0 all jobs complete; 3 some jobs failed, were interrupted or are missing (the report
 says which and still covers the others); 2 the results cannot be reported (none, mixed schemas,
 duplicates) or DIR holds files that are not the report's.
@@ -30,7 +37,7 @@ import sys
 from pathlib import Path
 
 from sabench.errors import ResultsError
-from sabench.report import compile_report
+from sabench.report import Report, compile_reports
 from sabench.report.manifest import SHOWN, foreign_files, read_manifest
 from sabench.text import plain
 
@@ -96,8 +103,7 @@ def output_folder(sources: list[Path], out: Path | None) -> Path:
     return sources[0] / DEFAULT_SUBFOLDER
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m sabench.report",
         description=plain(__doc__),
@@ -125,38 +131,62 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     parser.add_argument("--boot", type=int, default=2000, help="bootstrap resamples")
-    args = parser.parse_args(argv)
+    parser.add_argument(
+        "--then",
+        action="store_true",
+        help="what follows is another report of the same run (its own PATHs and options)",
+    )
+    return parser
+
+
+def _segments(argv: list[str]) -> list[list[str]]:
+    """The command line cut at each ``--then``: one argument list per report."""
+    out: list[list[str]] = [[]]
+    for arg in argv:
+        if arg == "--then":
+            out.append([])
+        else:
+            out[-1].append(arg)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    parser = _parser()
+    segments = _segments(sys.argv[1:] if argv is None else list(argv))
+    parsed = [parser.parse_args(part) for part in segments]
     try:
-        sources = args.path or [latest_run(Path("outputs"))]
-        out = output_folder(sources, args.out)
-        jobs = compile_report(
-            sources,
-            out,
-            seed=args.seed,
-            n_boot=args.boot,
-            force=args.force,
-            with_scorecard=args.scorecard,
-        )
+        specs = []
+        for args in parsed:
+            sources = args.path or [latest_run(Path("outputs"))]
+            out = output_folder(sources, args.out)
+            specs.append(
+                Report(tuple(sources), out, args.seed, args.boot, args.force, args.scorecard)
+            )
+        found = compile_reports(specs)
     except ResultsError as err:
         print(f"sabench.report: error: {err}", file=sys.stderr)
         return 2
-    bad = [j for j in jobs if j.status != "complete"]
-    names = ", ".join(str(s) for s in sources)
-    print(f"wrote {out / 'README.md'} and its tables from {names} ({len(jobs)} jobs)")
-    if args.force:
-        kept = foreign_files(out, read_manifest(out) or set())
-        if kept:
-            shown = ", ".join(kept[:SHOWN]) + (
-                f" and {len(kept) - SHOWN} more" if len(kept) > SHOWN else ""
-            )
-            print(
-                f"sabench.report: --force kept {len(kept)} file(s) in {out} that no report wrote "
-                f"({shown}); the next report there needs --force again",
-                file=sys.stderr,
-            )
-    for job in bad:
-        print(f"sabench.report: job {job.name} is {job.status}: {job.error}", file=sys.stderr)
-    return 3 if bad else 0
+    status = 0
+    for spec, args, jobs in zip(specs, parsed, found, strict=True):
+        bad = [j for j in jobs if j.status != "complete"]
+        names = ", ".join(str(s) for s in spec.sources)
+        print(f"wrote {spec.out_dir / 'README.md'} and its tables from {names} ({len(jobs)} jobs)")
+        if args.force:
+            kept = foreign_files(spec.out_dir, read_manifest(spec.out_dir) or set())
+            if kept:
+                shown = ", ".join(kept[:SHOWN]) + (
+                    f" and {len(kept) - SHOWN} more" if len(kept) > SHOWN else ""
+                )
+                print(
+                    f"sabench.report: --force kept {len(kept)} file(s) in {spec.out_dir} that no "
+                    f"report wrote ({shown}); the next report there needs --force again",
+                    file=sys.stderr,
+                )
+        for job in bad:
+            print(f"sabench.report: job {job.name} is {job.status}: {job.error}", file=sys.stderr)
+        status = 3 if bad else status
+    return status
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from sabench.report import boot
+
 #: Columns that define a cell of the summary, always present.
 CELL_KEYS: tuple[str, ...] = ("controller", "estimator", "size", "radius")
 #: Further config columns that split cells when they vary within a report.
@@ -122,11 +124,14 @@ def summarize(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.D
         seed: Seed of the bootstrap, so the same results give the same report.
         n_boot: Bootstrap resamples per interval.
     """
-    episodes = episodes.copy()
+    keys = cell_keys(episodes)
+    # The keys, the job and the metrics: a copy of those columns, not of the whole table.
+    needed = [*keys, "job", *(m.column for m in METRICS)]
+    episodes = episodes[[c for c in dict.fromkeys(needed) if c in episodes]].copy()
     episodes["success"] = episodes["success"].astype(float)
     episodes["time_to_destination"] = episodes["steps"].where(episodes["success"] > 0)
-    keys = cell_keys(episodes)
     rows = []
+    columns: list[np.ndarray] = []
     for cell, group in episodes.groupby(keys, sort=True):
         row: dict[str, object] = dict(zip(keys, cell, strict=True))
         row["episodes"] = len(group)
@@ -135,14 +140,19 @@ def summarize(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.D
             if metric.column not in group:
                 continue
             x = group[metric.column].to_numpy(dtype=float)
-            lo, hi = bootstrap_ci(x, _rng(seed, cell, metric.column), n_boot)
+            columns.append(x)
             valid = x[~np.isnan(x)]
             row[f"{metric.column}_n"] = valid.size
             row[f"{metric.column}_mean"] = valid.mean() if valid.size else float("nan")
             row[f"{metric.column}_std"] = valid.std(ddof=1) if valid.size > 1 else float("nan")
-            row[f"{metric.column}_lo"] = lo
-            row[f"{metric.column}_hi"] = hi
+            row[f"{metric.column}_lo"] = row[f"{metric.column}_hi"] = float("nan")
         rows.append(row)
+    # Every interval at once: the cells' episodes are resampled together (sabench.report.boot).
+    bounds = iter(boot.intervals(columns, seed, n_boot))
+    for row in rows:
+        for metric in METRICS:
+            if f"{metric.column}_lo" in row:
+                row[f"{metric.column}_lo"], row[f"{metric.column}_hi"] = next(bounds)
     return pd.DataFrame(rows)
 
 
@@ -186,6 +196,7 @@ def paired_differences(
     keys = [k for k in cell_keys(episodes) if k != "controller" and k not in own]
     base = episodes[episodes["controller"] == baseline]
     rows = []
+    columns: list[np.ndarray] = []
     others = episodes[episodes["controller"] != baseline]
     shown = [k for k in keys if k not in pool]
     for (name, *variant), side in others.groupby(["controller", *own], sort=True):
@@ -209,11 +220,13 @@ def paired_differences(
                 if metric not in group:
                     continue
                 d = group[metric].to_numpy(float) - group[f"{metric}_base"].to_numpy(float)
-                lo, hi = bootstrap_ci(d, _rng(seed, other, cell, metric), n_boot)
-                row[f"{metric}_diff"], row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = (
-                    float(d.mean()),
-                    lo,
-                    hi,
-                )
+                columns.append(d)
+                row[f"{metric}_diff"] = float(d.mean())
+                row[f"{metric}_diff_lo"] = row[f"{metric}_diff_hi"] = float("nan")
             rows.append(row)
+    bounds = iter(boot.intervals(columns, seed, n_boot))
+    for row in rows:
+        for metric in PAIRED_METRICS:
+            if f"{metric}_diff_lo" in row:
+                row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = next(bounds)
     return pd.DataFrame(rows)

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sabench.report import boot, drawer
 from sabench.report.collect import Job, job_config, setting_text
 from sabench.report.render import markdown_table
 
@@ -50,6 +51,8 @@ STEPS_SLACK = 0.5
 CELL: tuple[str, ...] = ("regime", "size", "estimator", "budget", "belief", "seed")
 #: The episodes that pair: same world, same o-agent.
 PAIR: tuple[str, ...] = ("episode", "controller")
+#: The episodes' columns a regime is read from (:func:`regime_label`).
+LABELLED: tuple[str, ...] = ("radius", "sensing", "sensing_k", "detect_prob", "sensing_delay")
 
 
 def regime_label(radius: int, sensing: str, k: object, detect: float, delay: int) -> str:
@@ -82,77 +85,116 @@ def _job_settings(jobs: list[Job]) -> dict[str, tuple[str, str]]:
 def applies(episodes: pd.DataFrame, jobs: list[Job]) -> bool:
     """Whether the source is an awareness study: estimators beside none, and more than one
     regime or budget (where the plain trust evidence's pairing would be ambiguous)."""
+    return _study(episodes, jobs) is not None
+
+
+def _study(episodes: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame | None:
+    """The episodes' :func:`_labels` where the source is an awareness study (else None)."""
     if episodes.empty or "estimator" not in episodes:
-        return False
-    names = set(episodes["estimator"])
+        return None
+    names = set(episodes["estimator"].unique())
     if "none" not in names or names == {"none"}:
-        return False
-    cells = _cells(episodes, jobs)
+        return None
+    labels = _labels(episodes, jobs)
+    cells = pd.concat([episodes[["estimator", "size", "seed"]], labels], axis=1)
     none = cells[cells["estimator"] == "none"]
-    return len(none.drop_duplicates(["regime", "budget", "size", "seed"])) > len(
+    varies = len(none.drop_duplicates(["regime", "budget", "size", "seed"])) > len(
         none.drop_duplicates(["size", "seed"])
     )
+    return labels if varies else None
 
 
-def _cells(episodes: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
-    eps = episodes.copy()
+def _labels(episodes: pd.DataFrame, jobs: list[Job]) -> pd.DataFrame:
+    """The regime, budget and belief of every episode (index: the episodes'), each computed
+    once per distinct setting rather than once per episode."""
     settings = _job_settings(jobs)
-    # Results written before a column existed had its default.
-    n = len(eps)
-    sensing = eps["sensing"] if "sensing" in eps else pd.Series(["fixed"] * n, index=eps.index)
-    k = eps["sensing_k"] if "sensing_k" in eps else pd.Series([""] * n, index=eps.index)
-    detect = eps["detect_prob"] if "detect_prob" in eps else pd.Series([1.0] * n, index=eps.index)
-    delay = eps["sensing_delay"] if "sensing_delay" in eps else pd.Series([0] * n, index=eps.index)
-    eps["regime"] = [
+    n = len(episodes)
+    frame = pd.DataFrame(
+        {
+            "radius": episodes["radius"],
+            # Results written before a column existed had its default.
+            "sensing": episodes["sensing"] if "sensing" in episodes else ["fixed"] * n,
+            "k": episodes["sensing_k"] if "sensing_k" in episodes else [""] * n,
+            "detect": episodes["detect_prob"] if "detect_prob" in episodes else [1.0] * n,
+            "delay": episodes["sensing_delay"] if "sensing_delay" in episodes else [0] * n,
+            "job": episodes["job"],
+            "estimator": episodes["estimator"],
+        },
+        index=episodes.index,
+    )
+    # Numbered in the order they first appear: the first row of each is its label's place.
+    codes = frame.groupby(list(frame.columns), dropna=False, sort=False).ngroup().to_numpy()
+    firsts = frame[~pd.Series(codes).duplicated().to_numpy()]
+    regime = [
         regime_label(r, s, kk, p, d)
-        for r, s, kk, p, d in zip(eps["radius"], sensing, k, detect, delay, strict=True)
+        for r, s, kk, p, d in zip(
+            firsts["radius"],
+            firsts["sensing"],
+            firsts["k"],
+            firsts["detect"],
+            firsts["delay"],
+            strict=True,
+        )
     ]
-    eps["budget"] = [settings.get(j, ("eq. 9", ""))[0] for j in eps["job"]]
-    eps["belief"] = [
+    budget = [settings.get(j, ("eq. 9", ""))[0] for j in firsts["job"]]
+    belief = [
         "-" if e == "none" else settings.get(j, ("", "distribution"))[1]
-        for j, e in zip(eps["job"], eps["estimator"], strict=True)
+        for j, e in zip(firsts["job"], firsts["estimator"], strict=True)
     ]
-    return eps
-
-
-def _boot(values: np.ndarray, idx: np.ndarray) -> tuple[float, float]:
-    lo, hi = np.quantile(values[idx].mean(axis=1), [0.025, 0.975])
-    return float(lo), float(hi)
+    return pd.DataFrame(
+        {
+            "regime": np.array(regime, dtype=object)[codes],
+            "budget": np.array(budget, dtype=object)[codes],
+            "belief": np.array(belief, dtype=object)[codes],
+        },
+        index=episodes.index,
+    )
 
 
 def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000) -> pd.DataFrame:
     """``awareness.csv`` (module docstring); empty where the source is no awareness study."""
-    if not applies(episodes, jobs):
+    labels = _study(episodes, jobs)
+    if labels is None:
         return pd.DataFrame()
-    eps = _cells(episodes, jobs)
-    rng = np.random.default_rng(seed)
-    rows: list[dict[str, object]] = []
     metrics = (("collisions", "collisions_agent"), ("steps", "steps"))
+    # The columns the table reads (the whole episodes table would be copied at every merge).
+    needed = [*(c for c in CELL if c in episodes), *PAIR, *(col for _, col in metrics)]
+    eps = episodes[list(dict.fromkeys(needed))].assign(
+        regime=labels["regime"].tolist(),
+        budget=labels["budget"].tolist(),
+        belief=labels["belief"].tolist(),
+    )
+    rows: list[dict[str, object]] = []
     none = eps[eps["estimator"] == "none"]
+    twins = {key: g for key, g in none.groupby(["regime", "size", "budget", "seed"], sort=False)}
+    columns: list[np.ndarray] = []
+    slots: list[tuple[dict[str, object], str]] = []
     for cell, g in eps.groupby(list(CELL), sort=True):
         row: dict[str, object] = dict(zip(CELL, cell, strict=True))
         row["episodes"] = len(g)
-        idx = rng.integers(0, len(g), size=(n_boot, len(g)))
         for name, col in metrics:
             values = g[col].to_numpy(float)
             row[name] = float(values.mean())
-            row[f"{name}_lo"], row[f"{name}_hi"] = _boot(values, idx)
+            row[f"{name}_lo"] = row[f"{name}_hi"] = np.nan
+            columns.append(values)
+            slots.append((row, name))
         if row["estimator"] != "none":
-            twin = none[
-                (none["regime"] == row["regime"])
-                & (none["size"] == row["size"])
-                & (none["budget"] == row["budget"])
-                & (none["seed"] == row["seed"])
-            ]
-            both = g.merge(twin, on=list(PAIR), suffixes=("", "_none"))
+            twin = twins.get((row["regime"], row["size"], row["budget"], row["seed"]))
+            both = g.merge(
+                twin if twin is not None else none.iloc[:0], on=list(PAIR), suffixes=("", "_none")
+            )
             row["paired"] = len(both)
             if len(both):
-                pidx = rng.integers(0, len(both), size=(n_boot, len(both)))
                 for name, col in metrics:
                     d = both[col].to_numpy(float) - both[f"{col}_none"].to_numpy(float)
                     row[f"{name}_diff"] = float(d.mean())
-                    row[f"{name}_diff_lo"], row[f"{name}_diff_hi"] = _boot(d, pidx)
+                    row[f"{name}_diff_lo"] = row[f"{name}_diff_hi"] = np.nan
+                    columns.append(d)
+                    slots.append((row, f"{name}_diff"))
         rows.append(row)
+    # Every interval at once: each cell's episodes and pairs resampled (sabench.report.boot).
+    for (row, name), (lo, hi) in zip(slots, boot.intervals(columns, seed, n_boot), strict=True):
+        row[f"{name}_lo"], row[f"{name}_hi"] = lo, hi
     out = pd.DataFrame(rows)
     out["_budget"] = [-1.0 if b == "eq. 9" else -float(b) for b in out["budget"]]  # loosest first
     out = out.sort_values(["regime", "size", "estimator", "_budget", "belief", "seed"])
@@ -160,27 +202,29 @@ def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000
     for col in ("paired", "collisions_diff", "collisions_diff_lo", "collisions_diff_hi"):
         if col not in out:
             out[col] = np.nan
-    out["oracle_share"] = [_share(out, r) for _, r in out.iterrows()]
+    out["oracle_share"] = _shares(out)
     return out
 
 
-def _share(out: pd.DataFrame, row: pd.Series) -> float:
-    """``oracle_share`` of one row (NaN where it is not defined: module docstring)."""
-    if row["estimator"] in ("none", "oracle") or pd.isna(row.get("collisions_diff")):
-        return float("nan")
-    same = (
-        (out["estimator"] == "oracle")
-        & (out["regime"] == row["regime"])
-        & (out["size"] == row["size"])
-        & (out["budget"] == row["budget"])
-        & (out["seed"] == row["seed"])
-    )
-    oracle = out[same & (out["belief"] == row["belief"])]
-    if oracle.empty:
-        oracle = out[same & (out["belief"] == "distribution")]
-    if oracle.empty or not float(oracle["collisions_diff_hi"].iloc[0]) < 0.0:
-        return float("nan")
-    return float(row["collisions_diff"] / oracle["collisions_diff"].iloc[0])
+def _shares(out: pd.DataFrame) -> list[float]:
+    """``oracle_share`` of every row (NaN where it is not defined: module docstring): the
+    estimator's paired difference over that of the first oracle row of its regime, size, budget,
+    seed and belief (else of the distribution belief), where the oracle's CI lies below 0."""
+    oracles: dict[tuple[object, ...], pd.Series] = {}
+    for _, r in out[out["estimator"] == "oracle"].iterrows():
+        oracles.setdefault((r["regime"], r["size"], r["budget"], r["seed"], r["belief"]), r)
+    shares = []
+    for _, row in out.iterrows():
+        if row["estimator"] in ("none", "oracle") or pd.isna(row.get("collisions_diff")):
+            shares.append(float("nan"))
+            continue
+        same = (row["regime"], row["size"], row["budget"], row["seed"])
+        oracle = oracles.get((*same, row["belief"]), oracles.get((*same, "distribution")))
+        if oracle is None or not float(oracle["collisions_diff_hi"]) < 0.0:
+            shares.append(float("nan"))
+        else:
+            shares.append(float(row["collisions_diff"] / oracle["collisions_diff"]))
+    return shares
 
 
 @dataclass(frozen=True)
@@ -301,6 +345,7 @@ def write(out: pd.DataFrame, out_dir: Path, write_text: object) -> None:
     figure(out, out_dir / "awareness.png")
 
 
+@drawer.background
 def figure(out: pd.DataFrame, path: Path) -> None:
     """Collisions against steps per regime (rows) and size (columns), 95% CIs as bars."""
     import matplotlib
@@ -325,21 +370,7 @@ def figure(out: pd.DataFrame, path: Path) -> None:
         for j, size in enumerate(sizes):
             ax = axes[i][j]
             cell = seed0[(seed0["regime"] == regime) & (seed0["size"] == size)]
-            for _, r in cell.iterrows():
-                hollow = r.belief == "region"
-                color = colors.get(str(r.estimator), "C7")
-                ax.errorbar(
-                    r.steps,
-                    r.collisions,
-                    xerr=[[r.steps - r.steps_lo], [r.steps_hi - r.steps]],
-                    yerr=[[r.collisions - r.collisions_lo], [r.collisions_hi - r.collisions]],
-                    fmt=markers.get(str(r.budget), "D"),
-                    color=color,
-                    mfc="white" if hollow else color,
-                    ms=6,
-                    lw=0.8,
-                    capsize=2,
-                )
+            _points(ax, cell, colors, markers)
             ax.set_title(f"{regime}, L={size}", fontsize=9)
             ax.set_xlabel("steps per episode")
             ax.set_ylabel("agent collisions per episode")
@@ -357,6 +388,37 @@ def figure(out: pd.DataFrame, path: Path) -> None:
     fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def _points(
+    ax: object, cell: pd.DataFrame, colors: dict[str, str], markers: dict[str, str]
+) -> None:
+    """Each row's point with its two CIs as bars (``errorbar(capsize=2, lw=0.8)``), the bars of
+    all rows as one collection and their caps as two scatters, the points after them."""
+    from matplotlib.collections import LineCollection
+
+    if cell.empty:
+        return
+    x, y = cell["steps"].to_numpy(float), cell["collisions"].to_numpy(float)
+    xlo, xhi = cell["steps_lo"].to_numpy(float), cell["steps_hi"].to_numpy(float)
+    ylo, yhi = cell["collisions_lo"].to_numpy(float), cell["collisions_hi"].to_numpy(float)
+    colour = [colors.get(str(e), "C7") for e in cell["estimator"]]
+    segments = [[(a, c), (b, c)] for a, b, c in zip(xlo, xhi, y, strict=True)]
+    segments += [[(c, a), (c, b)] for a, b, c in zip(ylo, yhi, x, strict=True)]
+    ax.add_collection(LineCollection(segments, colors=colour * 2, linewidths=0.8, zorder=2))  # type: ignore[attr-defined]
+    caps = {
+        "|": (np.concatenate([xlo, xhi]), np.concatenate([y, y])),
+        "_": (np.concatenate([x, x]), np.concatenate([ylo, yhi])),
+    }
+    for marker, (cx, cy) in caps.items():
+        ax.scatter(cx, cy, marker=marker, s=16, c=colour * 2, linewidths=1.0, zorder=2)  # type: ignore[attr-defined]
+    points: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    for c, budget, belief, px, py in zip(colour, cell["budget"], cell["belief"], x, y, strict=True):
+        face = "white" if belief == "region" else c
+        points.setdefault((markers.get(str(budget), "D"), c, face), []).append((px, py))
+    for (marker, c, face), xy in points.items():
+        px, py = zip(*xy, strict=True)
+        ax.plot(px, py, marker, color=c, mfc=face, ms=6, ls="none")  # type: ignore[attr-defined]
 
 
 def markdown(out: pd.DataFrame) -> str:

@@ -9,12 +9,16 @@ that never started is reported as *missing* rather than silently absent.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
+import yaml
 from omegaconf import OmegaConf
 
 from sabench.errors import ResultsError
@@ -66,7 +70,40 @@ class Job:
         return self.path.name if self.path else "?"
 
 
+def _yaml_loader() -> type:
+    """libyaml's safe loader with OmegaConf's resolvers and constructors (its floats such as
+    ``1e-3``, no timestamps), refusing duplicate keys as OmegaConf does: what
+    :meth:`OmegaConf.load` reads, an order of magnitude faster."""
+    from omegaconf._utils import get_yaml_loader
+
+    plain = get_yaml_loader()
+
+    class Loader(yaml.CSafeLoader):
+        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> Any:
+            scalar = yaml.resolver.BaseResolver.DEFAULT_SCALAR_TAG
+            keys = [k.value for k, _ in node.value if k.tag == scalar]
+            if len(set(keys)) < len(keys):
+                raise yaml.constructor.ConstructorError(
+                    None, None, "found a duplicate key", node.start_mark
+                )
+            return super().construct_mapping(node, deep=deep)
+
+    Loader.yaml_implicit_resolvers = plain.yaml_implicit_resolvers
+    Loader.yaml_constructors = plain.yaml_constructors
+    return Loader
+
+
+_LOADER = _yaml_loader() if getattr(yaml, "CSafeLoader", None) else None
+
+
 def _read_yaml(path: Path) -> Any:
+    """A job's YAML file as OmegaConf reads it, interpolations unresolved (libyaml where it is
+    installed; OmegaConf itself for a file it refuses, which then says why)."""
+    if _LOADER is not None:
+        try:
+            return yaml.load(path.read_text(), Loader=_LOADER)
+        except yaml.YAMLError:
+            pass
     return OmegaConf.to_container(OmegaConf.load(path), resolve=False)
 
 
@@ -252,9 +289,10 @@ def add_settings(table: pd.DataFrame, settings: dict[str, dict[str, str]]) -> pd
     if table.empty:
         return table
     keys = sorted({k for s in settings.values() for k in s})
+    codes, names = pd.factorize(table["job"])  # each job's value looked up once, not per row
     for key in keys:
         shown = {j: setting_text(s.get(key, "-")) for j, s in settings.items()}
-        table[key] = table["job"].map(lambda j, shown=shown: shown.get(j, "-"))
+        table[key] = np.array([shown.get(j, "-") for j in names], dtype=object)[codes]
     return table
 
 
@@ -275,6 +313,23 @@ def with_added_columns(table: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+#: Threads that read a source's episodes files.
+READERS = min(4, os.cpu_count() or 1)
+
+
+def read_tables(files: list[Path]) -> list[pd.DataFrame]:
+    """Each CSV file (``.xz`` too) as ``pd.read_csv`` reads it, :data:`READERS` at a time:
+    decompressing and parsing release the GIL."""
+    with ThreadPoolExecutor(max_workers=READERS) as pool:
+        return list(pool.map(_read_table, files))
+
+
+def _read_table(file: Path) -> pd.DataFrame:
+    """One file. In one piece (``low_memory=False``): a job's file is far below the parser's
+    chunk, so the columns' types are those of the chunked reading."""
+    return pd.read_csv(file, low_memory=False)
+
+
 def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     """The episodes of every complete job as one table, with a ``job`` column.
 
@@ -283,14 +338,18 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     """
     frames = []
     schemas: dict[tuple[str, tuple[str, ...]], list[str]] = {}
-    for job in jobs:
-        if job.status != "complete" or job.path is None:
-            continue
-        file = episodes_file(job.path)
-        if file is None:
-            continue  # another task's job (task=horizon)
-        meta = json.loads((job.path / "metadata.json").read_text())
-        table = with_added_columns(pd.read_csv(file))
+    found = [
+        (job, job.path, file)
+        for job in jobs
+        if job.status == "complete"
+        and job.path is not None
+        # None: another task's job (task=horizon)
+        and (file := episodes_file(job.path)) is not None
+    ]
+    tables = read_tables([file for *_, file in found])
+    for (job, path, _), table in zip(found, tables, strict=True):
+        meta = json.loads((path / "metadata.json").read_text())
+        table = with_added_columns(table)
         signature = (str(meta.get("schema")), tuple(table.columns))
         schemas.setdefault(signature, []).append(job.name)
         table.insert(0, "job", job.name)
@@ -305,7 +364,8 @@ def load_episodes(jobs: list[Job]) -> pd.DataFrame:
     if not frames:
         return pd.DataFrame()
     episodes = pd.concat(frames, ignore_index=True)
-    nav_jobs = [j for j in jobs if j.name in set(episodes["job"])]
+    read = set(episodes["job"].unique())
+    nav_jobs = [j for j in jobs if j.name in read]
     episodes = add_settings(episodes, varying_settings(nav_jobs, NEUTRAL_KEYS | {"seed"}))
     key = [k for k in EPISODE_KEY if k in episodes.columns]
     key += [c for c in episodes.columns if "." in c]

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from sabench.io import atomic_write_bytes, atomic_write_text
-from sabench.report import scorecard
+from sabench.report import boot, drawer, scorecard
 from sabench.report.collect import NEUTRAL_KEYS, Job, job_config, setting_text, varying_keys
 from sabench.report.horizons import horizon_jobs, load, load_with_settings
 from sabench.report.render import markdown_table
@@ -54,7 +54,14 @@ def _png(fig: plt.Figure, path: Path) -> None:
 
 
 def coverage_figure(coverage: pd.DataFrame, keys: list[str], alpha: float, out_dir: Path) -> str:
-    """``fig_coverage.png``: coverage and region size per horizon (split solid, adaptive dashed)."""
+    """``fig_coverage.png``: coverage and region size per horizon (split solid, adaptive dashed);
+    its name."""
+    _draw_coverage(coverage, keys, alpha, out_dir)
+    return "fig_coverage.png"
+
+
+@drawer.background
+def _draw_coverage(coverage: pd.DataFrame, keys: list[str], alpha: float, out_dir: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
     colors: dict[str, str] = {}
     for cell, g in coverage.groupby([*keys, "method"], sort=True):
@@ -89,7 +96,6 @@ def coverage_figure(coverage: pd.DataFrame, keys: list[str], alpha: float, out_d
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     _png(fig, out_dir / "fig_coverage.png")
-    return "fig_coverage.png"
 
 
 def coverage_markdown(
@@ -153,38 +159,65 @@ def danger_table(
     danger: pd.DataFrame, near_severity: float, r_max: float, seed: int, n_boot: int = 1000
 ) -> pd.DataFrame:
     """Danger risk per age: ``P(met) + S_near * P(near)`` over the beliefs of that age, with a
-    95% CI resampling episodes, and the same counting only what the estimate did not flag."""
+    95% CI resampling episodes, and the same counting only what the estimate did not flag.
+
+    The CI resamples the cell's episodes (its episode indices ``0..max``) once for every age
+    (:func:`sabench.report.boot.shared_sums`): a resample's danger at age a is its drawn
+    episodes' severity over their beliefs of age a; a resample that drew no belief of that age
+    has none and is left out.
+    """
     keys = danger_keys(danger)
-    rng = np.random.default_rng(seed)
-    rows = []
-    for cell, g in danger.groupby([*keys, "age"], sort=True):
+    columns = ["beliefs", "met", "near", "met_flagged", "near_flagged"]
+    per_ep = danger.groupby([*keys, "age", "episode"], sort=True)[columns].sum().reset_index()
+    cells = []
+    for cell, g in per_ep.groupby(keys, sort=True):
+        ages, at = np.unique(g["age"].to_numpy(), return_inverse=True)
+        episode = g["episode"].to_numpy(int)
+        # One row per episode index, one column per age, one layer per count.
+        grid = np.zeros((len(columns), int(episode.max()) + 1, ages.size))
+        for i, column in enumerate(columns):
+            grid[i, episode, at] = g[column].to_numpy(float)
         cell = cell if isinstance(cell, tuple) else (cell,)
-        per_ep = g.groupby("episode")[
-            ["beliefs", "met", "near", "met_flagged", "near_flagged"]
-        ].sum()
-        n = per_ep["beliefs"].to_numpy(float)
-        sev = per_ep["met"].to_numpy(float) + near_severity * per_ep["near"].to_numpy(float)
-        unflagged = sev - (
-            per_ep["met_flagged"].to_numpy(float)
-            + near_severity * per_ep["near_flagged"].to_numpy(float)
-        )
-        idx = rng.integers(0, len(n), size=(n_boot, len(n)))
-        boot = sev[idx].sum(1) / np.maximum(n[idx].sum(1), 1)
-        lo, hi = np.quantile(boot, [0.025, 0.975])
-        rows.append(
-            {
-                **dict(zip([*keys, "age"], cell, strict=True)),
-                "episodes": len(n),
-                "beliefs": int(n.sum()),
-                "p_met": per_ep["met"].sum() / n.sum(),
-                "p_near": per_ep["near"].sum() / n.sum(),
-                "danger": sev.sum() / n.sum(),
-                "danger_lo": lo,
-                "danger_hi": hi,
-                "danger_unflagged": unflagged.sum() / n.sum(),
-                "within_r_max": bool(hi <= r_max),
-            }
-        )
+        cells.append((cell, ages, np.bincount(at, minlength=ages.size), grid))
+    # The cells of one number of episodes are resampled together: one product for all of them.
+    ratios: dict[int, np.ndarray] = {}
+    by_units: dict[int, list[int]] = {}
+    for i, (*_, grid) in enumerate(cells):
+        by_units.setdefault(grid.shape[1], []).append(i)
+    for members in by_units.values():
+        parts = [cells[i][3] for i in members]
+        sev = [g[1] + near_severity * g[2] for g in parts]
+        sums = boot.shared_sums(np.hstack([*sev, *(g[0] for g in parts)]), seed, n_boot)
+        half = sums.shape[1] // 2
+        at = 0
+        for i, part in zip(members, sev, strict=True):
+            width = part.shape[1]
+            num, den = sums[:, at : at + width], sums[:, half + at : half + at + width]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratios[i] = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+            at += width
+    rows = []
+    for i, (cell, ages, episodes, grid) in enumerate(cells):
+        beliefs, met, near, met_flagged, near_flagged = grid
+        sev = met + near_severity * near
+        lo, hi = boot.percentiles(ratios[i])
+        n = beliefs.sum(axis=0)
+        unflagged = sev - (met_flagged + near_severity * near_flagged)
+        for j, age in enumerate(ages):
+            rows.append(
+                {
+                    **dict(zip([*keys, "age"], (*cell, age), strict=True)),
+                    "episodes": int(episodes[j]),
+                    "beliefs": int(n[j]),
+                    "p_met": met[:, j].sum() / n[j],
+                    "p_near": near[:, j].sum() / n[j],
+                    "danger": sev[:, j].sum() / n[j],
+                    "danger_lo": float(lo[j]),
+                    "danger_hi": float(hi[j]),
+                    "danger_unflagged": unflagged[:, j].sum() / n[j],
+                    "within_r_max": bool(hi[j] <= r_max),
+                }
+            )
     return pd.DataFrame(rows)
 
 

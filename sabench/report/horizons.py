@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 
 from sabench.io import atomic_write_bytes
-from sabench.report.collect import Job, add_settings, varying_settings
+from sabench.report import drawer
+from sabench.report.collect import Job, add_settings, read_tables, varying_settings
 from sabench.report.render import markdown_table
 from sabench.risk import trust_horizon
 
@@ -48,13 +49,12 @@ def horizon_jobs(jobs: list[Job]) -> list[Job]:
 
 
 def load(jobs: list[Job], name: str) -> pd.DataFrame:
-    """``name`` of every job that has it, concatenated with a ``job`` column."""
-    frames = []
-    for job in jobs:
-        if job.path is not None and (job.path / name).exists():
-            table = pd.read_csv(job.path / name)
-            table.insert(0, "job", job.name)
-            frames.append(table)
+    """``name`` of every job that has it, concatenated with a ``job`` column (the files read
+    side by side: :func:`sabench.report.collect.read_tables`)."""
+    found = [j for j in jobs if j.path is not None and (j.path / name).exists()]
+    frames = read_tables([j.path / name for j in found if j.path is not None])
+    for job, table in zip(found, frames, strict=True):
+        table.insert(0, "job", job.name)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
@@ -173,7 +173,13 @@ def _png(fig: plt.Figure, path: Path) -> None:
 
 
 def figures(table: pd.DataFrame, r_max: float, out_dir: Path) -> list[str]:
-    """Fig. 6a (accuracy vs horizon) and 6b (risk vs horizon, with R_max) as PNGs."""
+    """Fig. 6a (accuracy vs horizon) and 6b (risk vs horizon, with R_max) as PNGs; their names."""
+    _draw_figures(table, r_max, out_dir)
+    return ["fig_accuracy.png", "fig_risk.png"]
+
+
+@drawer.background
+def _draw_figures(table: pd.DataFrame, r_max: float, out_dir: Path) -> None:
     keys = split_keys(table)
     groups = list(table.groupby(keys, sort=True))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
@@ -213,7 +219,6 @@ def figures(table: pd.DataFrame, r_max: float, out_dir: Path) -> list[str]:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _png(fig, out_dir / "fig_risk.png")
-    return ["fig_accuracy.png", "fig_risk.png"]
 
 
 def _ci(row: pd.Series, col: str, digits: int = 3) -> str:

@@ -23,10 +23,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sabench.report.aggregate import CELL_KEYS, _rng, bootstrap_ci
+from sabench.report import boot
+from sabench.report.aggregate import CELL_KEYS, _rng
 from sabench.report.render import ci_text, time_unit
 from sabench.report.scorecard import values_label
-from sabench.report.sweep import _as_float, ordered_values, swept_keys
+from sabench.report.sweep import (
+    _as_float,
+    key_codes,
+    ordered_values,
+    pair,
+    swept_keys,
+    with_time,
+)
 from sabench.report.team import is_team
 
 #: The headline metrics: (column of the episodes, name, unit; a time's unit in seconds or 0).
@@ -36,8 +44,9 @@ METRICS: tuple[tuple[str, str, str, float], ...] = (
     ("decision_cpu_us_per_step", "decision CPU", "{unit}/step", 1e-6),
     ("decision_mem_kb", "decision memory", "KiB", 0.0),
 )
-#: Draws of one block of bootstrap resamples: a large pool of pairs is resampled block by block.
-BLOCK_DRAWS = 2_000_000
+#: Draws of one block of bootstrap resamples: a large pool of pairs is resampled block by block
+#: (:data:`sabench.report.boot.BLOCK_DRAWS`, which :func:`pooled_ci` draws by).
+BLOCK_DRAWS = boot.BLOCK_DRAWS
 #: The value of a config key in a job whose option lacks it (:func:`collect.varying_settings`).
 UNSET = "-"
 
@@ -76,22 +85,11 @@ def _group(key: str) -> str | None:
 
 
 def pooled_ci(d: np.ndarray, rng: np.random.Generator, n_boot: int = 2000) -> tuple[float, float]:
-    """Percentile bootstrap 95% CI of the mean of ``d`` (NaNs dropped), drawn in blocks of at
-    most :data:`BLOCK_DRAWS` so that a pool of many pairs never holds every resample at once."""
-    x = d[~np.isnan(d)]
-    if x.size == 0:
-        return math.nan, math.nan
-    if x.size == 1 or np.all(x == x[0]):
-        return float(x[0]), float(x[0])
-    per_block = max(1, BLOCK_DRAWS // x.size)
-    means = np.concatenate(
-        [
-            x[rng.integers(0, x.size, size=(min(per_block, n_boot - i), x.size))].mean(axis=1)
-            for i in range(0, n_boot, per_block)
-        ]
-    )
-    lo, hi = np.quantile(means, [0.025, 0.975])
-    return float(lo), float(hi)
+    """Percentile bootstrap 95% CI of the mean of ``d`` (NaNs dropped), drawn by
+    :func:`sabench.report.boot.column_means`: a pool of many pairs never holds an index per
+    draw (multinomial over its distinct values, index blocks of at most :data:`BLOCK_DRAWS`, or
+    the binned draw of a large pool of many distinct values)."""
+    return boot.column_ci(np.asarray(d, dtype=float), rng, n_boot)
 
 
 def headline(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.DataFrame:
@@ -104,11 +102,12 @@ def headline(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.Da
     """
     if episodes.empty:
         return pd.DataFrame()
-    frame = episodes.assign(
-        time_to_destination=episodes["steps"].where(episodes["success"].astype(bool))
+    keys = swept_keys(episodes)
+    metrics = [m for m, *_ in METRICS if m in episodes or m == "time_to_destination"]
+    codes = key_codes(episodes, keys)
+    frame = with_time(
+        episodes, list(dict.fromkeys([*keys, "seed", "episode", "map_id", *metrics])), codes
     )
-    keys = swept_keys(frame)
-    metrics = [m for m, *_ in METRICS if m in frame]
     rows = []
     for key in keys:
         values = [v for v in ordered_values(frame[key]) if v != UNSET]
@@ -117,26 +116,27 @@ def headline(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.Da
         numeric = all(_as_float(v) is not None for v in values)
         group = _group(key)
         others = [k for k in keys if k != key and not (group and k.startswith(f"{group}."))]
-        columns = [*others, "seed", "episode", "map_id", *metrics]
+        columns = [*others, "seed", "episode", "map_id", *metrics, *(f"_code:{k}" for k in others)]
         base = frame.loc[frame[key] == values[0], columns]
         for value in values[-1:] if numeric else values[1:]:
             side = frame.loc[frame[key] == value, columns]
-            both = side.merge(base, on=[*others, "seed", "episode"], suffixes=("", "_base"))
+            both = pair(side, base, others)
             if both.empty:
                 continue  # an option's own setting: no cell of the first value to pair with
             row: dict[str, object] = {"key": key, "value": value, "versus": values[0]}
             row["pooled"] = ", ".join(others)
             row["pairs"] = len(both)
-            row["same_world"] = float((both["map_id"] == both["map_id_base"]).mean())
+            row["same_world"] = float(
+                (both["map_id"].to_numpy() == both["map_id_base"].to_numpy()).mean()
+            )
             for metric in metrics:
-                d = (both[metric] - both[f"{metric}_base"]).to_numpy(float)
+                d = both[metric].to_numpy(float) - both[f"{metric}_base"].to_numpy(float)
                 if others:
                     lo, hi = pooled_ci(d, _rng(seed, "lead", key, value, metric), n_boot)
                 else:
                     # The very pairs of the key's paired table (sweep.paired_over, no other
                     # key): the same draw, so one comparison has one interval in the report.
-                    rng = _rng(seed, "sweep", key, value, {}, metric)
-                    lo, hi = bootstrap_ci(d, rng, n_boot)
+                    lo, hi = boot.interval(d, seed, n_boot)
                 row[f"{metric}_diff"] = float(np.nanmean(d)) if np.isfinite(d).any() else math.nan
                 row[f"{metric}_lo"], row[f"{metric}_hi"] = lo, hi
             rows.append(row)

@@ -1,4 +1,5 @@
-"""Legends of the report's line figures: outside the axes, so they never hide a point.
+"""Legends of the report's line figures, outside the axes so that they never hide a point, and
+the lines and error bars they label, drawn as few artists.
 
 A legend drawn inside an axes covers the data under it, and one taller than its axes (a sweep
 over many settings) makes matplotlib's constrained layout give up ("axes sizes collapsed to
@@ -10,8 +11,13 @@ lines there are.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 #: Markers, cycled once the ten colours of matplotlib's default cycle are used up, so that line
 #: 11 does not look like line 1.
@@ -59,3 +65,42 @@ def legend_below(fig: Figure, title: str | None = None) -> None:
         title_fontsize=FONT_PT,
         frameon=False,
     )
+
+
+def add_line(ax: Axes, x: np.ndarray, y: np.ndarray, **style: object) -> Line2D:
+    """``ax.plot(x, y, **style)`` without the property cycle and argument parsing of ``plot``
+    (every style the report's lines have is given): one line, in the axes' data limits; the
+    view follows them at :func:`error_bars`, which each axes gets after its lines."""
+    line = Line2D(x, y, **style)  # type: ignore[arg-type]
+    ax.add_line(line)
+    return line
+
+
+def error_bars(
+    ax: Axes,
+    x: Sequence[float],
+    lo: Sequence[float],
+    hi: Sequence[float],
+    colours: Sequence[str],
+    width: float = 1.5,
+    cap_pt: float = 3.0,
+) -> None:
+    """Vertical error bars from ``lo`` to ``hi`` at ``x`` with caps, as ``errorbar(capsize=3)``
+    draws them, as one collection of bars and one of caps for all the lines of an axes; then
+    the view takes in every line and bar."""
+    if not len(x):
+        ax.autoscale_view()
+        return
+    xs, los, his = (np.asarray(v, dtype=float) for v in (x, lo, hi))
+    segments = np.stack([np.column_stack([xs, los]), np.column_stack([xs, his])], axis=1)
+    ax.add_collection(LineCollection(segments, colors=list(colours), linewidths=width, zorder=2))
+    ax.scatter(
+        np.concatenate([xs, xs]),
+        np.concatenate([los, his]),
+        marker="_",
+        s=(2 * cap_pt) ** 2,
+        c=[*colours, *colours],
+        linewidths=1.0,
+        zorder=2,
+    )
+    ax.autoscale_view()

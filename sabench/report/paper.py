@@ -22,7 +22,8 @@ import numpy as np
 import pandas as pd
 
 from sabench.io import atomic_write_bytes, atomic_write_text
-from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
+from sabench.report import boot, drawer
+from sabench.report.aggregate import cell_keys
 from sabench.report.collect import Job
 from sabench.report.render import markdown_table
 
@@ -114,6 +115,7 @@ def fig4_cells(episodes: pd.DataFrame, figures: pd.DataFrame) -> pd.DataFrame:
     return cells
 
 
+@drawer.background
 def _heatmaps(cells: pd.DataFrame, controller: str, path: Path) -> None:
     shown = [f for f in FIG4_FIGURES if f[0] in cells]
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.5), constrained_layout=True)
@@ -260,11 +262,12 @@ def fig5_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.
     keys = ["radius", "size", "seed", "episode"]
     base = frame[frame["controller"] == SHORTEST][[*keys, "time", "map_id"]]
     rows = []
+    times = []
     for (controller, radius, size), group in frame.groupby(
         ["controller", "radius", "size"], sort=True
     ):
         t = group["time"].to_numpy(float)
-        lo, hi = bootstrap_ci(t, _rng(seed, "fig5", controller, radius, size), n_boot)
+        times.append(t)
         row = {
             "controller": controller,
             "radius": radius,
@@ -272,8 +275,8 @@ def fig5_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.
             "episodes": len(group),
             "success_rate": float(group["success"].mean()),
             "time_mean": float(np.nanmean(t)) if np.isfinite(t).any() else np.nan,
-            "time_lo": lo,
-            "time_hi": hi,
+            "time_lo": np.nan,
+            "time_hi": np.nan,
         }
         both = group[[*keys, "time", "map_id"]].merge(base, on=keys, suffixes=("", "_base"))
         if not (both["map_id"] == both["map_id_base"]).all():
@@ -281,18 +284,19 @@ def fig5_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.
         both = both.dropna(subset=["time", "time_base"])
         if not both.empty:
             a, b = both["time"].to_numpy(float), both["time_base"].to_numpy(float)
-            rng = _rng(seed, "fig5-ratio", controller, radius, size)
-            idx = rng.integers(0, a.size, size=(n_boot, a.size))
-            ratios = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+            # One resample of the pairs for both sums (sabench.report.boot).
+            sums = boot.shared_sums(np.column_stack([a, b]), seed, n_boot)
             row["ratio"] = float(a.mean() / b.mean())
-            row["ratio_lo"], row["ratio_hi"] = (
-                float(q) for q in np.quantile(ratios, [0.025, 0.975])
-            )
+            lo, hi = boot.percentiles(sums[:, 0] / sums[:, 1])[:, 0]
+            row["ratio_lo"], row["ratio_hi"] = float(lo), float(hi)
             row["pairs"] = int(a.size)
         rows.append(row)
+    for row, (lo, hi) in zip(rows, boot.intervals(times, seed, n_boot), strict=True):
+        row["time_lo"], row["time_hi"] = lo, hi
     return pd.DataFrame(rows)
 
 
+@drawer.background
 def _fig5_plot(table: pd.DataFrame, path: Path) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
     for (controller, radius), group in table.groupby(["controller", "radius"], sort=True):

@@ -28,8 +28,9 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from sabench.io import atomic_write_bytes, atomic_write_text
-from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
-from sabench.report.legend import legend_below, line_style
+from sabench.report import boot, drawer
+from sabench.report.aggregate import cell_keys
+from sabench.report.legend import add_line, error_bars, legend_below, line_style
 from sabench.report.render import ci_text, markdown_table
 
 #: The headline metrics of a sweep: (column of the summary and the episodes, label).
@@ -96,12 +97,68 @@ def _cells(frame: pd.DataFrame, keys: list[str]) -> list[tuple[dict[str, object]
     return out
 
 
+def with_time(
+    episodes: pd.DataFrame, columns: list[str], codes: pd.DataFrame | None = None
+) -> pd.DataFrame:
+    """``episodes[columns]`` with ``time_to_destination`` (the steps of an episode that reached
+    the goal, NaN for one that did not) where ``columns`` asks for it, and the columns of
+    ``codes`` (:func:`key_codes`) beside them."""
+    frame = episodes[[c for c in columns if c != "time_to_destination"]]
+    extra: dict[str, object] = {}
+    if "time_to_destination" in columns:
+        extra["time_to_destination"] = episodes["steps"].where(episodes["success"].astype(bool))
+    if codes is not None:
+        extra.update({c: codes[c] for c in codes.columns})
+    return frame.assign(**extra) if extra else frame
+
+
+def _code(key: str) -> str:
+    return f"_code:{key}"
+
+
+def key_codes(episodes: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Each key's values as integer codes (one per distinct value, NaN its own), for
+    :func:`pair` to merge on: once per source, not once per merge."""
+    return pd.DataFrame(
+        {_code(k): pd.factorize(episodes[k])[0] for k in keys}, index=episodes.index
+    )
+
+
+def pair(side: pd.DataFrame, base: pd.DataFrame, others: list[str]) -> pd.DataFrame:
+    """``side.merge(base, on=[*others, "seed", "episode"], suffixes=("", "_base"))``, matched
+    on integer codes of the other keys' values (:func:`key_codes`, columns of both frames; or
+    computed here): the same rows in the same order, since merging on the text of several keys
+    costs more than all the rest."""
+    if not others:
+        return side.merge(base, on=["seed", "episode"], suffixes=("", "_base"))
+    codes = [_code(k) for k in others]
+    if not all(c in side and c in base for c in codes):
+        both = pd.concat([side[others], base[others]])
+        coded = {c: pd.factorize(both[k])[0] for c, k in zip(codes, others, strict=True)}
+        side = side.assign(**{c: v[: len(side)] for c, v in coded.items()})
+        base = base.assign(**{c: v[len(side) :] for c, v in coded.items()})
+    right = base.drop(
+        columns=[*others, *(c for c in base if c.startswith("_code:") and c not in codes)]
+    )
+    left = side.drop(columns=[c for c in side if c.startswith("_code:") and c not in codes])
+    return left.merge(right, on=[*codes, "seed", "episode"], suffixes=("", "_base")).drop(
+        columns=codes
+    )
+
+
 def paired_over(
-    episodes: pd.DataFrame, key: str, seed: int = 0, n_boot: int = 2000
+    episodes: pd.DataFrame,
+    key: str,
+    seed: int = 0,
+    n_boot: int = 2000,
+    keys: list[str] | None = None,
+    codes: pd.DataFrame | None = None,
 ) -> pd.DataFrame:
     """Each value of ``key`` minus its first value (:func:`ordered_values`), on the same episodes.
 
-    Episodes are matched on ``(seed, episode)`` within each setting of the other swept keys.
+    Episodes are matched on ``(seed, episode)`` within each setting of the other swept keys
+    (``keys``: the swept keys, :func:`swept_keys` of ``episodes`` when None; ``codes``: their
+    :func:`key_codes`, made here when None).
     ``same_world`` is the share of the pairs whose ``map_id`` is equal: a key that changes the
     world (``size``, ``env.n_xagents``: more x-agents start somewhere) pairs episodes that share
     the seed and episode index only; the CI, which resamples the pairs, holds either way.
@@ -111,29 +168,39 @@ def paired_over(
         keys, ``pairs``, ``same_world`` and per headline metric ``<metric>_diff``, ``_diff_lo``,
         ``_diff_hi`` and ``_pairs`` (time to destination: the pairs where both reached the goal).
     """
-    frame = episodes.assign(
-        time_to_destination=episodes["steps"].where(episodes["success"].astype(bool))
-    )
-    values = ordered_values(frame[key])
-    others = [k for k in swept_keys(frame) if k != key]
-    metrics = [m for m, _ in HEADLINE if m in frame]
+    keys = swept_keys(episodes) if keys is None else keys
+    others = [k for k in keys if k != key]
+    metrics = [m for m, _ in HEADLINE if m in episodes or m == "time_to_destination"]
     columns = [*others, "seed", "episode", "map_id", *metrics]
+    codes = key_codes(episodes, others) if codes is None else codes[[_code(k) for k in others]]
+    frame = with_time(episodes, [key, *dict.fromkeys(columns)], codes)
+    columns += list(codes.columns)
+    values = ordered_values(frame[key])
     base = frame.loc[frame[key] == values[0], columns]
     rows = []
+    diffs: list[np.ndarray] = []
     for value in values[1:]:
         side = frame.loc[frame[key] == value, columns]
-        both = side.merge(base, on=[*others, "seed", "episode"], suffixes=("", "_base"))
+        both = pair(side, base, others)
         for cell, group in _cells(both, others):
             row: dict[str, object] = {"key": key, "value": value, "versus": values[0], **cell}
             row["pairs"] = len(group)
-            row["same_world"] = float((group["map_id"] == group["map_id_base"]).mean())
+            same = group["map_id"].to_numpy() == group["map_id_base"].to_numpy()
+            row["same_world"] = float(same.mean()) if len(group) else math.nan
             for metric in metrics:
-                d = (group[metric] - group[f"{metric}_base"]).dropna().to_numpy(float)
-                lo, hi = bootstrap_ci(d, _rng(seed, "sweep", key, value, cell, metric), n_boot)
-                row[f"{metric}_diff"] = float(d.mean()) if d.size else math.nan
-                row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = lo, hi
-                row[f"{metric}_pairs"] = int(d.size)
+                # The pairs where both have a value (time: both reached the goal) are resampled
+                # among all the pairs (sabench.report.boot): the lead's interval is this one.
+                d = group[metric].to_numpy(float) - group[f"{metric}_base"].to_numpy(float)
+                diffs.append(d)
+                valid = d[~np.isnan(d)]
+                row[f"{metric}_diff"] = float(valid.mean()) if valid.size else math.nan
+                row[f"{metric}_diff_lo"] = row[f"{metric}_diff_hi"] = math.nan
+                row[f"{metric}_pairs"] = int(valid.size)
             rows.append(row)
+    bounds = iter(boot.intervals(diffs, seed, n_boot))
+    for row in rows:
+        for metric in metrics:
+            row[f"{metric}_diff_lo"], row[f"{metric}_diff_hi"] = next(bounds)
     return pd.DataFrame(rows)
 
 
@@ -158,24 +225,31 @@ def draw(summary: pd.DataFrame, key: str) -> Figure:
     fig, axes = plt.subplots(
         1, len(metrics), figsize=(3.9 * len(metrics), 3.8), constrained_layout=True, squeeze=False
     )
+    # Each line is one artist; the error bars of all lines of a panel are one collection and
+    # their caps another (an errorbar per line and panel costs as much again to draw).
+    bars: dict[str, list[tuple[float, float, float, str]]] = {m: [] for m, _ in metrics}
     for j, (cell, group) in enumerate(cells):
-        label = ", ".join(f"{k}={v}" for k, v in cell.items()) or None
+        # The legend's title names the other keys once; each line is labelled by their values.
+        label = ", ".join(str(v) for v in cell.values()) or None
         group = group.assign(_x=group[key].map(position)).sort_values("_x")
         x = group["_x"].to_numpy(float) + (j - (len(cells) - 1) / 2) * dodge
+        style = line_style(j)
         for ax, (metric, _) in zip(axes[0], metrics, strict=True):
             mean = group[f"{metric}_mean"].to_numpy(float)
-            lo = np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
-            hi = np.clip(group[f"{metric}_hi"].to_numpy(float) - mean, 0, None)
-            ax.errorbar(
-                x,
-                mean,
-                yerr=[lo, hi],
-                ms=4,
-                capsize=3,
-                label=label,
-                ls="-" if numeric else "none",  # no line between categories
-                **line_style(j),
-            )
+            lo = mean - np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
+            hi = mean + np.clip(group[f"{metric}_hi"].to_numpy(float) - mean, 0, None)
+            # No line between categories.
+            add_line(ax, x, mean, ms=4, label=label, ls="-" if numeric else "none", **style)
+            shown = np.isfinite(mean) & np.isfinite(lo) & np.isfinite(hi)
+            bars[metric] += [
+                (a, b, c, style["color"])
+                for a, b, c in zip(x[shown], lo[shown], hi[shown], strict=True)
+            ]
+    for ax, (metric, _) in zip(axes[0], metrics, strict=True):
+        got = bars[metric]
+        error_bars(
+            ax, [b[0] for b in got], [b[1] for b in got], [b[2] for b in got], [b[3] for b in got]
+        )
     for ax, (_, label) in zip(axes[0], metrics, strict=True):
         ax.set_xticks(list(position.values()), [str(v) for v in values])
         if not numeric:
@@ -184,11 +258,12 @@ def draw(summary: pd.DataFrame, key: str) -> Figure:
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     if len(cells) > 1:
-        legend_below(fig)
+        legend_below(fig, title=", ".join(others))
     fig.suptitle(f"Against {shown_key(key)}: mean with 95% bootstrap CI (error bars)", fontsize=11)
     return fig
 
 
+@drawer.background
 def figure(summary: pd.DataFrame, key: str, path: Path) -> None:
     """Write :func:`draw`'s figure of ``key`` as a PNG to ``path``."""
     fig = draw(summary, key)
@@ -260,7 +335,9 @@ def sweep_section(
     if not keys:
         return "", pd.DataFrame()
     out_dir.mkdir(parents=True, exist_ok=True)
-    frames = [paired_over(episodes, k, seed, n_boot) for k in keys if k != CONTROLLER]
+    swept = swept_keys(episodes)
+    codes = key_codes(episodes, swept)
+    frames = [paired_over(episodes, k, seed, n_boot, swept, codes) for k in keys if k != CONTROLLER]
     frames = [f for f in frames if not f.empty]  # a key with no pair (an option's own setting)
     pairs = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
     if not pairs.empty:

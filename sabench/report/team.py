@@ -24,8 +24,9 @@ import numpy as np
 import pandas as pd
 
 from sabench.io import atomic_write_bytes, atomic_write_text
-from sabench.report.aggregate import _rng, bootstrap_ci, cell_keys
-from sabench.report.legend import legend_below, line_style
+from sabench.report import boot, drawer
+from sabench.report.aggregate import cell_keys
+from sabench.report.legend import add_line, error_bars, legend_below, line_style
 from sabench.report.render import _num, markdown_table
 
 #: The perception setting of a team: its name and its parameters.
@@ -126,16 +127,21 @@ def team_table(episodes: pd.DataFrame, seed: int = 0, n_boot: int = 2000) -> pd.
     eps = with_team_columns(episodes)
     keys = group_keys(eps)
     rows = []
+    columns = []
     for cell, group in eps.groupby(keys, sort=True, dropna=False):
         row: dict[str, object] = dict(zip(keys, cell, strict=True))
         row["episodes"] = len(group)
         for metric, _ in TEAM_METRICS:
             x = pd.to_numeric(group[metric], errors="coerce").to_numpy(float)
-            lo, hi = bootstrap_ci(x, _rng(seed, "team", cell, metric), n_boot)
+            columns.append(x)
             valid = x[~np.isnan(x)]
             row[f"{metric}_mean"] = float(valid.mean()) if valid.size else math.nan
-            row[f"{metric}_lo"], row[f"{metric}_hi"] = lo, hi
+            row[f"{metric}_lo"] = row[f"{metric}_hi"] = math.nan
         rows.append(row)
+    bounds = iter(boot.intervals(columns, seed, n_boot))  # all at once (sabench.report.boot)
+    for row in rows:
+        for metric, _ in TEAM_METRICS:
+            row[f"{metric}_lo"], row[f"{metric}_hi"] = next(bounds)
     return pd.DataFrame(rows)
 
 
@@ -177,6 +183,7 @@ def _lines(table: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
     return out
 
 
+@drawer.background
 def figure(
     table: pd.DataFrame, panels: tuple[tuple[str, str], ...], title: str, path: Path
 ) -> None:
@@ -189,23 +196,27 @@ def figure(
         1, max(len(panels), 1), figsize=(4.3 * max(len(panels), 1), 3.9), squeeze=False
     )
     fig.set_layout_engine("constrained")
+    bars: dict[str, list[tuple[float, float, float, str]]] = {m: [] for m, _ in panels}
     for j, (label, group) in enumerate(lines):
         offset = (j - (len(lines) - 1) / 2) * 0.03  # side by side, so the error bars stay readable
         m = group["n_oagents"].to_numpy(float)
         x = m * 2**offset if log else m + offset * 3
+        style = line_style(j)
         for ax, (metric, _) in zip(axes[0], panels, strict=False):
             mean = group[f"{metric}_mean"].to_numpy(float)
-            lo = np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
-            hi = np.clip(group[f"{metric}_hi"].to_numpy(float) - mean, 0, None)
-            ax.errorbar(
-                x,
-                mean,
-                yerr=[lo, hi],
-                ms=4,
-                capsize=3,
-                label=label,
-                **line_style(j),
-            )
+            lo = mean - np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
+            hi = mean + np.clip(group[f"{metric}_hi"].to_numpy(float) - mean, 0, None)
+            add_line(ax, x, mean, ms=4, label=label, **style)
+            shown = np.isfinite(mean) & np.isfinite(lo) & np.isfinite(hi)
+            bars[metric] += [
+                (a, b, c, style["color"])
+                for a, b, c in zip(x[shown], lo[shown], hi[shown], strict=True)
+            ]
+    for ax, (metric, _) in zip(axes[0], panels, strict=False):
+        got = bars[metric]
+        error_bars(
+            ax, [b[0] for b in got], [b[1] for b in got], [b[2] for b in got], [b[3] for b in got]
+        )
     for ax, (_, ylabel) in zip(axes[0], panels, strict=False):
         if log:
             ax.set_xscale("log", base=2)

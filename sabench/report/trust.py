@@ -15,6 +15,7 @@ import json
 import numpy as np
 import pandas as pd
 
+from sabench.report import boot
 from sabench.report.collect import Job
 from sabench.report.render import markdown_table
 
@@ -68,8 +69,8 @@ def evidence(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int) ->
         for c in with_estimator.columns
         if "." in c and c not in (belief, "trust.source") and with_estimator[c].nunique() > 1
     ]
-    rng = np.random.default_rng(seed)
     rows = []
+    columns: list[np.ndarray] = []
     for cell, g in with_estimator.groupby(
         ["size", "estimator", "trust", belief, *swept], sort=True
     ):
@@ -85,22 +86,26 @@ def evidence(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int) ->
             **{k: str(v).strip('"') for k, v in zip(swept, values, strict=True)},
             "episodes": len(both),
         }
-        idx = rng.integers(0, len(both), size=(n_boot, len(both)))
         for col, _ in METRICS:
             a = both[col].to_numpy(float)
             b = both[f"{col}_none"].to_numpy(float)
             d = a - b
-            lo, hi = np.quantile(d[idx].mean(axis=1), [0.025, 0.975])
+            columns.append(d)
             row.update(
                 {
                     col: a.mean(),
                     f"{col}_none": b.mean(),
                     f"{col}_diff": d.mean(),
-                    f"{col}_diff_lo": lo,
-                    f"{col}_diff_hi": hi,
+                    f"{col}_diff_lo": np.nan,
+                    f"{col}_diff_hi": np.nan,
                 }
             )
         rows.append(row)
+    # Every interval at once: each setting's pairs resampled (sabench.report.boot).
+    bounds = iter(boot.intervals(columns, seed, n_boot))
+    for row in rows:
+        for col, _ in METRICS:
+            row[f"{col}_diff_lo"], row[f"{col}_diff_hi"] = next(bounds)
     return pd.DataFrame(rows)
 
 
