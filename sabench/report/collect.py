@@ -13,6 +13,7 @@ import os
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -205,10 +206,23 @@ def _flatten(node: Any, prefix: str = "") -> dict[str, str]:
 
 
 def job_config(job: Job) -> dict[str, str]:
-    """The job's resolved config (from metadata.json) as flat ``dotted.key -> JSON value``."""
-    if job.path is None or not (job.path / "metadata.json").exists():
+    """The job's resolved config (from metadata.json) as flat ``dotted.key -> JSON value``
+    (read once per version of the file: a report asks for it in several sections)."""
+    if job.path is None:
         return {}
-    meta = json.loads((job.path / "metadata.json").read_text())
+    file = job.path / "metadata.json"
+    try:
+        stat = file.stat()
+    except FileNotFoundError:
+        return {}
+    return dict(_flat_config(file, stat.st_mtime_ns, stat.st_size))
+
+
+@lru_cache(maxsize=8192)
+def _flat_config(file: Path, mtime_ns: int, size: int) -> dict[str, str]:
+    """:func:`job_config` of ``file`` as it was at ``mtime_ns`` and ``size`` (never changed:
+    callers get a copy)."""
+    meta = json.loads(file.read_text())
     out = _flatten(meta.get("config") or {})
     if (meta.get("config") or {}).get("trust_horizon") == "auto":
         # The column trust_horizon holds the resolved number, which an integer trust horizon of

@@ -31,22 +31,29 @@ def line_style(j: int) -> dict[str, str]:
     return {"color": f"C{j % 10}", "marker": MARKERS[(j // 10) % len(MARKERS)]}
 
 
-def legend_below(fig: Figure, title: str | None = None) -> None:
+def legend_below(
+    fig: Figure, title: str | None = None, handles: Sequence[Line2D] | None = None
+) -> None:
     """Put one legend of the figure's lines below its panels, growing the figure to hold it.
 
-    The entries are those of the first axes that has labelled lines (every panel draws the same
-    lines). Call it after drawing, on a figure with the constrained layout.
+    The entries are ``handles`` (samples of the lines, with their labels), else those of the
+    first axes that has labelled lines (every panel draws the same lines). Call it after
+    drawing, on a figure with the constrained layout.
 
     Args:
         fig: The figure.
         title: The legend's title, if any.
+        handles: The lines' samples (:func:`draw_lines` draws lines that carry no label).
     """
-    handles: list = []  # type: ignore[type-arg]
     labels: list[str] = []
-    for ax in fig.axes:
-        handles, labels = ax.get_legend_handles_labels()
-        if labels:
-            break
+    if handles is not None:
+        handles = [h for h in handles if h.get_label() and not h.get_label().startswith("_")]
+        labels = [str(h.get_label()) for h in handles]
+    else:
+        for ax in fig.axes:
+            handles, labels = ax.get_legend_handles_labels()
+            if labels:
+                break
     if not labels:
         return
     # Width of one column: the marker, its line and the gap to the next column (about 0.6 in),
@@ -104,3 +111,47 @@ def error_bars(
         zorder=2,
     )
     ax.autoscale_view()
+
+
+def draw_lines(
+    ax: Axes,
+    lines: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, str]]],
+    joined: bool = True,
+    ms: float = 4.0,
+) -> None:
+    """Lines ``(x, y, lo, hi, style)`` as ``plot(x, y, ms=ms, **style)`` with
+    ``errorbar(yerr, capsize=3)`` draws them, as few artists: the lines one collection
+    (``joined``; else points only), the points one scatter per marker, the error bars and caps
+    :func:`error_bars`. A NaN leaves its point out (and breaks its line)."""
+    if joined:
+        polylines = [np.column_stack([x, y]) for x, y, *_ in lines]
+        colours = [style["color"] for *_, style in lines]
+        ax.add_collection(LineCollection(polylines, colors=colours, linewidths=1.5, zorder=2))
+    by_marker: dict[str, tuple[list[np.ndarray], list[np.ndarray], list[str]]] = {}
+    for x, y, _, _, style in lines:
+        xs, ys, cs = by_marker.setdefault(style["marker"], ([], [], []))
+        xs.append(x)
+        ys.append(y)
+        cs += [style["color"]] * len(x)
+    for marker, (xs, ys, cs) in by_marker.items():
+        ax.scatter(
+            np.concatenate(xs),
+            np.concatenate(ys),
+            marker=marker,
+            s=ms**2,
+            c=cs,
+            edgecolors=cs,
+            linewidths=1.0,  # the markers' edge, as a line's markers have it
+            zorder=2,
+        )
+    bars = [
+        (a, b, c, style["color"])
+        for x, y, lo, hi, style in lines
+        for a, b, c, ok in zip(
+            x, lo, hi, np.isfinite(y) & np.isfinite(lo) & np.isfinite(hi), strict=True
+        )
+        if ok
+    ]
+    error_bars(
+        ax, [b[0] for b in bars], [b[1] for b in bars], [b[2] for b in bars], [b[3] for b in bars]
+    )

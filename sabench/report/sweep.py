@@ -26,11 +26,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from sabench.io import atomic_write_bytes, atomic_write_text
 from sabench.report import boot, drawer
 from sabench.report.aggregate import cell_keys
-from sabench.report.legend import add_line, error_bars, legend_below, line_style
+from sabench.report.legend import draw_lines, legend_below, line_style
 from sabench.report.render import ci_text, markdown_table
 
 #: The headline metrics of a sweep: (column of the summary and the episodes, label).
@@ -225,31 +226,27 @@ def draw(summary: pd.DataFrame, key: str) -> Figure:
     fig, axes = plt.subplots(
         1, len(metrics), figsize=(3.9 * len(metrics), 3.8), constrained_layout=True, squeeze=False
     )
-    # Each line is one artist; the error bars of all lines of a panel are one collection and
-    # their caps another (an errorbar per line and panel costs as much again to draw).
-    bars: dict[str, list[tuple[float, float, float, str]]] = {m: [] for m, _ in metrics}
+    # A panel's lines are one collection, its points one scatter per marker and its error bars
+    # one collection (an artist per line costs more to make and draw than the lines do); the
+    # legend reads a sample of each line.
+    lines: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]]]
+    lines = {m: [] for m, _ in metrics}
+    samples = []
     for j, (cell, group) in enumerate(cells):
         # The legend's title names the other keys once; each line is labelled by their values.
         label = ", ".join(str(v) for v in cell.values()) or None
         group = group.assign(_x=group[key].map(position)).sort_values("_x")
         x = group["_x"].to_numpy(float) + (j - (len(cells) - 1) / 2) * dodge
         style = line_style(j)
-        for ax, (metric, _) in zip(axes[0], metrics, strict=True):
+        ls = "-" if numeric else "none"  # no line between categories
+        samples.append(Line2D([], [], ms=4, ls=ls, label=label, **style))
+        for metric, _ in metrics:
             mean = group[f"{metric}_mean"].to_numpy(float)
             lo = mean - np.clip(mean - group[f"{metric}_lo"].to_numpy(float), 0, None)
             hi = mean + np.clip(group[f"{metric}_hi"].to_numpy(float) - mean, 0, None)
-            # No line between categories.
-            add_line(ax, x, mean, ms=4, label=label, ls="-" if numeric else "none", **style)
-            shown = np.isfinite(mean) & np.isfinite(lo) & np.isfinite(hi)
-            bars[metric] += [
-                (a, b, c, style["color"])
-                for a, b, c in zip(x[shown], lo[shown], hi[shown], strict=True)
-            ]
+            lines[metric].append((x, mean, lo, hi, style))
     for ax, (metric, _) in zip(axes[0], metrics, strict=True):
-        got = bars[metric]
-        error_bars(
-            ax, [b[0] for b in got], [b[1] for b in got], [b[2] for b in got], [b[3] for b in got]
-        )
+        draw_lines(ax, lines[metric], joined=numeric)
     for ax, (_, label) in zip(axes[0], metrics, strict=True):
         ax.set_xticks(list(position.values()), [str(v) for v in values])
         if not numeric:
@@ -258,7 +255,7 @@ def draw(summary: pd.DataFrame, key: str) -> Figure:
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     if len(cells) > 1:
-        legend_below(fig, title=", ".join(others))
+        legend_below(fig, title=", ".join(others), handles=samples)
     fig.suptitle(f"Against {shown_key(key)}: mean with 95% bootstrap CI (error bars)", fontsize=11)
     return fig
 
