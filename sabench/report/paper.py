@@ -71,16 +71,20 @@ def other_keys(episodes: pd.DataFrame) -> list[str]:
     return [k for k in cell_keys(episodes) if k not in FIGURE_AXES and episodes[k].nunique() > 1]
 
 
-def is_fig4(episodes: pd.DataFrame) -> bool:
-    """Whether a source has the Fig. 4 shape (several sizes and several radii, nothing else)."""
-    if episodes.empty or other_keys(episodes):
+def is_fig4(episodes: pd.DataFrame, other: list[str] | None = None) -> bool:
+    """Whether a source has the Fig. 4 shape (several sizes and several radii, nothing else;
+    ``other``: its :func:`other_keys`, where known)."""
+    if episodes.empty or (other_keys(episodes) if other is None else other):
         return False
     return episodes["size"].nunique() > 1 and episodes["radius"].nunique() > 1
 
 
-def is_fig5(episodes: pd.DataFrame) -> bool:
-    """Whether a source has the Fig. 5 shape (several sizes, the shortest path and another)."""
-    if episodes.empty or other_keys(episodes) or episodes["size"].nunique() < 2:
+def is_fig5(episodes: pd.DataFrame, other: list[str] | None = None) -> bool:
+    """Whether a source has the Fig. 5 shape (several sizes, the shortest path and another;
+    ``other``: its :func:`other_keys`, where known)."""
+    if episodes.empty or (other_keys(episodes) if other is None else other):
+        return False
+    if episodes["size"].nunique() < 2:
         return False
     controllers = set(episodes["controller"])
     return SHORTEST in controllers and len(controllers) > 1

@@ -212,16 +212,19 @@ def _tables(
     readme = []
     fig4 = pd.DataFrame()
     figures = paper.job_figures(jobs)
-    if paper.is_fig4(episodes):
+    # What shape the source has, asked once (each asks for every key's distinct values).
+    other = paper.other_keys(episodes) if not episodes.empty else []
+    fig4_shaped, fig5_shaped = paper.is_fig4(episodes, other), paper.is_fig5(episodes, other)
+    if fig4_shaped:
         text, fig4 = paper.fig4_section(episodes, jobs, out_dir, prefix)
         readme.append(text)
-    if paper.is_fig5(episodes):
+    if fig5_shaped:
         text, _ = paper.fig5_section(episodes, out_dir, prefix, seed=seed, n_boot=n_boot)
         readme.append(text)
-    elif not episodes.empty and paper.other_keys(episodes) and episodes["size"].nunique() > 1:
+    elif not episodes.empty and other and episodes["size"].nunique() > 1:
         readme.append(
             "The Fig. 4 / Fig. 5 analogues and the scorecard leave this source out: besides "
-            f"controller, size and radius, {', '.join(paper.other_keys(episodes))} vary, and "
+            f"controller, size and radius, {', '.join(other)} vary, and "
             "they would be averaged together. Report each setting as its own sweep; every cell "
             f"is in `{prefix}summary.md`.\n\n"
         )
@@ -232,7 +235,7 @@ def _tables(
         readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
     if not episodes.empty and team.is_team(episodes):
         readme.append(team.team_section(episodes, out_dir, prefix, seed, n_boot))
-    if not summary.empty and not paper.is_fig4(episodes) and not paper.is_fig5(episodes):
+    if not summary.empty and not fig4_shaped and not fig5_shaped:
         # A sweep of no figure's shape (or a single run): its table, and each swept key (a
         # frontier's keys are the policies' own parameters: its frontier section shows them).
         readme.append(results_markdown(summary, prefix))
