@@ -140,7 +140,32 @@ def test_an_outlier_is_a_group_of_its_own_in_the_binned_draw() -> None:
     assert jump.mean() == pytest.approx(1 - np.exp(-1), abs=0.03)
 
 
-def test_the_danger_table_resamples_episodes_for_every_age_at_once() -> None:
+@pytest.mark.parametrize("episodes", [30, 600])
+def test_a_ratio_of_sums_gives_the_old_intervals(episodes: int) -> None:
+    """The danger of an age (severity over beliefs of the drawn episodes) as the old
+    ``danger_table`` drew it: an index matrix over the episodes that hold a belief of it."""
+    rng = np.random.default_rng(5)
+    beliefs = rng.integers(1, 4, episodes).astype(float)
+    sev = rng.binomial(beliefs.astype(int), 0.2) + 0.5 * rng.binomial(1, 0.3, episodes)
+
+    def old(x: np.ndarray, seed: int) -> tuple[float, float]:
+        idx = np.random.default_rng([seed, 99]).integers(0, episodes, size=(N_BOOT, episodes))
+        lo, hi = np.quantile(sev[idx].sum(1) / np.maximum(beliefs[idx].sum(1), 1), [0.025, 0.975])
+        return float(lo), float(hi)
+
+    def new(x: np.ndarray, seed: int) -> tuple[float, float]:
+        sums = boot.resampled_sums(np.column_stack([sev, beliefs]), seed, N_BOOT)
+        lo, hi = boot.percentiles(sums[:, 0] / np.maximum(sums[:, 1], 1))[:, 0]
+        return float(lo), float(hi)
+
+    olds = np.array([old(sev, s) for s in SEEDS])
+    news = np.array([new(sev, s) for s in SEEDS])
+    se = np.sqrt((olds.var(axis=0, ddof=1) + news.var(axis=0, ddof=1)) / len(SEEDS))
+    width = olds[:, 1].mean() - olds[:, 0].mean()
+    assert np.all(np.abs(olds.mean(axis=0) - news.mean(axis=0)) <= 4 * se + 0.01 * width)
+
+
+def test_the_danger_table_reads_sums_and_holds_them_in_its_intervals() -> None:
     """As ``tests/test_trust.py`` reads it: the points are sums, the CI holds them."""
     from sabench.report import coverage
 

@@ -12,6 +12,9 @@ costs ``n_boot * n`` draws for each of thousands of intervals. Here:
   has no value for (NaN: the time to destination of a failed episode) is drawn like any other and
   left out of that resample's mean, which averages the units it drew that have a value (a
   resample that drew none has no mean and is left out of the quantiles).
+- **A ratio of two sums** over resampled rows (the danger of an age: severity over beliefs of
+  the episodes drawn, :func:`resampled_sums`) draws how often each distinct row is drawn where
+  the rows take few distinct values, else the shared counts of the rows.
 - **A larger sample** (the lead's pools of every pair of a comparison) drops its NaNs and draws
   how often each *distinct value* is drawn (multinomial over the distinct values, exact) where
   they are few; otherwise indices in blocks where ``n_boot * n`` is small enough; otherwise
@@ -43,7 +46,7 @@ DISTINCT_MAX = 512
 #: Draws of one block of the index resampling.
 BLOCK_DRAWS = 4_000_000
 #: Groups of :func:`binned_means` to start from, and the most it cuts them into.
-GROUPS, MAX_GROUPS = 256, 2048
+GROUPS, MAX_GROUPS = 128, 2048
 #: The largest share of the variance the groups of :func:`binned_means` may hold within them.
 WITHIN_SHARE = 0.002
 
@@ -139,6 +142,24 @@ def shared_sums(x: np.ndarray, seed: int, n_boot: int) -> np.ndarray:
             for i in range(0, n_boot, per_block)
         ]
     )
+
+
+def resampled_sums(x: np.ndarray, seed: int, n_boot: int) -> np.ndarray:
+    """``(n_boot, m)`` sums of the columns of ``x`` (``(n, m)``, no NaN) over resamples of its
+    ``n`` rows, every column from the same resample (a ratio of two sums): how often each
+    distinct row is drawn (multinomial, exact) where the rows take few distinct values, else
+    :func:`shared_sums`."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    order = np.lexsort(x.T[::-1])  # the rows sorted, then each distinct one and its count
+    ordered = x[order]
+    first = np.r_[True, np.any(ordered[1:] != ordered[:-1], axis=1)]
+    rows = ordered[first]
+    weights = np.diff(np.r_[np.flatnonzero(first), n])
+    if len(rows) * 16 <= n:
+        rng = np.random.default_rng([seed, _salt("rows", n, n_boot, len(rows))])
+        return rng.multinomial(n, weights / n, size=n_boot).astype(float) @ rows
+    return shared_sums(x, seed, n_boot)
 
 
 def binned_means(x: np.ndarray, rng: np.random.Generator, n_boot: int) -> np.ndarray:

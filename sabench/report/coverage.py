@@ -159,65 +159,44 @@ def danger_table(
     danger: pd.DataFrame, near_severity: float, r_max: float, seed: int, n_boot: int = 1000
 ) -> pd.DataFrame:
     """Danger risk per age: ``P(met) + S_near * P(near)`` over the beliefs of that age, with a
-    95% CI resampling episodes, and the same counting only what the estimate did not flag.
-
-    The CI resamples the cell's episodes (its episode indices ``0..max``) once for every age
-    (:func:`sabench.report.boot.shared_sums`): a resample's danger at age a is its drawn
-    episodes' severity over their beliefs of age a; a resample that drew no belief of that age
-    has none and is left out.
-    """
+    95% CI resampling the episodes that hold a belief of that age (severity over beliefs of the
+    drawn episodes: :func:`sabench.report.boot.resampled_sums`), and the same counting only
+    what the estimate did not flag."""
     keys = danger_keys(danger)
     columns = ["beliefs", "met", "near", "met_flagged", "near_flagged"]
     per_ep = danger.groupby([*keys, "age", "episode"], sort=True)[columns].sum().reset_index()
-    cells = []
-    for cell, g in per_ep.groupby(keys, sort=True):
-        ages, at = np.unique(g["age"].to_numpy(), return_inverse=True)
-        episode = g["episode"].to_numpy(int)
-        # One row per episode index, one column per age, one layer per count.
-        grid = np.zeros((len(columns), int(episode.max()) + 1, ages.size))
-        for i, column in enumerate(columns):
-            grid[i, episode, at] = g[column].to_numpy(float)
-        cell = cell if isinstance(cell, tuple) else (cell,)
-        cells.append((cell, ages, np.bincount(at, minlength=ages.size), grid))
-    # The cells of one number of episodes are resampled together: one product for all of them.
-    ratios: dict[int, np.ndarray] = {}
-    by_units: dict[int, list[int]] = {}
-    for i, (*_, grid) in enumerate(cells):
-        by_units.setdefault(grid.shape[1], []).append(i)
-    for members in by_units.values():
-        parts = [cells[i][3] for i in members]
-        sev = [g[1] + near_severity * g[2] for g in parts]
-        sums = boot.shared_sums(np.hstack([*sev, *(g[0] for g in parts)]), seed, n_boot)
-        half = sums.shape[1] // 2
-        at = 0
-        for i, part in zip(members, sev, strict=True):
-            width = part.shape[1]
-            num, den = sums[:, at : at + width], sums[:, half + at : half + at + width]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ratios[i] = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
-            at += width
+    if per_ep.empty:
+        return pd.DataFrame()
+    # The rows of one (cell, age) are contiguous: one block of episodes each.
+    block = per_ep.groupby([*keys, "age"], sort=True).ngroup().to_numpy()
+    starts = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])
+    ends = np.r_[starts[1:], len(block)]
+    n_all, met_all, near_all, met_f, near_f = (per_ep[c].to_numpy(float) for c in columns)
+    sev_all = met_all + near_severity * near_all
+    labels = per_ep[[*keys, "age"]].iloc[starts].to_dict("records")
+    ratios = np.empty((n_boot, len(starts)))
+    for j, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        sums = boot.resampled_sums(np.column_stack([sev_all[a:b], n_all[a:b]]), seed, n_boot)
+        ratios[:, j] = sums[:, 0] / np.maximum(sums[:, 1], 1)
+    bounds = boot.percentiles(ratios)  # every row's at once
     rows = []
-    for i, (cell, ages, episodes, grid) in enumerate(cells):
-        beliefs, met, near, met_flagged, near_flagged = grid
-        sev = met + near_severity * near
-        lo, hi = boot.percentiles(ratios[i])
-        n = beliefs.sum(axis=0)
-        unflagged = sev - (met_flagged + near_severity * near_flagged)
-        for j, age in enumerate(ages):
-            rows.append(
-                {
-                    **dict(zip([*keys, "age"], (*cell, age), strict=True)),
-                    "episodes": int(episodes[j]),
-                    "beliefs": int(n[j]),
-                    "p_met": met[:, j].sum() / n[j],
-                    "p_near": near[:, j].sum() / n[j],
-                    "danger": sev[:, j].sum() / n[j],
-                    "danger_lo": float(lo[j]),
-                    "danger_hi": float(hi[j]),
-                    "danger_unflagged": unflagged[:, j].sum() / n[j],
-                    "within_r_max": bool(hi[j] <= r_max),
-                }
-            )
+    for label, a, b, lo, hi in zip(labels, starts, ends, *bounds, strict=True):
+        n, sev = n_all[a:b], sev_all[a:b]
+        unflagged = sev - (met_f[a:b] + near_severity * near_f[a:b])
+        rows.append(
+            {
+                **label,
+                "episodes": b - a,
+                "beliefs": int(n.sum()),
+                "p_met": met_all[a:b].sum() / n.sum(),
+                "p_near": near_all[a:b].sum() / n.sum(),
+                "danger": sev.sum() / n.sum(),
+                "danger_lo": float(lo),
+                "danger_hi": float(hi),
+                "danger_unflagged": unflagged.sum() / n.sum(),
+                "within_r_max": bool(hi <= r_max),
+            }
+        )
     return pd.DataFrame(rows)
 
 
