@@ -81,7 +81,7 @@ def test_the_config_key_reaches_the_team_world() -> None:
     world = replace(cfg.env, n_oagents=2, oagent_conflicts="every_step").build_team(8, 2)
     assert world.oagent_conflicts == "every_step"
     bad = replace(cfg, env=replace(cfg.env, oagent_conflicts="sometimes"))
-    with pytest.raises(ConfigError, match="'env.oagent_conflicts' must be one of"):
+    with pytest.raises(ConfigError, match=r"'env\.oagent_conflicts' must be one of"):
         validate(bad)
 
 
