@@ -87,6 +87,12 @@ PERCEPTION: dict[str, type] = {
 }
 
 
+def _receivers(k: int, live: list[int], cells: list[Cell], reach: int) -> list[int]:
+    """The live o-agents other than ``k`` within Chebyshev distance ``reach`` of it."""
+    r, c = cells[k]
+    return [j for j in live if j != k and max(abs(cells[j][0] - r), abs(cells[j][1] - c)) <= reach]
+
+
 def pool(
     seen: list[dict[int, Cell] | None],
     cells: list[Cell],
@@ -120,9 +126,7 @@ def pool(
         if not own:
             continue
         r, c = cells[k]
-        receivers = [
-            j for j in live if j != k and max(abs(cells[j][0] - r), abs(cells[j][1] - c)) <= reach
-        ]
+        receivers = _receivers(k, live, cells, reach)
         if not receivers:
             continue
 
@@ -184,9 +188,7 @@ def pool_tracks(
         if not own:
             continue
         r, c = cells[k]
-        receivers = [
-            j for j in live if j != k and max(abs(cells[j][0] - r), abs(cells[j][1] - c)) <= reach
-        ]
+        receivers = _receivers(k, live, cells, reach)
         if not receivers:
             continue
 
