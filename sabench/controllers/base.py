@@ -41,10 +41,16 @@ class Controller(ABC):
     """Chooses the o-agent's action when the decision flow hands it the decision.
 
     The flow (:class:`sabench.controllers.flow.SituationalAgent`) calls :meth:`act` only in its
-    *observed* and *estimating* branches; the *shortest-path* branch never reaches a controller.
+    *observed* and *estimating* branches; the *shortest-path* branch reaches only a controller
+    with :attr:`every_step`.
     """
 
     name: ClassVar[str]
+
+    #: A policy that decides every step from the o-agent's own observation (a learned
+    #: end-to-end policy: ``ppo_team``, ``recurrent_ppo``): the flow hands it the shortest-path
+    #: branch's steps too, so the branch counts still say what was in sight.
+    every_step: ClassVar[bool] = False
 
     @abstractmethod
     def reset(self, briefing: Briefing, path: NextHopField) -> None:

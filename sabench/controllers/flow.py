@@ -201,7 +201,7 @@ class SituationalAgent:
     def act(self, percept: Percept) -> tuple[int, Branch]:
         """Decide one step: the action id and the branch that chose it."""
         branch, beliefs, planned = self.prepare(percept)
-        if branch == Branch.SHORTEST:
+        if branch == Branch.SHORTEST and not self.controller.every_step:
             action = planned
         else:
             clock = time.thread_time
