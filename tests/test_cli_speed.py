@@ -1,4 +1,4 @@
-"""A bad key or value is reported before the heavy libraries are imported (issue 21).
+"""A bad key or value is reported before the heavy libraries are imported.
 
 The time itself is measured by ``python -m sabench.bench`` (its command-line table), never
 asserted here; what a test can hold is the cause of the speed: which modules were loaded when

@@ -1,4 +1,4 @@
-"""The frontier's verdicts: an exact non-inferiority test, selection then confirmation (issue 23).
+"""The frontier's verdicts: an exact non-inferiority test, selection then confirmation.
 
 Each of these failed, or was not checked, before: the bootstrap's upper bound could be replaced
 by the lower one and the old unit test still passed; a mean of per-episode ratios passed for
@@ -128,7 +128,7 @@ def test_power_matches_a_simulation() -> None:
     v = rng.poisson(n * rate / 2, 20000)
     simulated = float((ni.score(u, v, n * ni.MARGIN) <= ni.critical(n * ni.MARGIN)).mean())
     assert ni.power(n, rate) == pytest.approx(simulated, abs=0.015)
-    assert ni.episodes_for(0.016) >= 3500  # the issue's estimate: 2,000-4,000 at size 15
+    assert ni.episodes_for(0.016) >= 3500  # a pilot's estimate: 2,000-4,000 at size 15
 
 
 def test_cells_per_step_is_the_sum_over_the_sum_of_steps() -> None:

@@ -122,7 +122,7 @@ def _two_file_circles(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
 
 #: Circles of two modules still allowed, each with why.
 ALLOWED_CIRCLES: dict[tuple[str, str], str] = {
-    # Found when this test was written (issue 23, item 6), in files outside that change: each
+    # Found when this test was written, in files outside that change: each
     # is a TYPE_CHECKING import of the module that imports it at run time. Break one, then
     # remove its entry (the test says when an entry is no longer a circle).
     ("sabench.envs.grid", "sabench.envs.render"): "render's type hint of GridWorldEnv",

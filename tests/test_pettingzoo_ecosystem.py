@@ -1,4 +1,4 @@
-"""The many-o-agent env as the PettingZoo ecosystem takes it (issue 24, item 3).
+"""The many-o-agent env as the PettingZoo ecosystem takes it.
 
 PettingZoo's own checks (``parallel_api_test``, ``parallel_seed_test``, ``api_test``,
 ``render_test``, ``max_cycles_test``) on :func:`sabench.parallel_env` and on the module layout of

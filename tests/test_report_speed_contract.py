@@ -1,4 +1,4 @@
-"""What ``make report`` relies on to be fast (issue 23): a progress line per source as it is done
+"""What ``make report`` relies on to be fast: a progress line per source as it is done
 and one per report, several reports in one run (``--then``), and the same files whether the
 sources are compiled side by side in worker processes or one after the other here. No timing is
 asserted (the project forbids it): the lines say where the time went, the files that it went

@@ -1,4 +1,4 @@
-"""Sensing charges exactly what reaches the o-agent (sabench.runner.scan, issue 23).
+"""Sensing charges exactly what reaches the o-agent (sabench.runner.scan).
 
 Each test here failed on the code before the fix: a late detection was filtered through the
 window of the step it arrived at, ``Percept.obs`` was the env's whole window whatever was
