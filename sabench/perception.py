@@ -39,7 +39,7 @@ class IndependentPerceptionConfig:
 
     def params(self) -> dict[str, Any]:
         """The ``perception_*`` columns of this option (empty where it has no such key)."""
-        return {"perception_range": None, "perception_budget_cells": None}
+        return {"perception_range": None, "perception_budget_cells": None, "perception_share": None}
 
 
 @dataclass
@@ -77,7 +77,11 @@ class SharedPerceptionConfig:
 
     def params(self) -> dict[str, Any]:
         """The ``perception_*`` columns of this option."""
-        return {"perception_range": self.range, "perception_budget_cells": self.budget_cells}
+        return {
+            "perception_range": self.range,
+            "perception_budget_cells": self.budget_cells,
+            "perception_share": self.share,
+        }
 
 
 #: Option name -> schema of every perception setting.

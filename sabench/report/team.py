@@ -30,7 +30,12 @@ from sabench.report.legend import add_line, error_bars, legend_below, line_style
 from sabench.report.render import _num, markdown_table
 
 #: The perception setting of a team: its name and its parameters.
-PERCEPTION: tuple[str, ...] = ("perception", "perception_range", "perception_budget_cells")
+PERCEPTION: tuple[str, ...] = (
+    "perception",
+    "perception_range",
+    "perception_budget_cells",
+    "perception_share",
+)
 #: Columns of a group of the team table, always present (``n_oagents`` last: the x axis).
 TEAM_KEYS: tuple[str, ...] = ("controller", "estimator", "size", "radius", *PERCEPTION, "n_oagents")
 #: The team metrics, per episode: (column, label with its unit).
@@ -157,8 +162,12 @@ def _shown(value: object) -> str:
 def _perception_label(row: pd.Series) -> str:
     params = [
         f"{name} {_shown(row[col])}"
-        for col, name in (("perception_range", "range"), ("perception_budget_cells", "budget"))
-        if pd.notna(row[col])
+        for col, name in (
+            ("perception_range", "range"),
+            ("perception_budget_cells", "budget"),
+            ("perception_share", "sends"),
+        )
+        if col in row and pd.notna(row[col])
     ]
     return str(row["perception"]) + (f" ({', '.join(params)})" if params else "")
 

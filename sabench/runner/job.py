@@ -180,6 +180,7 @@ def episode_parts(cfg: RunConfig) -> EpisodeParts:
         perception=perception.name,
         perception_range=perception.params()["perception_range"],
         perception_budget_cells=perception.params()["perception_budget_cells"],
+        perception_share=perception.params()["perception_share"],
         track_oagents=bool(getattr(estimator_cfg, "track_oagents", True)),
     )
     sensing = sensing_policy(cfg, estimator, radius)

@@ -48,11 +48,18 @@ class EpisodeLabels:
     perception: str = "independent"
     perception_range: int | None = None
     perception_budget_cells: int | None = None
+    perception_share: str | None = None
     track_oagents: bool = True
 
     def columns(self) -> dict[str, Any]:
         """The row's config columns, every ``sensing_*`` parameter column included."""
-        team = ("n_oagents", "perception", "perception_range", "perception_budget_cells")
+        team = (
+            "n_oagents",
+            "perception",
+            "perception_range",
+            "perception_budget_cells",
+            "perception_share",
+        )
         skip = ("sensing_params", *team, "track_oagents")
         out = {k: v for k, v in self.__dict__.items() if k not in skip}
         out.update(param_columns(None))
