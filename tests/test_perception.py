@@ -36,7 +36,7 @@ def test_detections_reach_exactly_range(offset: tuple[int, int]) -> None:
 def test_tracks_reach_exactly_range(offset: tuple[int, int]) -> None:
     cells = _cells(offset)
     held = [{0: ((5, 5), 2)}, {}]  # the sender's track of the x-agent, 2 steps old
-    out, sent, new = pool_tracks(held, cells, N_X, REACH, None)
+    out, _sent, new = pool_tracks(held, cells, N_X, REACH, None)
     inside = offset in EDGE
     assert (out[1] == {0: ((5, 5), 2)}) is inside
     assert new == [0, int(inside)]
