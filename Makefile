@@ -35,7 +35,7 @@ CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper trust awareness frontier team train test test-slow test-cluster lint \
+.PHONY: help install run horizon paper trust awareness frontier team team-share train test test-slow test-cluster lint \
 	format bench \
 	report baseline baseline-check clean
 
@@ -106,6 +106,12 @@ frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and nois
 team: $(STAMP) ## Run many o-agents (m = 1, 2, 4, 8, each perception setting, every controller), then its report
 	$(PY) -m sabench.run experiment=team $(LAUNCHER) progress=false hydra.sweep.dir=outputs/team
 	$(PY) -m sabench.report outputs/team --out outputs/team/report
+team-share: $(STAMP) ## Run the paired effect of sharing (radius 1-2, 30% obstacles, m = 4 and 8, independent against detections and tracks sent within 8 cells; 2,000 episodes), then its report
+	$(PY) -m sabench.run experiment=team_share $(LAUNCHER) progress=false \
+	  hydra.sweep.dir=outputs/team_share
+	$(PY) -m sabench.run experiment=team_share perception=shared perception.range=8 \
+	  perception.share=detections,tracks $(LAUNCHER) progress=false hydra.sweep.dir=outputs/team_share
+	$(PY) -m sabench.report outputs/team_share --out outputs/team_share/report
 
 train: $(STAMP) ## MAINTAINERS: retrain the models into baselines/models, replacing the committed ones (--force)
 	$(PY) -m sabench.train estimator=gru --out baselines/models --force
