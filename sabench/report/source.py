@@ -21,6 +21,7 @@ from sabench.report import (
     horizons,
     lead,
     paper,
+    sharing,
     sweep,
     team,
 )
@@ -235,6 +236,8 @@ def _tables(
         readme.append(frontier.frontier_section(episodes, out_dir, prefix, seed, n_boot))
     if not episodes.empty and team.is_team(episodes):
         readme.append(team.team_section(episodes, out_dir, prefix, seed, n_boot))
+        if sharing.applies(episodes):
+            readme.append(sharing.sharing_section(episodes, out_dir, prefix, seed, n_boot))
     if not summary.empty and not fig4_shaped and not fig5_shaped:
         # A sweep of no figure's shape (or a single run): its table, and each swept key (a
         # frontier's keys are the policies' own parameters: its frontier section shows them).
