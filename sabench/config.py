@@ -330,6 +330,8 @@ def validate(cfg: RunConfig) -> None:
             choice.validate(cfg.radius)
         else:
             choice.validate()
+    if cfg.controller.name == "recurrent_ppo":  # no estimator, fixed or periodic sensing
+        cfg.controller.check_run(cfg)
     if cfg.sensing.name != "fixed" and cfg.controller.name == "dqn":
         raise ConfigError(
             f"'sensing={cfg.sensing.name}' needs a controller that reads beliefs, not the window "

@@ -18,9 +18,11 @@ from sabench.controllers.dijkstra import DijkstraConfig, DijkstraController
 from sabench.controllers.dqn import DQNConfig, DQNController
 from sabench.controllers.flow import BRANCH_NAMES, Branch, SituationalAgent
 from sabench.controllers.game import GameConfig, GameController
+from sabench.controllers.recurrent_ppo import RecurrentPPOConfig, RecurrentPPOController
 
 #: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius, flow)``).
 CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig, "game": GameConfig, "dqn": DQNConfig}
+CONTROLLERS["recurrent_ppo"] = RecurrentPPOConfig
 
 __all__ = [
     "BRANCH_NAMES",
@@ -37,6 +39,8 @@ __all__ = [
     "GameConfig",
     "GameController",
     "Percept",
+    "RecurrentPPOConfig",
+    "RecurrentPPOController",
     "SituationalAgent",
     "XAgentBelief",
 ]
