@@ -46,11 +46,11 @@ env:
 # sb3-contrib RecurrentPPO hyper-parameters (SB3's names; timesteps are env steps over all envs).
 train:
   # Env steps of training.
-  total_timesteps: 300000
+  total_timesteps: 200000
   # Parallel envs (DummyVecEnv, one process).
-  n_envs: 8
+  n_envs: 16
   # Steps per env per rollout.
-  n_steps: 128
+  n_steps: 64
   # Minibatch size.
   batch_size: 256
   # Epochs per rollout.

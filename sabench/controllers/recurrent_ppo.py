@@ -256,11 +256,11 @@ class RecurrentPPOTraining:
     """sb3-contrib RecurrentPPO hyper-parameters (SB3's names)."""
 
     #: Env steps of training (over all parallel envs).
-    total_timesteps: int = 300000
+    total_timesteps: int = 200000
     #: Parallel envs (DummyVecEnv, one process).
-    n_envs: int = 8
+    n_envs: int = 16
     #: Steps per env per rollout.
-    n_steps: int = 128
+    n_steps: int = 64
     #: Minibatch size (sequences are cut from it).
     batch_size: int = 256
     #: Epochs per rollout.
