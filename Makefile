@@ -142,6 +142,12 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tables; about 25 min)
 	$(PY) -m sabench.bench $(BENCH_ARGS)
 
+.PHONY: bench-pogema
+bench-pogema: $(STAMP) ## Measure sabench.parallel_env against POGEMA 1.4.0, alternating in one run (m = 8-128; creates .venv-pogema; about 2 min)
+	@.venv-pogema/bin/python -c 'import pogema' 2>/dev/null || { $(PYTHON) -m venv .venv-pogema && \
+	  .venv-pogema/bin/python -m pip install --quiet pogema==1.4.0; }
+	$(PY) -m sabench.bench.pogema --pogema-python .venv-pogema/bin/python $(BENCH_POGEMA_ARGS)
+
 report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (no simulation)
 	$(PY) -m sabench.report $(foreach e,$(PAPER),baselines/$(e)) baselines/trust/trust \
 	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports \
