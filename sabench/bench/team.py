@@ -9,7 +9,8 @@ import numpy as np
 from sabench.bench.env import EnvCase
 from sabench.envs import GridWorldEnv
 
-#: The case: 64 x 64, radius 5, 20% obstacles, 8 x-agents (and 8 o-agents), POGEMA's usual map.
+#: The case: 64 x 64, radius 5, 20% obstacles, 8 x-agents (and 8 o-agents): the grid that
+#: :mod:`sabench.bench.pogema` times against POGEMA.
 TEAM_CASE = EnvCase(64, 5, 0.2, 8)
 
 
