@@ -273,6 +273,9 @@ def validate(cfg: RunConfig) -> None:
     check_actions = getattr(cfg.controller, "check_actions", None)
     if check_actions is not None:  # a learned controller's action space is its model's
         check_actions(cfg.env.stay_action)
+    check_estimator = getattr(cfg.controller, "check_estimator", None)
+    if check_estimator is not None:  # a policy that uses no beliefs (ppo_team) refuses one
+        check_estimator(cfg.estimator)
     try:
         check_sensor_args(cfg.env.detect_prob, cfg.env.position_noise, cfg.env.sensing_delay)
     except ConfigError as err:

@@ -18,10 +18,16 @@ from sabench.controllers.dijkstra import DijkstraConfig, DijkstraController
 from sabench.controllers.dqn import DQNConfig, DQNController
 from sabench.controllers.flow import BRANCH_NAMES, Branch, SituationalAgent
 from sabench.controllers.game import GameConfig, GameController
+from sabench.controllers.ppo_team import PPOTeamConfig, PPOTeamController
 from sabench.controllers.recurrent_ppo import RecurrentPPOConfig, RecurrentPPOController
 
 #: Option name -> config schema (a dataclass with ``validate()`` and ``build(radius, flow)``).
-CONTROLLERS: dict[str, type] = {"dijkstra": DijkstraConfig, "game": GameConfig, "dqn": DQNConfig}
+CONTROLLERS: dict[str, type] = {
+    "dijkstra": DijkstraConfig,
+    "game": GameConfig,
+    "dqn": DQNConfig,
+    "ppo_team": PPOTeamConfig,
+}
 CONTROLLERS["recurrent_ppo"] = RecurrentPPOConfig
 
 __all__ = [
@@ -38,6 +44,8 @@ __all__ = [
     "FlowSettings",
     "GameConfig",
     "GameController",
+    "PPOTeamConfig",
+    "PPOTeamController",
     "Percept",
     "RecurrentPPOConfig",
     "RecurrentPPOController",
