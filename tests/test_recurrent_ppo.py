@@ -239,3 +239,58 @@ def test_it_decides_every_step_of_a_runners_episodes(
     assert (branches == table["steps"]).all() and table["steps_estimating"].sum() == 0
     steps = pd.read_csv(tmp_path / "run" / "steps.csv")
     assert len(steps) == table["steps"].sum()
+
+
+def test_the_awareness_report_pairs_it_with_the_game_controllers_none(tmp_path: Path) -> None:
+    """Known answers: its cell is its own (controller recurrent_ppo, budget -), paired per
+    episode with game and estimator=none at eq. 9, never pooled into game's none."""
+    from sabench.report import awareness
+    from sabench.report.collect import Job
+
+    frames, jobs = [], []
+    cells = [
+        # (name, controller config, estimator, sensing, collisions, steps)
+        ("n9", {"name": "game", "max_risk": None}, "none", "fixed", [1, 1, 0, 0], [10] * 4),
+        ("n5", {"name": "game", "max_risk": 0.05}, "none", "fixed", [0, 0, 0, 0], [12] * 4),
+        ("g9", {"name": "game", "max_risk": None}, "gru", "fixed", [0, 1, 0, 0], [10] * 4),
+        ("np", {"name": "game", "max_risk": None}, "none", "periodic", [2, 2, 2, 2], [9] * 4),
+        ("r", {"name": "recurrent_ppo"}, "none", "fixed", [0, 0, 0, 1], [11, 12, 11, 12]),
+    ]
+    for name, controller, est, sensing, col, steps in cells:
+        path = tmp_path / name
+        path.mkdir()
+        config = {"estimator": {"name": est}, "controller": controller}
+        (path / "metadata.json").write_text(json.dumps({"config": config}))
+        jobs.append(Job(path, "complete"))
+        frames.append(
+            pd.DataFrame(
+                {
+                    "radius": 3,
+                    "sensing": sensing,
+                    "sensing_k": 2.0 if sensing == "periodic" else np.nan,
+                    "detect_prob": 1.0,
+                    "sensing_delay": 0,
+                    "size": 15,
+                    "seed": 0,
+                    "controller": controller["name"],
+                    "job": name,
+                    "estimator": est,
+                    "episode": range(4),
+                    "map_id": [f"m{i}" for i in range(4)],
+                    "collisions_agent": col,
+                    "steps": steps,
+                }
+            )
+        )
+    episodes = pd.concat(frames, ignore_index=True)
+    out = awareness.table(episodes, jobs, seed=0, n_boot=100)
+    fixed = out[out["regime"] == "fixed, r=3"].set_index(["controller", "estimator", "budget"])
+    ours = fixed.loc[("recurrent_ppo", "none", "-")]
+    assert ours.collisions == 0.25 and ours.paired == 4 and ours.belief == "-"
+    assert ours.collisions_diff == pytest.approx(0.25 - 0.5)
+    assert ours.steps_diff == pytest.approx(1.5)
+    none9 = fixed.loc[("game", "none", "eq. 9")]
+    assert none9.collisions == 0.5 and none9.episodes == 4  # game's none is left as it was
+    assert fixed.loc[("game", "gru", "eq. 9")].collisions_diff == pytest.approx(-0.25)
+    text = awareness.markdown(out)
+    assert "| recurrent_ppo | none | - |" in text

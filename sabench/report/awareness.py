@@ -5,8 +5,14 @@ regimes of sensing (``conf/regime/``), sizes, estimators, risk budgets ``control
 and beliefs). Each job's cell is (regime, size, estimator, budget, belief, seed); the regime is
 read from the episodes' own columns (radius, sensing, sensing_k, detect_prob, sensing_delay), the
 budget and the belief from the job's config. Every estimator cell is paired with the
-``estimator=none`` cell of the same regime, size, budget and seed on the very same episodes
-(none has no belief: it is paired with every belief).
+``estimator=none`` cell of the same controller, regime, size, budget and seed on the very same
+episodes (none has no belief: it is paired with every belief).
+
+An end-to-end policy (a controller that runs only with ``estimator=none``, such as
+``controller=recurrent_ppo``, whose memory is its own) is a cell of its own controller, budget
+``-`` (it has none); its paired difference is from the study's controller (the one run with the
+estimators, ``game``) with ``estimator=none`` and no budget (``eq. 9``) on the same episodes
+(same seed, episode and world).
 
 ``awareness.csv`` has one row per cell:
 
@@ -48,9 +54,14 @@ SAFE_EXCESS = 0.005
 #: Steps the periodic check allows above none's.
 STEPS_SLACK = 0.5
 #: The cell's keys, in the table's order.
-CELL: tuple[str, ...] = ("regime", "size", "estimator", "budget", "belief", "seed")
-#: The episodes that pair: same world, same o-agent.
-PAIR: tuple[str, ...] = ("episode", "controller")
+CELL: tuple[str, ...] = ("regime", "size", "controller", "estimator", "budget", "belief", "seed")
+#: The episodes that pair: same episode of the same seed (the world too, where the episodes
+#: have its ``map_id``).
+PAIR: tuple[str, ...] = ("episode", "map_id")
+#: The budget of a controller without ``controller.max_risk`` (an end-to-end policy).
+NO_BUDGET = "-"
+#: The budget an end-to-end policy is paired at: the study's controller without a budget.
+UNBUDGETED = "eq. 9"
 #: The episodes' columns a regime is read from (:func:`regime_label`).
 LABELLED: tuple[str, ...] = ("radius", "sensing", "sensing_k", "detect_prob", "sensing_delay")
 
@@ -76,9 +87,12 @@ def _job_settings(jobs: list[Job]) -> dict[str, tuple[str, str]]:
         cfg = job_config(job)
         if not cfg:
             continue
-        budget = setting_text(cfg.get("controller.max_risk", "null"))
         belief = setting_text(cfg.get("controller.belief", '"distribution"'))
-        out[job.name] = ("eq. 9" if budget in ("null", "-") else budget, belief)
+        if "controller.max_risk" not in cfg and cfg.get("controller.name", '"game"') != '"game"':
+            out[job.name] = (NO_BUDGET, belief)  # a controller without a risk budget
+            continue
+        budget = setting_text(cfg.get("controller.max_risk", "null"))
+        out[job.name] = (UNBUDGETED if budget in ("null", "-") else budget, belief)
     return out
 
 
@@ -158,7 +172,8 @@ def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000
         return pd.DataFrame()
     metrics = (("collisions", "collisions_agent"), ("steps", "steps"))
     # The columns the table reads (the whole episodes table would be copied at every merge).
-    needed = [*(c for c in CELL if c in episodes), *PAIR, *(col for _, col in metrics)]
+    pair = [c for c in PAIR if c in episodes]
+    needed = [*(c for c in CELL if c in episodes), *pair, *(col for _, col in metrics)]
     eps = episodes[list(dict.fromkeys(needed))].assign(
         regime=labels["regime"].tolist(),
         budget=labels["budget"].tolist(),
@@ -166,7 +181,12 @@ def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000
     )
     rows: list[dict[str, object]] = []
     none = eps[eps["estimator"] == "none"]
-    twins = {key: g for key, g in none.groupby(["regime", "size", "budget", "seed"], sort=False)}
+    twin_keys = ["controller", "regime", "size", "budget", "seed"]
+    twins = {key: g for key, g in none.groupby(twin_keys, sort=False)}
+    # The study's controller: the one run with the estimators (an end-to-end policy pairs with
+    # its none cells).
+    studied = sorted(set(eps.loc[eps["estimator"] != "none", "controller"]))
+    reference = "game" if "game" in studied else (studied[0] if studied else None)
     columns: list[np.ndarray] = []
     slots: list[tuple[dict[str, object], str]] = []
     for cell, g in eps.groupby(list(CELL), sort=True):
@@ -178,10 +198,16 @@ def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000
             row[f"{name}_lo"] = row[f"{name}_hi"] = np.nan
             columns.append(values)
             slots.append((row, name))
-        if row["estimator"] != "none":
-            twin = twins.get((row["regime"], row["size"], row["budget"], row["seed"]))
+        end_to_end = row["estimator"] == "none" and row["controller"] not in studied
+        if row["estimator"] != "none" or (end_to_end and reference is not None):
+            ctrl, budget = (reference, UNBUDGETED) if end_to_end else (row["controller"], None)
+            twin = twins.get(
+                (ctrl, row["regime"], row["size"], budget or row["budget"], row["seed"])
+            )
             both = g.merge(
-                twin if twin is not None else none.iloc[:0], on=list(PAIR), suffixes=("", "_none")
+                twin if twin is not None else none.iloc[:0],
+                on=pair,
+                suffixes=("", "_none"),
             )
             row["paired"] = len(both)
             if len(both):
@@ -196,9 +222,14 @@ def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000
     for (row, name), (lo, hi) in zip(slots, boot.intervals(columns, seed, n_boot), strict=True):
         row[f"{name}_lo"], row[f"{name}_hi"] = lo, hi
     out = pd.DataFrame(rows)
-    out["_budget"] = [-1.0 if b == "eq. 9" else -float(b) for b in out["budget"]]  # loosest first
-    out = out.sort_values(["regime", "size", "estimator", "_budget", "belief", "seed"])
-    out = out.drop(columns="_budget").reset_index(drop=True)
+    out["_budget"] = [  # loosest first, no budget before all
+        -2.0 if b == NO_BUDGET else -1.0 if b == UNBUDGETED else -float(b) for b in out["budget"]
+    ]
+    # The study's controller first, then the end-to-end policies (estimator none).
+    out["_controller"] = [c != "game" for c in out["controller"]]
+    order = ["regime", "size", "_controller", "controller", "estimator", "_budget", "belief"]
+    out = out.sort_values([*order, "seed"])
+    out = out.drop(columns=["_budget", "_controller"]).reset_index(drop=True)
     for col in ("paired", "collisions_diff", "collisions_diff_lo", "collisions_diff_hi"):
         if col not in out:
             out[col] = np.nan
@@ -364,7 +395,10 @@ def figure(out: pd.DataFrame, path: Path) -> None:
         squeeze=False,
     )
     colors = {"none": "k", "kalman": "C0", "gru": "C1", "goal": "C2", "oracle": "C3"}
-    markers = {"eq. 9": "o", "0.05": "s", "0.01": "^"}
+    # An end-to-end policy (a controller other than game, estimator none): a colour of its own.
+    others = sorted({str(c) for c in out["controller"] if c != "game"})
+    colors |= {c: f"C{4 + i}" for i, c in enumerate(others)}
+    markers = {"eq. 9": "o", "0.05": "s", "0.01": "^", NO_BUDGET: "D"}
     seed0 = out[out["seed"] == out["seed"].min()]
     for i, regime in enumerate(regimes):
         for j, size in enumerate(sizes):
@@ -380,6 +414,7 @@ def figure(out: pd.DataFrame, path: Path) -> None:
     ] + [
         plt.Line2D([], [], color="gray", marker=m, ls="", label=f"budget {b}")
         for b, m in markers.items()
+        if b != NO_BUDGET
     ]
     handles.append(plt.Line2D([], [], color="gray", marker="o", mfc="white", ls="", label="region"))
     fig.legend(handles=handles, loc="upper center", ncol=5, fontsize=8, frameon=False)
@@ -402,7 +437,10 @@ def _points(
     x, y = cell["steps"].to_numpy(float), cell["collisions"].to_numpy(float)
     xlo, xhi = cell["steps_lo"].to_numpy(float), cell["steps_hi"].to_numpy(float)
     ylo, yhi = cell["collisions_lo"].to_numpy(float), cell["collisions_hi"].to_numpy(float)
-    colour = [colors.get(str(e), "C7") for e in cell["estimator"]]
+    colour = [
+        colors.get(str(e) if c == "game" else str(c), "C7")
+        for c, e in zip(cell["controller"], cell["estimator"], strict=True)
+    ]
     segments = [[(a, c), (b, c)] for a, b, c in zip(xlo, xhi, y, strict=True)]
     segments += [[(c, a), (c, b)] for a, b, c in zip(ylo, yhi, x, strict=True)]
     ax.add_collection(LineCollection(segments, colors=colour * 2, linewidths=0.8, zorder=2))  # type: ignore[attr-defined]
@@ -429,7 +467,11 @@ def markdown(out: pd.DataFrame) -> str:
         "Agent collisions and steps per episode, each estimator minus `estimator=none` under "
         "the same regime, size, budget and seed on the very same episodes: mean [95% bootstrap "
         "CI]. `oracle share`: the share of the oracle's benefit the estimator earns (empty "
-        "where the oracle's own benefit has a CI that includes 0).\n\n"
+        "where the oracle's own benefit has a CI that includes 0). A controller other than "
+        "`game` with `estimator=none` and budget `-` is an end-to-end policy with no "
+        "estimator (`recurrent_ppo`: an LSTM policy on the o-agent's own observations); its "
+        "`minus none` is from `game` with `estimator=none` and no budget (eq. 9) on the same "
+        "episodes.\n\n"
     )
     found = checks(out)
     if found:
@@ -455,6 +497,7 @@ def markdown(out: pd.DataFrame) -> str:
             [
                 r.regime,
                 int(r["size"]),
+                r.controller,
                 r.estimator,
                 r.budget,
                 r.belief,
@@ -471,6 +514,7 @@ def markdown(out: pd.DataFrame) -> str:
             [
                 "regime",
                 "size",
+                "controller",
                 "estimator",
                 "budget",
                 "belief",
