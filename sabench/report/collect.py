@@ -316,6 +316,8 @@ def add_settings(table: pd.DataFrame, settings: dict[str, dict[str, str]]) -> pd
 ADDED_COLUMNS: tuple[tuple[str, str, object], ...] = (
     # No risk budget before controller.max_risk: no step was forced.
     ("forced_steps", "estimate_hits", 0),
+    # No perception_share before it was a column: empty, as under independent perception.
+    ("perception_share", "perception_budget_cells", float("nan")),
 )
 
 
