@@ -13,7 +13,8 @@ import torch
 
 from sabench import models
 from sabench.controllers import Branch, DQNConfig, FlowSettings
-from sabench.controllers.dqn import FlowTrainingEnv, load_qnet, mark_beliefs, train_dqn
+from sabench.controllers.dqn import load_qnet, mark_beliefs
+from sabench.controllers.dqn_train import FlowTrainingEnv, train_dqn
 from sabench.errors import ModelError
 from sabench.estimators import GRUConfig, KalmanConfig, LastActionConfig, NoneConfig
 from sabench.percept import XAgentBelief

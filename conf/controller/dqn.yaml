@@ -32,6 +32,16 @@ env:
   reward_collision: 20.0
   # and the bonus for reaching the goal (GridWorldEnv's reward).
   reward_goal: 10.0
+  # o-agents of the training world: 1, the single o-agent among x-agents; m > 1, the DQN is one
+  # of m o-agents whose teammates decide with the network being trained (shared-policy
+  # self-play, sabench/controllers/dqn_train.py). Part of the key only when not 1.
+  n_oagents: 1
+  # With n_oagents > 1: when two o-agents collide, meet or every_step (sabench/envs/meetings.py);
+  # a meeting costs reward_collision.
+  oagent_conflicts: meet
+  # Cost of reaching the step limit without arriving, which then ends the training episode as a
+  # failure (not bootstrapped); 0: a plain time limit. Part of the key only when not 0.
+  reward_timeout: 0.0
 # SB3 DQN hyper-parameters (SB3's names; "timesteps" are the DQN's decisions).
 train:
   # Decisions of training.

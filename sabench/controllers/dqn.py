@@ -2,15 +2,22 @@
 
 ``MlpPolicy`` with two hidden layers of 128 (paper Sec. IV-A), one model per observation radius
 and environment family (the observation size depends on the radius). The DQN decides only in the
-steps where the flow hands it the decision, and it is trained the same way: the training env
-(:class:`FlowTrainingEnv`) runs the run's decision flow, with the run's estimator live, plays the
-shortest-path branch itself and stops at each step the flow hands over (an x-agent observed, or
-hidden but seen within ``trust_horizon`` steps); a DQN transition runs from one such decision to
-the next, its reward the sum of the env's rewards in between (a semi-MDP: SB3 discounts once per
-decision). The model's key therefore holds the flow's settings (estimator, ``trust_horizon``,
-``estimator.update_every``): a model trained for one flow is never used in another. The env's
-reward is documented in :class:`~sabench.envs.grid.GridWorldEnv`: progress toward the goal, a
-step cost, ``-chi`` per collision and a goal bonus.
+steps where the flow hands it the decision, and it is trained the same way
+(:mod:`sabench.controllers.dqn_train`): the training env runs the run's decision flow, with the
+run's estimator live, plays the shortest-path branch itself and stops at each step the flow hands
+over (an x-agent observed, or hidden but seen within ``trust_horizon`` steps); a DQN transition
+runs from one such decision to the next, its reward the sum of the env's rewards in between (a
+semi-MDP: SB3 discounts once per decision). The model's key therefore holds the flow's settings
+(estimator, ``trust_horizon``, ``estimator.update_every``): a model trained for one flow is never
+used in another. The env's reward is documented in :class:`~sabench.envs.grid.GridWorldEnv`:
+progress toward the goal, a step cost, ``-chi`` per collision and a goal bonus.
+
+With ``controller.env.n_oagents=m`` (default 1: the single o-agent among x-agents, the world of
+every committed model before it) the DQN is trained in the world of ``m`` o-agents, as one of
+them among teammates that share its network (:class:`~sabench.controllers.dqn_train.
+TeamFlowTrainingEnv`); the key holds ``n_oagents``, ``oagent_conflicts`` and the estimator's
+``track_oagents`` only when ``m > 1``, and ``reward_timeout`` only when it is not 0, so that the
+keys of the models trained before these keys existed stay as they were.
 
 With the stay action (``env.stay_action=true``) the DQN has five actions (4 = stay): it is
 trained in a world with the fifth action, and its model's key holds ``stay_action`` (only when
@@ -30,13 +37,11 @@ from __future__ import annotations
 
 import math
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import numpy.typing as npt
 
@@ -47,11 +52,9 @@ from sabench.controllers.base import (
     Percept,
     XAgentBelief,
 )
-from sabench.controllers.flow import Branch
 from sabench.controllers.shield import RiskShield, collision_probs
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError, ModelError
-from sabench.progress import ProgressLines
 
 #: The paper's network: two hidden layers of 128 (Sec. IV-A).
 NET_ARCH: tuple[int, ...] = (128, 128)
@@ -193,111 +196,6 @@ class DQNController(Controller):
         return self.net.nbytes() + shield
 
 
-class FlowTrainingEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
-    """The grid world as the DQN sees it inside the decision flow.
-
-    ``reset`` and ``step`` return only at decision points: the steps where the decision flow
-    (:class:`~sabench.controllers.flow.SituationalAgent`) hands the controller the decision,
-    with the observation the DQN then decides on. That is the same flow, with the same
-    estimator live, as in a run: an x-agent observed (branch ``observed``), or hidden but seen
-    within ``trust_horizon`` steps (branch ``estimating``, the estimator's most likely cell of
-    each hidden x-agent marked as occupied). Between decision points the shortest-path move is
-    played and the rewards are summed. Episodes in which the DQN is never handed a decision are
-    skipped (with a cap). At radius 0 every step is a decision (see :meth:`_advance`).
-
-    Args:
-        env_kwargs: Keyword arguments of :class:`~sabench.envs.grid.GridWorldEnv`.
-        flow: The run's flow settings; None or ``estimator=none``: observed steps only.
-        max_skips: Episodes skipped at most in one ``reset``.
-    """
-
-    metadata = {"render_modes": []}  # noqa: RUF012
-
-    def __init__(
-        self,
-        env_kwargs: dict[str, Any],
-        flow: FlowSettings | None = None,
-        max_skips: int = 1000,
-    ) -> None:
-        from sabench.controllers.dijkstra import DijkstraController
-        from sabench.controllers.flow import SituationalAgent
-        from sabench.envs import GridWorldEnv
-        from sabench.estimators.none import NoEstimator
-
-        flow = flow or FlowSettings()
-        # The action space follows the run's world: five actions with env.stay_action.
-        self.env = GridWorldEnv(**env_kwargs, stay_action=flow.stay_action)
-        self.observation_space = self.env.observation_space
-        self.action_space = self.env.action_space
-        self.max_skips = max_skips
-        estimator = flow.estimator.build() if flow.active else NoEstimator()
-        # The controller is never asked: the DQN being trained decides where the flow hands over.
-        self.agent = SituationalAgent(DijkstraController(), estimator, flow.trust_horizon)
-        self._percept: Percept | None = None
-        self._branch: Branch | None = None
-        self._t = 0
-
-    def _advance(
-        self, obs: npt.NDArray[np.float32], info: dict[str, Any]
-    ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        """Play shortest-path moves until the flow hands over a decision or the episode ends."""
-        total = 0.0
-        env = self.env
-        agent = self.agent
-        while True:
-            cells = env.observed_cells()
-            ages = env.observed_ages() if env.sensing_delay else {}
-            percept = Percept(self._t, obs, env.agent_pos, cells, ages)
-            branch, beliefs, planned = agent.prepare(percept)
-            if branch != Branch.SHORTEST or env.radius == 0:
-                # Blind (radius 0): the flow never hands the DQN a decision, so the model of
-                # radius 0 is never used; training it on every step keeps the setting from
-                # spinning without decisions.
-                self._percept, self._branch = percept, branch
-                return (
-                    mark_beliefs(obs, percept.pos, env.radius, beliefs),
-                    total,
-                    False,
-                    False,
-                    info,
-                )
-            agent.record(percept, planned, branch)
-            obs, reward, terminated, truncated, info = env.step(planned)
-            self._t += 1
-            total += reward
-            if terminated or truncated:
-                return obs, total, terminated, truncated, info
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
-        super().reset(seed=seed)
-        env_seed = None if seed is None else int(seed)
-        env = self.env
-        for _ in range(self.max_skips):
-            obs, info = env.reset(seed=env_seed)
-            env_seed = None
-            self._t = 0
-            self.agent.reset(Briefing(env.grid_map, env.agent_pos, env.goal, env.radius), env)
-            obs, _, terminated, truncated, info = self._advance(obs, info)
-            if not (terminated or truncated):
-                return obs, info
-        return obs, info  # a setting with no decisions: hand back a terminal-free start anyway
-
-    def step(
-        self, action: Any
-    ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        if self._percept is not None and self._branch is not None:
-            self.agent.record(self._percept, int(action), self._branch)
-        self._percept = self._branch = None
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self._t += 1
-        if terminated or truncated:
-            return obs, float(reward), terminated, truncated, info
-        obs, more, terminated, truncated, info = self._advance(obs, info)
-        return obs, float(reward + more), terminated, truncated, info
-
-
 @dataclass
 class DQNTraining:
     """SB3 DQN hyper-parameters (SB3's names)."""
@@ -352,6 +250,21 @@ class DQNEnvFamily:
     reward_collision: float = 20.0
     #: Bonus for reaching the goal.
     reward_goal: float = 10.0
+    #: o-agents of the training world: 1, the single o-agent among x-agents; m > 1, the DQN is
+    #: one of m o-agents whose teammates decide with the network being trained
+    #: (sabench.controllers.dqn_train). In the key only when not 1.
+    n_oagents: int = 1
+    #: When two o-agents of the training world collide (sabench.envs.meetings): meet or
+    #: every_step; a meeting costs reward_collision. In the key only with n_oagents > 1.
+    oagent_conflicts: str = "meet"
+    #: Cost of reaching the step limit without arriving, which then ends the episode as a
+    #: failure (no bootstrap); 0: a plain time limit. In the key only when not 0.
+    reward_timeout: float = 0.0
+
+
+#: ``controller.env`` keys added after models were committed, with the values that leave a
+#: model's key as it was (they are left out of :meth:`DQNConfig.spec` at these values).
+KEY_DEFAULTS: dict[str, Any] = {"n_oagents": 1, "oagent_conflicts": "meet", "reward_timeout": 0.0}
 
 
 @dataclass
@@ -387,6 +300,7 @@ class DQNConfig:
         from sabench.controllers.base import check_belief
         from sabench.controllers.shield import check_max_risk
         from sabench.envs import check_env_args
+        from sabench.envs.team import check_team_args
         from sabench.estimators.settings import check_int, check_positive
 
         check_belief(self.belief)
@@ -403,6 +317,13 @@ class DQNConfig:
         for key in ("reward_progress", "reward_step", "reward_collision", "reward_goal"):
             if not math.isfinite(getattr(e, key)):
                 raise ConfigError(f"'controller.env.{key}' must be finite (got {getattr(e, key)})")
+        check_team_keys(e.n_oagents, e.oagent_conflicts, e.reward_timeout)
+        try:
+            check_team_args(e.n_oagents, e.size, e.obstacle_density, e.n_xagents)
+        except ConfigError as err:
+            raise ConfigError(
+                str(err).replace("'n_oagents'", "'controller.env.n_oagents'", 1)
+            ) from None
         t = self.train
         for key in (
             "total_timesteps",
@@ -424,19 +345,33 @@ class DQNConfig:
 
         With an estimator, the flow's settings are part of it (:meth:`FlowSettings.spec`): they
         decide which steps the DQN is handed and what it sees there. Without one the spec is
-        what it was before estimating steps were trained, so such models keep their keys.
+        what it was before estimating steps were trained, so such models keep their keys. The
+        keys of :data:`KEY_DEFAULTS` are in it only away from those values; with
+        ``n_oagents > 1`` it also holds ``oagent_conflicts`` and the estimator's
+        ``track_oagents`` (which agents each o-agent's estimator is handed).
         """
+        env = asdict(self.env)
+        team = env["n_oagents"] != 1
+        for key, default in KEY_DEFAULTS.items():
+            # oagent_conflicts: in the key with n_oagents > 1, at any value; with one o-agent
+            # it changes nothing, so it is left out at any value.
+            if key == "oagent_conflicts" and team:
+                continue
+            if env[key] == default or key == "oagent_conflicts":
+                del env[key]
         spec: dict[str, Any] = {
             "radius": radius,
             "train_seed": self.train_seed,
             "net_arch": list(self.net_arch),
-            "env": asdict(self.env),
+            "env": env,
             "train": asdict(self.train),
         }
         flow = flow or FlowSettings()
         flow_spec = flow.spec()
         if flow_spec is not None:
             spec["flow"] = flow_spec
+        if team:
+            spec["track_oagents"] = bool(getattr(flow.estimator, "track_oagents", True))
         if flow.stay_action:  # only when true: the four-action models keep their keys
             spec["stay_action"] = True
         return spec
@@ -486,6 +421,8 @@ class DQNConfig:
         flow: FlowSettings | None = None,
     ) -> Path:
         """Train the model of ``radius`` into ``out`` unless a valid one is there."""
+        from sabench.controllers.dqn_train import train_dqn
+
         path = self.model_path(radius, flow, out)
         if path.exists() and not force:
             load_qnet(self, radius, path, flow)
@@ -508,6 +445,8 @@ class DQNConfig:
                     f"controller=dqn radius={radius}` with the run's estimator keys, or set "
                     "controller.train_if_missing=true"
                 )
+            from sabench.controllers.dqn_train import train_dqn
+
             est = flow.estimator.name if flow is not None and flow.active else "none"
             print(
                 f"sabench: no DQN model for radius {radius} with estimator={est} "
@@ -520,6 +459,29 @@ class DQNConfig:
         stay = flow is not None and flow.stay_action
         return DQNController(
             load_qnet(self, radius, path, flow), radius, self.belief, self.max_risk, stay
+        )
+
+
+def check_team_keys(n_oagents: object, oagent_conflicts: object, reward_timeout: object) -> None:
+    """Raise :class:`ConfigError` on a bad ``controller.env.n_oagents``, ``oagent_conflicts`` or
+    ``reward_timeout`` (one line naming the key, the value and what is allowed)."""
+    from sabench.envs.meetings import CONFLICTS
+
+    if isinstance(n_oagents, bool) or not isinstance(n_oagents, int) or n_oagents < 1:
+        raise ConfigError(
+            f"'controller.env.n_oagents' must be an integer >= 1 (1: the single o-agent among "
+            f"x-agents; m > 1: one of m o-agents) (got {n_oagents!r})"
+        )
+    if oagent_conflicts not in CONFLICTS:
+        raise ConfigError(
+            f"'controller.env.oagent_conflicts' must be one of {', '.join(CONFLICTS)} "
+            f"(got {oagent_conflicts!r})"
+        )
+    ok = not isinstance(reward_timeout, bool) and isinstance(reward_timeout, int | float)
+    if not (ok and math.isfinite(reward_timeout) and reward_timeout >= 0):  # type: ignore[arg-type]
+        raise ConfigError(
+            f"'controller.env.reward_timeout' must be a finite number >= 0 (0: off) "
+            f"(got {reward_timeout!r})"
         )
 
 
@@ -549,100 +511,11 @@ def load_qnet(
     return net
 
 
-def _lines_callback(lines: ProgressLines) -> Any:
-    """An SB3 callback that hands ``lines`` the steps done after every step (it stops
-    nothing: SB3 imports only where a DQN is trained)."""
-    from stable_baselines3.common.callbacks import BaseCallback
+def __getattr__(name: str) -> Any:
+    """The training env and :func:`train_dqn`, from :mod:`sabench.controllers.dqn_train` (where
+    they live since the training moved there; imported on first use: SB3 only when trained)."""
+    if name in ("FlowTrainingEnv", "TeamFlowTrainingEnv", "train_dqn"):
+        from sabench.controllers import dqn_train
 
-    class _Lines(BaseCallback):
-        def _on_step(self) -> bool:
-            lines.update(self.num_timesteps)
-            return True
-
-    return _Lines()
-
-
-def train_dqn(
-    cfg: DQNConfig,
-    radius: int,
-    path: Path | None,
-    progress: bool = True,
-    flow: FlowSettings | None = None,
-) -> Any:
-    """Train SB3's DQN for ``radius`` inside ``flow`` and save its q-network at ``path``.
-
-    The evaluation env of SB3's ``EvalCallback`` is seeded from ``train_seed`` (a stream of its
-    own), so the learning curve in the sidecar repeats. With ``progress``, SB3's progress bar on
-    a terminal, else a plain line now and then (:class:`~sabench.progress.ProgressLines`).
-
-    Returns:
-        The SB3 model.
-    """
-    from stable_baselines3 import DQN
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
-    from stable_baselines3.common.monitor import Monitor
-
-    from sabench import models
-
-    e, t = cfg.env, cfg.train
-    kwargs = {"radius": radius, **asdict(e)}
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    env = Monitor(FlowTrainingEnv(kwargs, flow))
-    eval_env = DummyVecEnv([lambda: Monitor(FlowTrainingEnv(kwargs, flow))])
-    # SB3 seeds the training env from seed=; the evaluation env it leaves unseeded.
-    eval_env.seed(int(np.random.SeedSequence([cfg.train_seed, 1]).generate_state(1)[0]))
-    model = DQN(
-        "MlpPolicy",
-        env,
-        learning_rate=t.learning_rate,
-        buffer_size=t.buffer_size,
-        learning_starts=t.learning_starts,
-        batch_size=t.batch_size,
-        gamma=t.gamma,
-        train_freq=t.train_freq,
-        target_update_interval=t.target_update_interval,
-        exploration_fraction=t.exploration_fraction,
-        exploration_final_eps=t.exploration_final_eps,
-        policy_kwargs={"net_arch": list(cfg.net_arch)},
-        seed=cfg.train_seed,
-        device="cpu",
-        verbose=0,
-    )
-    with tempfile.TemporaryDirectory() as log_dir:  # EvalCallback keeps its curve only with one
-        callback = EvalCallback(
-            eval_env,
-            n_eval_episodes=t.eval_episodes,
-            eval_freq=t.eval_freq,
-            log_path=log_dir,
-            deterministic=True,
-            verbose=0,
-        )
-        lines = ProgressLines(f"train dqn radius {radius}", t.total_timesteps, "steps", progress)
-        model.learn(
-            total_timesteps=t.total_timesteps,
-            callback=CallbackList([callback, _lines_callback(lines)]),
-            progress_bar=progress and sys.stderr.isatty(),
-        )
-        best = max((float(np.mean(r)) for r in callback.evaluations_results), default=None)
-        lines.close(
-            int(model.num_timesteps),
-            f"best evaluation reward {best:.2f}" if best is not None else "",
-        )
-    curve = [
-        {"timesteps": int(step), "mean_reward": float(np.mean(r))}
-        for step, r in zip(
-            callback.evaluations_timesteps, callback.evaluations_results, strict=True
-        )
-    ]
-    if path is not None:
-        state = {k: v for k, v in model.policy.state_dict().items() if k.startswith("q_net.q_net.")}
-        state = {k.removeprefix("q_net."): v for k, v in state.items()}
-        models.save(
-            path,
-            state,
-            "dqn",
-            cfg.spec(radius, flow),
-            {"obs_dim": (2 * radius + 1) ** 2 + 2, "training": {"eval_curve": curve}},
-        )
-    return model
+        return getattr(dqn_train, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
