@@ -101,11 +101,13 @@ class PogemaBench:
 
 @dataclass(frozen=True)
 class Contender:
-    """One column of the comparison: a label, the Python that runs its worker, its env."""
+    """One column of the comparison: a label, the Python that runs its worker, its env, and
+    optionally a folder put first on its ``PYTHONPATH`` (another checkout of sabench, say)."""
 
     label: str
     python: str
     env: str
+    pythonpath: str | None = None
 
 
 class Worker:
@@ -123,6 +125,10 @@ class Worker:
             f"--n-xagents={bench.n_xagents}",
         ]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
+        if contender.pythonpath:
+            env["PYTHONPATH"] = os.pathsep.join(
+                p for p in (contender.pythonpath, env.get("PYTHONPATH")) if p
+            )
         self.proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env
         )

@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -137,6 +137,14 @@ class TeamGridWorld:
         ConfigError: if an argument is out of range (before anything is built).
     """
 
+    #: From this many o-agents on, :meth:`observe` works on numpy arrays of every pair of
+    #: o-agent and agent at once, and from ``vector_step_min`` on :meth:`step` on arrays of
+    #: every mover; below, agent by agent in Python, which costs less for a few agents (a numpy
+    #: call has a fixed cost of a microsecond or so). Both ways give the same episodes. Read at
+    #: construction.
+    vector_observe_min: ClassVar[int] = 24
+    vector_step_min: ClassVar[int] = 96
+
     def __init__(
         self,
         size: int = 15,
@@ -191,7 +199,29 @@ class TeamGridWorld:
         self._t = 0
         self._blocked = b""
         self._occ = np.zeros(0, dtype=np.float32)
+        # numpy mirrors of the lists above for the vectorised step and observation (sync() and
+        # step() keep them): the o-agents' flat cells, their cells on the padded map, their
+        # goals; the x-agents' flat cells; the padded map as bools.
+        self._oa = np.zeros(0, dtype=np.intp)
+        self._opad = self._oa
+        self._goal_arr = self._oa
+        self._xa = self._oa
+        self._blk = np.zeros(0, dtype=bool)
+        moves = MOVES_WITH_STAY if stay_action else MOVES
+        # Per action id: its flat offset on the grid and on the padded map (row width size + 2).
+        self._move_flat = np.array([dr * self.size + dc for dr, dc in moves], dtype=np.intp)
+        self._move_pad = np.array([dr * (self.size + 2) + dc for dr, dc in moves], dtype=np.intp)
+        # Action -> its row in those arrays: the keys of the delta table, so that exactly the
+        # actions the table takes are taken (a dict: an id outside them is a KeyError).
+        self._action_row = {a: a for a in self._deltas}
+        self._kinds: dict[int, tuple[str, ...]] = {}  # collision code -> kinds
         self._rc: list[Cell] = []
+        self._goal_rc = (self._oa, self._oa)
+        self._movers: list[int] = []
+        self._mv = self._oa
+        self._dist_arr = self._oa
+        # A collision code's base: above any count of x-agents or o-agents met in one step.
+        self._code_base = self.n_xagents + 2 * self.n_oagents + 1
         # Flat offsets of the window's cells in the padded occupancy grid, row-major.
         pw = self.size + 2 * self.radius
         rows, cols = np.divmod(np.arange(w * w), w)
@@ -201,8 +231,39 @@ class TeamGridWorld:
         cell_rows, cell_cols = np.divmod(np.arange(self.size * self.size), self.size)
         self._cell_rc = (cell_rows, cell_cols)
         self._corner_of = (cell_rows * pw + cell_cols).astype(np.intp)
-        self._drel_of = np.zeros((self.n_oagents, self.size * self.size, 2), dtype=np.float32)
+        # Difference of two cells' corners (padded layout) + _wc_zero -> the window cell the
+        # second is in, seen from the first (-1: outside the window).
+        span = (self.size - 1) * (pw + 1)
+        self._wc_zero = span
+        self._window_cell = np.full(2 * span + 1, -1, dtype=np.intp)
+        for dr in range(-self.radius, self.radius + 1):
+            for dc in range(-self.radius, self.radius + 1):
+                if abs(dr) < self.size and abs(dc) < self.size:
+                    self._window_cell[span + dr * pw + dc] = (
+                        (dr + self.radius) * w + dc + self.radius
+                    )
+        self._vector = self.n_oagents >= self.vector_step_min
+        self._vector_observe = self._vector or self.n_oagents >= self.vector_observe_min
+        n_cells = self.size * self.size
+        # Per padded cell (row width size + 2): 1 on the frame off the grid; with the map's
+        # obstacles added at reset, 0 free, 1 obstacle, 2 off the grid.
+        frame = np.ones((self.size + 2, self.size + 2), dtype=np.intp)
+        frame[1:-1, 1:-1] = 0
+        self._frame = frame.ravel()
+        self._place = self._frame
+        # The vectorised step's scratch: who arrived at each cell, from where (-1: nobody).
+        self._arrived_from = np.full(n_cells, -1, dtype=np.intp)
+        # Its distances to each o-agent's goal asked so far this episode (-2: not yet).
+        self._dist_seen = np.full((self.n_oagents if self._vector else 0) * n_cells, -2, np.intp)
+        self._order = np.arange(self.n_oagents, dtype=np.intp)
+        # The loop's table of goal offsets per o-agent and cell (the vectorised step computes
+        # them for the o-agents' cells alone).
+        cells = 0 if self._vector_observe else self.size * self.size
+        self._drel_of = np.zeros((self.n_oagents, cells, 2), dtype=np.float32)
         self._karange = np.arange(self.n_oagents)
+        self._sight = _sight_table(self.radius, self.size + 2)
+        # Percept indices: x-agent i is i, o-agent j is n_xagents + j.
+        self._ids_all = np.arange(self.n_xagents + self.n_oagents, dtype=np.intp)
 
     # ----------------------------------------------------------------- read-only state
     @property
@@ -300,6 +361,10 @@ class TeamGridWorld:
         self._active = [True] * self.n_oagents
         self._t = 0
         self._blocked = world.map.blocked
+        blocked = np.frombuffer(self._blocked, dtype=np.uint8)
+        self._blk = blocked.astype(bool)
+        self._place = blocked + self._frame
+        self._xa = np.array(self._x, dtype=np.intp)
         pad = self.radius
         occ = np.ones((size + 2 * pad, size + 2 * pad), dtype=np.float32)
         occ[pad : pad + size, pad : pad + size] = world.map.obstacles
@@ -307,15 +372,26 @@ class TeamGridWorld:
         self.sync()
 
     def sync(self) -> None:
-        """Recompute what :meth:`observe` reads from the o-agents' cells and goals.
+        """Recompute what :meth:`step` and :meth:`observe` read from the o-agents' cells, goals,
+        fields and distances (``_o``, ``_goals``, ``_fields``, ``_dist``).
 
-        :meth:`step` keeps each o-agent's (row, col) up to date itself; this also makes each
-        o-agent's table of goal offsets. Call it after placing o-agents or goals by hand (tests
-        do).
+        :meth:`step` keeps it up to date itself; this also makes each o-agent's table of goal
+        offsets (below :attr:`vector_observe_min`) or clears the distances asked (from
+        :attr:`vector_step_min`). Call it after placing o-agents or goals by hand (tests do).
         """
         size = self.size
         self._rc = [divmod(c, size) for c in self._o]
-        goal_rows, goal_cols = np.divmod(np.asarray(self._goals, dtype=np.intp), size)
+        self._oa = np.array(self._o, dtype=np.intp)
+        rows, cols = np.divmod(self._oa, size)
+        self._opad = (rows + 1) * (size + 2) + cols + 1
+        self._goal_arr = np.array(self._goals, dtype=np.intp)
+        goal_rows, goal_cols = self._goal_rc = np.divmod(self._goal_arr, size)
+        self._set_movers()
+        if self._vector:
+            self._dist_arr = np.array(self._dist, dtype=np.intp)
+            self._dist_seen.fill(-2)
+        if self._vector_observe:
+            return
         cell_rows, cell_cols = self._cell_rc
         # Each o-agent's goal offset / size from every cell (as float64, then float32: the
         # single-agent env's rounding).
@@ -342,6 +418,14 @@ class TeamGridWorld:
             raise RuntimeError("the episode has ended (every o-agent arrived, or the step limit)")
         if len(actions) != self.n_oagents:
             raise ValueError(f"{len(actions)} actions for {self.n_oagents} o-agents")
+        if self._vector:
+            return self._step_vector(actions)
+        return self._step_loop(actions)
+
+    def _step_loop(
+        self, actions: Sequence[int | None]
+    ) -> tuple[list[float], list[tuple[str, ...]], list[bool], bool]:
+        """:meth:`step` agent by agent (fewer than :attr:`vector_step_min` o-agents)."""
         m = self.n_oagents
         active = self._active
         movers = [k for k in range(m) if active[k]]
@@ -393,7 +477,8 @@ class TeamGridWorld:
             for k in sorted(met):
                 collisions[k] += ("agent",)
         if len(movers) > 1 and (
-            len(at) < len(movers) or not at.keys().isdisjoint([old[k] for k in movers])
+            len(at) < len(movers)
+            or not at.keys().isdisjoint([old[k] for k in movers if o[k] != old[k]])
         ):  # some o-agents share a cell or swapped: who met whom (sabench.envs.meetings)
             for k, met in oagent_meetings(movers, o, old, at, self.oagent_conflicts).items():
                 collisions[k] += ("oagent",) * met
@@ -416,7 +501,142 @@ class TeamGridWorld:
                 arrived[k] = True
                 active[k] = False  # it leaves the grid
             rewards[k] = reward
+        if self._vector_observe:  # what the vectorised observe reads
+            self._oa = np.array(o, dtype=np.intp)
+            self._xa = np.array(x, dtype=np.intp)
+            if any(arrived):
+                self._set_movers()
         return rewards, collisions, arrived, truncated
+
+    def _step_vector(
+        self, actions: Sequence[int | None]
+    ) -> tuple[list[float], list[tuple[str, ...]], list[bool], bool]:
+        """:meth:`step` over every mover at once (numpy)."""
+        m = self.n_oagents
+        active = self._active
+        movers = self._movers
+        row_of = self._action_row
+        try:  # every action is checked before anyone moves: a bad one leaves the world as it was
+            rows = [row_of[actions[k]] for k in movers]  # type: ignore[index]
+        except (KeyError, TypeError):
+            k = next(k for k in movers if actions[k] not in row_of)
+            last = ", 3 right or 4 stay" if self.stay_action else " or 3 right"
+            raise ValueError(
+                f"o-agent {k}'s action must be 0 up, 1 left, 2 down{last} (got {actions[k]!r})"
+            ) from None
+        mv = self._mv
+        # The movers' moves, all at once: a move off the grid or into an obstacle leaves the
+        # o-agent where it was (the padded map is blocked all around, so one look-up says both).
+        a = np.array(rows, dtype=np.intp)
+        old = self._oa[mv]
+        pad = self._opad[mv] + self._move_pad[a]
+        place = self._place[pad]
+        go = place == 0
+        new = old + self._move_flat[a] * go
+        self._oa[mv] = new
+        self._opad[mv] = np.where(go, pad, pad - self._move_pad[a])
+        # The x-agents move (each policy draws from the one stream, in index order).
+        x = self._x
+        before = self._xa
+        for i, policy in enumerate(self._xpolicies):
+            x[i] = policy.move(x[i])
+        after = np.array(x, dtype=np.intp)
+        self._xa = after
+        # Collisions per mover: 0 none, 1 obstacle, 2 wall (off the grid); the x-agents met
+        # (same cell or swap: an x-agent counts once); the o-agents met.
+        n_col = (~go).astype(np.intp)
+        K = self._code_base
+        code = place * (K * K)
+        if len(after):
+            met_x = (after[:, None] == new) | ((before[:, None] == new) & (after[:, None] == old))
+            x_met = met_x.sum(axis=0)
+            n_col += x_met
+            code += x_met * K
+        if len(movers) > 1:
+            o_met = self._oagents_met(movers, new, old)
+            if o_met is not None:
+                n_col += o_met
+                code += o_met
+        self._o = o = self._oa.tolist()
+        collisions: list[tuple[str, ...]] = [()] * m
+        hit = np.flatnonzero(code)
+        if len(hit):
+            kinds = self._kinds
+            for j, c in zip(hit.tolist(), code[hit].tolist()):  # noqa: B905 - equal lengths
+                kind = kinds.get(c)
+                if kind is None:
+                    place_k, rest = divmod(c, K * K)
+                    base = ((), ("obstacle",), ("wall",))[place_k]
+                    kind = kinds[c] = base + ("agent",) * (rest // K) + ("oagent",) * (rest % K)
+                collisions[movers[j]] = kind
+        self._t += 1
+        truncated = self._t >= self.max_steps
+        w_prog, w_step, w_col, w_goal = self.rewards
+        # Distances to the goals: this episode's table of those asked already (-2: not yet),
+        # the rest from each goal's field (its memo, or a walk up its next hops).
+        d_before = self._dist_arr[mv]
+        at = self._mv_rows + new
+        seen_d = self._dist_seen
+        d_after = seen_d[at]
+        ask = np.flatnonzero(d_after == -2)
+        if len(ask):
+            fields = self._fields
+            asked = [fields[movers[j]].distance(o[movers[j]]) for j in ask.tolist()]
+            d_after[ask] = asked
+            seen_d[at[ask]] = asked
+        self._dist_arr[mv] = d_after
+        self._dist = self._dist_arr.tolist()
+        # Each mover's reward, in the single-agent env's float64 operations and order.
+        reward = w_prog * (d_before - d_after) - w_step - w_col * n_col
+        at_goal = new == self._goal_arr[mv]
+        rewards = [0.0] * m
+        arrived = [False] * m
+        if at_goal.any():
+            reward[at_goal] += w_goal
+            for j in np.flatnonzero(at_goal).tolist():
+                k = movers[j]
+                arrived[k] = True
+                active[k] = False  # it leaves the grid
+            self._set_movers()
+        for k, value in zip(movers, reward.tolist()):  # noqa: B905 - one reward per mover
+            rewards[k] = value
+        return rewards, collisions, arrived, truncated
+
+    def _oagents_met(
+        self, movers: list[int], new: np.ndarray, old: np.ndarray
+    ) -> np.ndarray | None:
+        """Per mover, the o-agents it met at this step (:mod:`sabench.envs.meetings`' rules);
+        None if nobody met.
+
+        Most steps no two movers end on one cell: then the only meetings are swaps, found by
+        one look-up of who arrived where. Otherwise the rules run on the movers' cells.
+        """
+        arrived_from = self._arrived_from
+        order = self._order[: len(new)]
+        arrived_from[new] = order  # the last mover to a cell wins the entry
+        distinct = (arrived_from[new] == order).all()
+        if distinct:
+            arrived_from[new] = old
+            swap = (arrived_from[old] == new) & (old != new)
+            arrived_from[new] = -1
+            return swap.astype(np.intp) if swap.any() else None
+        arrived_from[new] = -1
+        # Some share a cell: the reference rules on cell lists, as the loop step runs them.
+        m = self.n_oagents
+        new_l, old_l = [0] * m, [0] * m
+        at: dict[int, list[int]] = {}
+        for k, n_k, o_k in zip(movers, new.tolist(), old.tolist()):  # noqa: B905
+            new_l[k], old_l[k] = n_k, o_k
+            at.setdefault(n_k, []).append(k)
+        met = oagent_meetings(movers, new_l, old_l, at, self.oagent_conflicts)
+        return np.array([met.get(k, 0) for k in movers], dtype=np.intp) if met else None
+
+    def _set_movers(self) -> None:
+        """The o-agents on the grid: a list, an index array, and their rows' starts in the
+        flat table of distances."""
+        self._movers = [k for k, on in enumerate(self._active) if on]
+        self._mv = np.array(self._movers, dtype=np.intp)
+        self._mv_rows = self._mv * (self.size * self.size)
 
     def observe(self, also: Sequence[int] = ()) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
         """Every o-agent's observation and the agents it sees now (``also``: arrived o-agents
@@ -427,6 +647,12 @@ class TeamGridWorld:
             cell) and per o-agent the agents it sees, percept index -> cell (None for an arrived
             one).
         """
+        if self._vector_observe:
+            return self._observe_vector(also)
+        return self._observe_loop(also)
+
+    def _observe_loop(self, also: Sequence[int]) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
+        """:meth:`observe` looker by looker (fewer than :attr:`vector_observe_min` o-agents)."""
         rad, w = self.radius, self.window
         m = self.n_oagents
         ww = w * w
@@ -477,6 +703,78 @@ class TeamGridWorld:
             if len(vis) > 1:  # type: ignore[arg-type]
                 seen[k] = dict(sorted(vis.items()))  # type: ignore[union-attr]  # index order
         return obs, seen
+
+    def _observe_vector(
+        self, also: Sequence[int]
+    ) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
+        """:meth:`observe` over every pair of looker and agent at once (numpy)."""
+        rad, w, size = self.radius, self.window, self.size
+        m = self.n_oagents
+        ww = w * w
+        obs = np.empty((m, self.obs_len), dtype=np.float32)
+        o_flat = self._oa
+        corner = self._corner_of[o_flat]
+        obs[:, :ww] = self._occ[self._win[None, :] + corner[:, None]]
+        # goal offset / size as float64, then float32 (the single-agent env's rounding)
+        rows_now, cols_now = np.divmod(o_flat, size)
+        goal_rows, goal_cols = self._goal_rc
+        obs[:, ww] = (goal_rows - rows_now) / size
+        obs[:, ww + 1] = (goal_cols - cols_now) / size
+        active = self._active
+        looks = [a or k in also for k, a in enumerate(active)]
+        seen: list[dict[int, Cell] | None] = [{} if a else None for a in looks]
+        if rad == 0:
+            return obs, seen
+        n = self.n_xagents
+        # Every agent that can be seen (the x-agents, then the active o-agents: ascending
+        # percept index) against every o-agent that looks, all pairs at once.
+        movers = self._movers
+        lookers = [k for k in range(m) if looks[k]] if also else movers
+        if not lookers:
+            return obs, seen
+        if len(movers) == m:
+            ids = self._ids_all
+            flat = np.concatenate((self._xa, o_flat))
+        else:
+            ids = np.concatenate((self._ids_all[:n], self._mv + n))
+            flat = np.concatenate((self._xa, o_flat[self._mv]))
+        look = np.array(lookers, dtype=np.intp) if len(lookers) < m else self._karange
+        # Offsets in the window's padded layout say at once whether a pair is within the
+        # window and which window cell it is (-1: outside).
+        cells = self._window_cell[self._corner_of[flat] - corner[look][:, None] + self._wc_zero]
+        li, aj = np.nonzero(cells >= 0)
+        not_me = ids[aj] != look[li] + n
+        li, aj = li[not_me], aj[not_me]
+        if not len(li):
+            return obs, seen
+        # The line of sight of each pair: free unless a cell strictly between the two
+        # (Bresenham, sabench.envs.sight) is a wall or an obstacle.
+        cell = cells[li, aj]
+        here = (rows_now[look[li]] + 1) * (size + 2) + cols_now[look[li]] + 1
+        clear = ~self._blk[here[:, None] + self._sight[cell]].any(axis=1)
+        li, aj, cell = li[clear], aj[clear], cell[clear]
+        k_of = look[li]
+        obs[k_of, cell] = 1.0
+        # Pairs come by looker, then by percept index: each dict is in index order.
+        r, c = np.divmod(flat[aj], size)
+        for k, i, rr, cc in zip(  # noqa: B905 - equal lengths by construction
+            k_of.tolist(), ids[aj].tolist(), r.tolist(), c.tolist()
+        ):
+            seen[k][i] = (rr, cc)  # type: ignore[index]
+        return obs, seen
+
+
+def _sight_table(radius: int, width: int) -> np.ndarray:
+    """Per window cell ``(dr + r) * (2r + 1) + dc + r``: the flat offsets (row width ``width``)
+    of the cells strictly between the centre and it (:func:`sight_offsets`), padded with 0 (the
+    observer's own cell, always free) to one length: ``(window cells, max(r - 1, 1))``."""
+    w = 2 * radius + 1
+    table = np.zeros((w * w, max(radius - 1, 1)), dtype=np.intp)
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            offsets = sight_offsets(dr, dc, width)
+            table[(dr + radius) * w + dc + radius, : len(offsets)] = offsets
+    return table
 
 
 def parallel_env(**kwargs: Any) -> Any:
