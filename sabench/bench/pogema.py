@@ -70,7 +70,8 @@ class PogemaBench:
         n_xagents: sabench's x-agents (POGEMA has none).
         ms: Numbers of agents (o-agents in sabench), one table row each.
         rounds: Alternating rounds (each: every m, each env once).
-        seconds: Wall seconds of one env at one m in one round.
+        seconds: Wall seconds of one env at one m in one round (longer if no episode has
+            ended by then: each run holds at least one reset).
     """
 
     size: int = 64
@@ -146,9 +147,10 @@ class Worker:
         return json.loads(line)
 
     def time(self, m: int, seconds: float) -> dict[str, Any]:
-        """Run the loop with ``m`` agents for ``seconds``: steps, seconds, resets, reset_s."""
+        """Run the loop with ``m`` agents for ``seconds`` and at least one reset: steps,
+        seconds, resets, reset_s."""
         assert self.proc.stdin is not None
-        self.proc.stdin.write(json.dumps({"m": m, "seconds": seconds}) + "\n")
+        self.proc.stdin.write(json.dumps({"m": m, "seconds": seconds, "min_resets": 1}) + "\n")
         self.proc.stdin.flush()
         return self._read()
 

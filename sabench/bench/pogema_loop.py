@@ -3,7 +3,8 @@
 A standalone script (stdlib, numpy and the env's own package, nothing else of sabench's): POGEMA
 pins gymnasium 0.28 and numpy < 2, so it runs in ``.venv-pogema`` while sabench runs in ``.venv``,
 and :mod:`sabench.bench.pogema` starts one worker of each and alternates them. A worker reads one
-JSON request a line on stdin (``{"m": 8, "seconds": 2.0}``) and answers one JSON line on stdout.
+JSON request a line on stdin (``{"m": 8, "seconds": 2.0, "min_resets": 1}``: ``m`` agents, at
+least ``seconds`` and at least ``min_resets`` resets) and answers one JSON line on stdout.
 
 The loop is the same for both envs:
 
@@ -66,7 +67,9 @@ class _Sabench:
         )
         self.env.reset(seed=0)
 
-    def run(self, seconds: float, actions: list[int], i: int) -> tuple[int, float, int, float, int]:
+    def run(
+        self, seconds: float, min_resets: int, actions: list[int], i: int
+    ) -> tuple[int, float, int, float, int]:
         env = self.env
         m = env.world.n_oagents
         step = env.step
@@ -74,7 +77,7 @@ class _Sabench:
         steps = resets = 0
         reset_s = 0.0
         t0 = clock()
-        while clock() - t0 < seconds:
+        while clock() - t0 < seconds or resets < min_resets:
             for _ in range(32):
                 if i + m > N_ACTIONS:
                     i = 0
@@ -110,7 +113,9 @@ class _Pogema:
         self.env.reset()
         self.episode = 0
 
-    def run(self, seconds: float, actions: list[int], i: int) -> tuple[int, float, int, float, int]:
+    def run(
+        self, seconds: float, min_resets: int, actions: list[int], i: int
+    ) -> tuple[int, float, int, float, int]:
         env = self.env
         m = self.config.num_agents
         step = env.step
@@ -118,7 +123,7 @@ class _Pogema:
         steps = resets = 0
         reset_s = 0.0
         t0 = clock()
-        while clock() - t0 < seconds:
+        while clock() - t0 < seconds or resets < min_resets:
             for _ in range(32):
                 if i + m > N_ACTIONS:
                     i = 0
@@ -175,7 +180,7 @@ def serve(name: str, size: int, radius: int, density: float, n_xagents: int) -> 
             made[m] = ENVS[name](size, radius, density, m, n_xagents)
             cursor[m] = 0
         steps, wall, resets, reset_s, cursor[m] = made[m].run(
-            float(req["seconds"]), actions, cursor[m]
+            float(req["seconds"]), int(req.get("min_resets", 1)), actions, cursor[m]
         )
         answer = {"steps": steps, "seconds": wall, "resets": resets, "reset_s": reset_s}
         print(json.dumps(answer), flush=True)
