@@ -17,9 +17,11 @@ from sabench import models
 from sabench.config import flow_settings, register_configs, to_run_config
 from sabench.controllers import Branch, FlowSettings, Percept, SituationalAgent
 from sabench.controllers.ppo_team import (
+    Features,
     NumpyPolicy,
     PPOTeamConfig,
     PPOTeamController,
+    feature_env,
     load_policy,
     train_ppo_team,
 )
@@ -33,6 +35,8 @@ from tests.helpers import tiny_config
 
 RADIUS = 2
 OBS_DIM = (2 * RADIUS + 1) ** 2 + 2
+#: The default input: the observation, the previous window and the planned move.
+INPUT_DIM = OBS_DIM + (2 * RADIUS + 1) ** 2 + 4
 
 
 def _tiny() -> PPOTeamConfig:
@@ -144,10 +148,10 @@ def test_the_model_key_holds_the_training_settings_and_the_radius() -> None:
 def test_numpy_actions_equal_sb3s(trained: tuple[PPOTeamConfig, Path, object]) -> None:
     cfg, path, model = trained
     net = load_policy(cfg, RADIUS, path)
-    assert (net.obs_dim, net.n_actions) == (OBS_DIM, 4)
+    assert (net.obs_dim, net.n_actions) == (INPUT_DIM, 4)
     rng = np.random.default_rng(0)
-    obs = (rng.random((400, OBS_DIM)) < 0.25).astype(np.float32)
-    obs[:, -2:] = rng.uniform(-1, 1, (400, 2))
+    obs = (rng.random((400, INPUT_DIM)) < 0.25).astype(np.float32)
+    obs[:, OBS_DIM - 2 : OBS_DIM] = rng.uniform(-1, 1, (400, 2))
     ours = [net.act(o) for o in obs]
     theirs = [int(model.predict(o, deterministic=True)[0]) for o in obs]  # type: ignore[attr-defined]
     assert ours == theirs
@@ -173,7 +177,7 @@ def test_tiny_training_repeats_and_saves_model_and_sidecar(
     assert path.exists() and path.with_suffix(".json").exists()
     sidecar = json.loads(path.with_suffix(".json").read_text())
     assert sidecar["kind"] == "ppo_team" and sidecar["key"] == path.stem
-    assert sidecar["obs_dim"] == OBS_DIM and sidecar["spec"] == cfg.spec(RADIUS)
+    assert sidecar["obs_dim"] == INPUT_DIM and sidecar["spec"] == cfg.spec(RADIUS)
     training = sidecar["training"]
     assert [row["timesteps"] for row in training["eval_curve"]] == [256, 512]
     assert {"csr", "isr", "collisions", "mean_reward"} <= set(training["eval_curve"][0])
@@ -211,7 +215,7 @@ def test_build_finds_the_model_and_refuses_what_does_not_fit(
         found.build(RADIUS, FlowSettings(NoneConfig(), 0, stay_action=True))
     state = torch.load(path, weights_only=True)
     wrong = tmp_path / f"{models.model_key('ppo_team', cfg.spec(3))}.pt"
-    models.save(wrong, state, "ppo_team", cfg.spec(3), {"obs_dim": OBS_DIM})
+    models.save(wrong, state, "ppo_team", cfg.spec(3), {"obs_dim": INPUT_DIM})
     with pytest.raises(ModelError, match="does not fit radius 3"):
         load_policy(cfg, 3, wrong)
     broken = tmp_path / "copy" / path.name
@@ -244,6 +248,47 @@ def test_the_flow_hands_it_the_shortest_path_steps_too() -> None:
     assert (action, branch) == (1, Branch.SHORTEST)
     action, branch = agent.act(Percept(1, obs, (4, 4), {0: (3, 4)}))
     assert (action, branch) == (1, Branch.OBSERVED)
+
+
+def test_the_input_holds_the_previous_window_and_the_planned_move() -> None:
+    grid = GridMap(np.zeros((8, 8), dtype=bool))
+    features = Features(RADIUS, True, True)
+    seen: list[np.ndarray] = []
+
+    class Recording(NumpyPolicy):
+        def act(self, obs: np.ndarray) -> int:
+            seen.append(obs)
+            return super().act(obs)
+
+    w1 = np.zeros((3, INPUT_DIM), dtype=np.float32)
+    net = Recording(
+        [(w1, np.zeros(3, np.float32)), (np.zeros((4, 3), np.float32), np.zeros(4, np.float32))]
+    )
+    controller = PPOTeamController(net, RADIUS, features)
+    path = grid.field_to(4 * 8 + 7)
+    controller.reset(Briefing(grid, (4, 4), (4, 7), RADIUS), path)
+    first = np.arange(OBS_DIM, dtype=np.float32) / OBS_DIM
+    second = first[::-1].copy()
+    controller.act(Percept(0, first, (4, 4), {}), [])
+    controller.act(Percept(1, second, (4, 5), {}), [])
+    ww = OBS_DIM - 2
+    np.testing.assert_array_equal(seen[0][:OBS_DIM], first)
+    np.testing.assert_array_equal(seen[0][OBS_DIM : OBS_DIM + ww], first[:ww])  # step 0: itself
+    np.testing.assert_array_equal(seen[1][:OBS_DIM], second)
+    np.testing.assert_array_equal(seen[1][OBS_DIM : OBS_DIM + ww], first[:ww])  # the one before
+    np.testing.assert_array_equal(seen[1][-4:], [0, 0, 0, 1])  # right, toward (4, 7)
+    # The training env builds the same input from the world.
+    env = feature_env({"size": 10, "radius": RADIUS, "n_xagents": 2, "n_oagents": 3}, features)
+    inputs, _ = env.reset(seed=3)
+    world = env.env.world
+    for k, name in enumerate(env.possible_agents):
+        r, c = world.oagent_pos[k]
+        planned = world.goal_fields[k].next_action(r * 10 + c)
+        assert inputs[name].shape == (INPUT_DIM,) and inputs[name][-4:].argmax() == planned
+        np.testing.assert_array_equal(inputs[name][OBS_DIM : OBS_DIM + ww], inputs[name][:ww])
+    after, *_ = env.step(dict.fromkeys(env.agents, 0))
+    for name in after:
+        np.testing.assert_array_equal(after[name][OBS_DIM : OBS_DIM + ww], inputs[name][:ww])
 
 
 def test_runs_of_one_and_of_two_oagents(

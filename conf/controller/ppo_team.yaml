@@ -14,6 +14,12 @@ name: ppo_team
 train_seed: 0
 # Hidden layers of the actor and of the critic (each its own, tanh).
 net_arch: [128, 128]
+# Also hand the policy the window of the step before (two frames: which way the agents in
+# sight move).
+previous_window: true
+# Also hand the policy the shortest path's next move on the static map (one-hot), from the
+# briefing every o-agent gets.
+planned_move: true
 # The world the policy is trained in (the radius is the run's).
 env:
   # Grid side of training worlds.
@@ -34,12 +40,13 @@ env:
   reward_step: 0.1
   # the cost of every collision (x-agent, o-agent, wall or obstacle),
   reward_collision: 20.0
-  # and the bonus for reaching the goal.
-  reward_goal: 10.0
+  # and the bonus for reaching the goal (twice the single-agent env's: with 10 the policy grew
+  # wary late in training and more teams ran out of steps).
+  reward_goal: 20.0
 # SB3 PPO hyper-parameters (SB3's names; a timestep is one step of one o-agent slot).
 train:
   # Agent-steps of training.
-  total_timesteps: 4000000
+  total_timesteps: 2400000
   # Adam learning rate.
   learning_rate: 0.0003
   # Steps per slot between two updates (a rollout: n_steps * n_envs * env.n_oagents samples).
@@ -63,9 +70,12 @@ train:
   # Copies of the training world stepped together (in this process).
   n_envs: 4
   # Evaluate every this many agent-steps (team episodes, the numpy actor; 0: only at the end).
-  eval_freq: 200000
+  eval_freq: 400000
   # Team episodes per evaluation.
-  eval_episodes: 50
+  eval_episodes: 100
+  # Keep the evaluated policy with the highest csr (then the fewest collisions), not the last
+  # one (false: the last).
+  keep_best: true
 # Extra folder searched first for the model.
 model_dir: null
 # Train the model when no file has its key (false: refuse instead).

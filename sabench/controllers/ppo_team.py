@@ -40,13 +40,14 @@ Cost:
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -58,6 +59,56 @@ from sabench.progress import ProgressLines
 
 #: Hidden layers of the actor and of the critic (each its own).
 NET_ARCH: tuple[int, ...] = (128, 128)
+
+
+def feature_dim(radius: int, previous_window: bool, planned_move: bool) -> int:
+    """Length of the policy's input for ``radius`` (:class:`Features`)."""
+    ww = (2 * radius + 1) ** 2
+    return ww + 2 + (ww if previous_window else 0) + (4 if planned_move else 0)
+
+
+class Features:
+    """The policy's input: the observation, then what the o-agent knows besides it.
+
+    ``[window ((2r+1)**2), goal offset (2), previous window ((2r+1)**2), planned move (4)]``,
+    the last two only when asked for. The previous window is the observation's window of the
+    step before (at the first step the current one): two frames show which way the agents in
+    sight move. The planned move is the one-hot of the shortest path's next move on the static
+    map (:class:`~sabench.envs.maps.NextHopField`, what every o-agent is briefed with; zeros at
+    the goal). The training env (:func:`team_vec_env`) and :class:`PPOTeamController` both call
+    :meth:`of`, so the policy sees in a run what it was trained on.
+    """
+
+    def __init__(self, radius: int, previous_window: bool, planned_move: bool) -> None:
+        self.ww = (2 * radius + 1) ** 2
+        self.previous_window = previous_window
+        self.planned_move = planned_move
+        self.dim = feature_dim(radius, previous_window, planned_move)
+
+    def of(
+        self,
+        obs: npt.NDArray[np.float32],
+        previous: npt.NDArray[np.float32] | None,
+        planned: int | None,
+    ) -> npt.NDArray[np.float32]:
+        """The input of one o-agent.
+
+        Args:
+            obs: Its observation ``((2r+1)**2 + 2,)``.
+            previous: Its observation of the step before (None at the first step).
+            planned: The shortest path's next move (0-3), None at the goal.
+        """
+        if not (self.previous_window or self.planned_move):
+            return obs
+        out = np.zeros(self.dim, dtype=np.float32)
+        n = self.ww + 2
+        out[:n] = obs
+        if self.previous_window:
+            out[n : n + self.ww] = (obs if previous is None else previous)[: self.ww]
+            n += self.ww
+        if self.planned_move and planned is not None:
+            out[n + planned] = 1.0
+        return out
 
 
 class NumpyPolicy:
@@ -117,16 +168,32 @@ class PPOTeamController(Controller):
     name = "ppo_team"
     every_step = True
 
-    def __init__(self, net: NumpyPolicy, radius: int) -> None:
+    def __init__(self, net: NumpyPolicy, radius: int, features: Features | None = None) -> None:
         self.net = net
         self.radius = radius
+        self.features = features or Features(radius, False, False)
+        self._path: NextHopField | None = None
+        self._goal = -1
+        self._size = 0
+        self._previous: npt.NDArray[np.float32] | None = None
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
-        """Nothing to plan: the policy decides from the observation alone."""
+        """Keep the shortest-path field (the planned move) and forget the previous window."""
+        self._path = path
+        self._size = briefing.size
+        self._goal = briefing.goal[0] * briefing.size + briefing.goal[1]
+        self._previous = None
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
-        """argmax of the actor's logits on ``percept.obs`` (``beliefs`` is always empty)."""
-        return self.net.act(percept.obs)
+        """argmax of the actor's logits on the o-agent's input (:class:`Features`) of
+        ``percept.obs`` (``beliefs`` is always empty)."""
+        planned = None
+        if self.features.planned_move and self._path is not None:
+            cell = percept.pos[0] * self._size + percept.pos[1]
+            planned = None if cell == self._goal else self._path.next_action(cell)
+        x = self.features.of(percept.obs, self._previous, planned)
+        self._previous = percept.obs
+        return self.net.act(x)
 
     def memory_bytes(self) -> int:
         """The actor's weights."""
@@ -156,7 +223,7 @@ class PPOTeamEnvFamily:
     #: Cost of every collision (x-agent, o-agent, wall, obstacle).
     reward_collision: float = 20.0
     #: Bonus for reaching the goal.
-    reward_goal: float = 10.0
+    reward_goal: float = 20.0
 
 
 @dataclass
@@ -164,7 +231,7 @@ class PPOTeamTraining:
     """SB3 PPO hyper-parameters (SB3's names) and the evaluation during training."""
 
     #: Agent-steps of training (every o-agent slot of every world copy counts one per step).
-    total_timesteps: int = 4000000
+    total_timesteps: int = 2400000
     #: Adam learning rate.
     learning_rate: float = 0.0003
     #: Steps per slot between two updates (a rollout holds n_steps * n_envs * n_oagents).
@@ -188,9 +255,12 @@ class PPOTeamTraining:
     #: Copies of the training world stepped together (SuperSuit's concat_vec_envs).
     n_envs: int = 4
     #: Evaluate every this many agent-steps (team episodes of the training world, numpy actor).
-    eval_freq: int = 200000
+    eval_freq: int = 400000
     #: Team episodes per evaluation.
-    eval_episodes: int = 50
+    eval_episodes: int = 100
+    #: Keep the evaluated policy with the highest csr (then the fewest collisions, then the
+    #: latest), not the last one: csr falls again late in training as the policy grows wary.
+    keep_best: bool = True
 
 
 @dataclass
@@ -203,6 +273,10 @@ class PPOTeamConfig:
     train_seed: int = 0
     #: Hidden layers of the actor and of the critic.
     net_arch: list[int] = field(default_factory=lambda: list(NET_ARCH))
+    #: Also hand the policy the window of the step before (which way the agents in sight move).
+    previous_window: bool = True
+    #: Also hand the policy the shortest path's next move (one-hot), from its briefing.
+    planned_move: bool = True
     #: Training environment family.
     env: PPOTeamEnvFamily = field(default_factory=PPOTeamEnvFamily)
     #: SB3 hyper-parameters.
@@ -225,6 +299,11 @@ class PPOTeamConfig:
         from sabench.estimators.settings import check_int, check_positive
 
         check_int("controller.train_seed", self.train_seed, 0)
+        for key in ("previous_window", "planned_move"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(
+                    f"'controller.{key}' must be true or false (got {getattr(self, key)!r})"
+                )
         if not self.net_arch or any(
             isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in self.net_arch
         ):
@@ -251,6 +330,10 @@ class PPOTeamConfig:
             check_int(f"controller.train.{key}", getattr(t, key), 1)
         check_int("controller.train.batch_size", t.batch_size, 2)
         check_int("controller.train.eval_freq", t.eval_freq, 0)
+        if not isinstance(t.keep_best, bool):
+            raise ConfigError(
+                f"'controller.train.keep_best' must be true or false (got {t.keep_best!r})"
+            )
         for key in ("learning_rate", "clip_range", "max_grad_norm"):
             check_positive(f"controller.train.{key}", getattr(t, key))
         for key in ("ent_coef", "vf_coef"):
@@ -306,6 +389,8 @@ class PPOTeamConfig:
             "radius": radius,
             "train_seed": self.train_seed,
             "net_arch": list(self.net_arch),
+            "previous_window": self.previous_window,
+            "planned_move": self.planned_move,
             "env": asdict(self.env),
             "train": asdict(self.train),
         }
@@ -368,7 +453,13 @@ class PPOTeamConfig:
                 flush=True,
             )
             train_ppo_team(self, radius, path, flow=flow)
-        return PPOTeamController(load_policy(self, radius, path, flow), radius)
+        return PPOTeamController(
+            load_policy(self, radius, path, flow), radius, self.features(radius)
+        )
+
+    def features(self, radius: int) -> Features:
+        """The policy's input for ``radius``."""
+        return Features(radius, self.previous_window, self.planned_move)
 
 
 def load_policy(
@@ -386,10 +477,10 @@ def load_policy(
         net = NumpyPolicy.from_state(state)
     except ModelError as err:
         raise ModelError(f"{path}: {err}") from None
-    want = (2 * radius + 1) ** 2 + 2
+    want = cfg.features(radius).dim
     if net.obs_dim != want or sidecar.get("obs_dim") != want:
         raise ModelError(
-            f"{path}: observation size {net.obs_dim} does not fit radius {radius} (needs {want})"
+            f"{path}: input size {net.obs_dim} does not fit radius {radius} (needs {want})"
         )
     stay = flow is not None and flow.stay_action
     if net.n_actions != (5 if stay else 4):
@@ -408,7 +499,97 @@ def world_kwargs(cfg: PPOTeamConfig, radius: int, stay_action: bool = False) -> 
     return kwargs
 
 
-def team_vec_env(kwargs: dict[str, Any], n_envs: int) -> Any:
+def feature_env(kwargs: dict[str, Any], features: Features) -> Any:
+    """A PettingZoo ``ParallelEnv`` of the many-o-agent world whose observations are the
+    policy's inputs (:class:`Features`: the previous window, the planned move).
+
+    The class is made here, so that pettingzoo is imported only where a policy is trained.
+    """
+    return _feature_env_class()(kwargs, features)
+
+
+@functools.cache
+def _feature_env_class() -> type:
+    from pettingzoo import ParallelEnv
+
+    class FeatureEnv(ParallelEnv):  # type: ignore[misc]
+        """A PettingZoo ``ParallelEnv`` of the many-o-agent world whose observations are the
+        policy's inputs (:class:`Features`: the previous window, the planned move)."""
+
+        metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "name": "sabench_ppo_team_v0"}
+        render_mode = None
+
+        def __init__(self, kwargs: dict[str, Any], features: Features) -> None:
+            from gymnasium import spaces
+
+            from sabench.envs.parallel import GridWorldParallelEnv
+
+            self.env = GridWorldParallelEnv(**kwargs)
+            self.features = features
+            self.possible_agents = list(self.env.possible_agents)
+            self._index = {name: k for k, name in enumerate(self.possible_agents)}
+            self._space = spaces.Box(-1.0, 1.0, (features.dim,), np.float32)
+            self._previous: dict[str, npt.NDArray[np.float32]] = {}
+
+        @property
+        def agents(self) -> list[str]:
+            """The o-agents still on the grid."""
+            return self.env.agents
+
+        @property
+        def num_agents(self) -> int:
+            return len(self.env.agents)
+
+        @property
+        def max_num_agents(self) -> int:
+            return len(self.possible_agents)
+
+        def observation_space(self, agent: str) -> Any:
+            """``Box(-1, 1, (Features.dim,), float32)``."""
+            return self._space
+
+        def action_space(self, agent: str) -> Any:
+            """The world's action space."""
+            return self.env.action_space(agent)
+
+        def _inputs(self, obs: dict[str, npt.NDArray[np.float32]]) -> dict[str, Any]:
+            world = self.env.world
+            size = world.size
+            fields, goals, cells = world.goal_fields, world.oagent_goals, world.oagent_pos
+            out = {}
+            for name, o in obs.items():
+                k = self._index[name]
+                cell = cells[k]
+                planned = (
+                    None if cell == goals[k] else fields[k].next_action(cell[0] * size + cell[1])
+                )
+                out[name] = self.features.of(o, self._previous.get(name), planned)
+                self._previous[name] = o
+            return out
+
+        def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+            obs, infos = self.env.reset(seed=seed, options=options)
+            self._previous = {}
+            return self._inputs(obs), infos
+
+        def step(self, actions: dict[str, Any]) -> Any:
+            obs, rewards, terms, truncs, infos = self.env.step(actions)
+            return self._inputs(obs), rewards, terms, truncs, infos
+
+        def state(self) -> Any:
+            return self.env.state()
+
+        def close(self) -> None:
+            self.env.close()
+
+        @property
+        def unwrapped(self) -> Any:
+            return self
+
+    return FeatureEnv
+
+
+def team_vec_env(kwargs: dict[str, Any], n_envs: int, features: Features | None = None) -> Any:
     """``n_envs`` copies of the many-o-agent world as one SB3 ``VecEnv`` of every o-agent slot.
 
     SuperSuit's recipe: ``black_death_v3`` keeps an arrived o-agent as a slot of zeros until
@@ -422,7 +603,8 @@ def team_vec_env(kwargs: dict[str, Any], n_envs: int) -> Any:
 
     from sabench.envs.parallel import GridWorldParallelEnv
 
-    env = ss.black_death_v3(GridWorldParallelEnv(**kwargs))
+    par = GridWorldParallelEnv(**kwargs) if features is None else feature_env(kwargs, features)
+    env = ss.black_death_v3(par)
     vec = ss.pettingzoo_env_to_vec_env_v1(env)
     vec = ss.concat_vec_envs_v1(vec, n_envs, num_cpus=0, base_class="stable_baselines3")
     return VecMonitor(_seeded(vec))
@@ -464,9 +646,10 @@ def _seeded(vec: Any) -> Any:
 
 
 def evaluate(
-    net: NumpyPolicy, kwargs: dict[str, Any], episodes: int, seed: int
+    net: NumpyPolicy, features: Features, kwargs: dict[str, Any], episodes: int, seed: int
 ) -> dict[str, float]:
-    """Team episodes of the training world with ``net``'s deterministic actions.
+    """Team episodes of the training world, each o-agent a :class:`PPOTeamController` of
+    ``net`` (deterministic actions, as in a run).
 
     Episode ``i`` is seeded from ``(seed, i)``.
 
@@ -478,18 +661,29 @@ def evaluate(
     from sabench.envs.team import TeamGridWorld
 
     world = TeamGridWorld(**kwargs)
-    m = world.n_oagents
+    m, radius = world.n_oagents, world.radius
+    agents = [PPOTeamController(net, radius, features) for _ in range(m)]
     arrived_all = arrived = collisions = steps = 0
     reward = 0.0
     for i in range(episodes):
         world.reset(int(np.random.SeedSequence([seed, i]).generate_state(1)[0]))
+        pos, goals, fields = world.oagent_pos, world.oagent_goals, world.goal_fields
+        for k, agent in enumerate(agents):
+            agent.reset(Briefing(world.grid_map, pos[k], goals[k], radius), fields[k])
+        t = 0
         while True:
-            obs, _ = world.observe()
-            on = world.active
-            acts: list[int | None] = [net.act(obs[k]) if on[k] else None for k in range(m)]
+            obs, seen = world.observe()
+            pos = world.oagent_pos
+            acts: list[int | None] = [
+                agents[k].act(Percept(t, obs[k], pos[k], seen[k] or {}), [])
+                if seen[k] is not None
+                else None
+                for k in range(m)
+            ]
             rewards, hits, _, truncated = world.step(acts)
             reward += sum(rewards)
             collisions += sum(len(h) for h in hits)
+            t += 1
             if truncated or not any(world.active):
                 break
         n = m - sum(world.active)
@@ -506,10 +700,15 @@ def evaluate(
 
 
 def _callback(
-    cfg: PPOTeamConfig, kwargs: dict[str, Any], lines: ProgressLines, curve: list[dict[str, Any]]
+    cfg: PPOTeamConfig,
+    kwargs: dict[str, Any],
+    lines: ProgressLines,
+    curve: list[dict[str, Any]],
+    best: dict[str, Any],
 ) -> Any:
-    """An SB3 callback: progress lines, and every ``eval_freq`` agent-steps an evaluation of
-    the current actor (:func:`evaluate`) appended to ``curve``."""
+    """An SB3 callback: progress lines, and every ``eval_freq`` agent-steps (and at the end) an
+    evaluation of the current actor (:func:`evaluate`) appended to ``curve``; ``best`` keeps
+    the policy's state of the best evaluation (``state``, ``row``)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     t = cfg.train
@@ -523,14 +722,19 @@ def _callback(
 
         def _evaluate(self) -> None:
             net = NumpyPolicy.from_state(self.model.policy.state_dict())
-            row = evaluate(net, kwargs, t.eval_episodes, eval_seed)
-            curve.append(
-                {
-                    "timesteps": int(self.num_timesteps),
-                    "wall_s": round(time.monotonic() - started, 1),
-                    **row,
-                }
-            )
+            row = evaluate(net, cfg.features(kwargs["radius"]), kwargs, t.eval_episodes, eval_seed)
+            entry = {
+                "timesteps": int(self.num_timesteps),
+                "wall_s": round(time.monotonic() - started, 1),
+                **row,
+            }
+            curve.append(entry)
+            score = (row["csr"], -row["collisions"])
+            if "score" not in best or score >= best["score"]:
+                state = self.model.policy.state_dict()
+                best.update(
+                    score=score, row=entry, state={k: v.detach().clone() for k, v in state.items()}
+                )
 
         def _on_step(self) -> bool:
             lines.update(self.num_timesteps)
@@ -570,7 +774,7 @@ def train_ppo_team(
     stay = flow is not None and flow.stay_action
     kwargs = world_kwargs(cfg, radius, stay)
     started = time.monotonic()
-    env = team_vec_env(kwargs, t.n_envs)
+    env = team_vec_env(kwargs, t.n_envs, cfg.features(radius))
     model = PPO(
         "MlpPolicy",
         env,
@@ -590,16 +794,19 @@ def train_ppo_team(
         verbose=0,
     )
     curve: list[dict[str, Any]] = []
+    best: dict[str, Any] = {}
     lines = ProgressLines(
         f"train ppo_team radius {radius}", t.total_timesteps, "agent-steps", progress
     )
     model.learn(
         total_timesteps=t.total_timesteps,
-        callback=_callback(cfg, kwargs, lines, curve),
+        callback=_callback(cfg, kwargs, lines, curve, best),
         progress_bar=progress and sys.stderr.isatty(),
     )
     wall = time.monotonic() - started
-    last = curve[-1] if curve else {}
+    if t.keep_best and best:  # the returned model is the saved one
+        model.policy.load_state_dict(best["state"])
+    last = best["row"] if t.keep_best and best else (curve[-1] if curve else {})
     lines.close(
         int(model.num_timesteps),
         f"csr {last['csr']:.3f}, isr {last['isr']:.3f}, collisions/o-agent {last['collisions']:.3f}"
@@ -615,9 +822,10 @@ def train_ppo_team(
             "ppo_team",
             cfg.spec(radius, flow),
             {
-                "obs_dim": (2 * radius + 1) ** 2 + 2,
+                "obs_dim": cfg.features(radius).dim,
                 "training": {
                     "eval_curve": curve,
+                    "kept": {"timesteps": last.get("timesteps"), "best": bool(t.keep_best)},
                     "wall_s": round(wall, 1),
                     "timesteps": int(model.num_timesteps),
                     "torch_threads": torch.get_num_threads(),
