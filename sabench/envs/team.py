@@ -608,8 +608,8 @@ class TeamGridWorld:
         """Per mover, the o-agents it met at this step (:mod:`sabench.envs.meetings`' rules);
         None if nobody met.
 
-        Most steps no two movers end on one cell: then the only meetings are swaps, found by
-        one look-up of who arrived where. Otherwise the rules run on the movers' cells.
+        When no two movers end on one cell the only meetings are swaps, found by one look-up of
+        who arrived where; otherwise counts of movers per cell and per (old, new) pair.
         """
         arrived_from = self._arrived_from
         order = self._order[: len(new)]
@@ -621,15 +621,21 @@ class TeamGridWorld:
             arrived_from[new] = -1
             return swap.astype(np.intp) if swap.any() else None
         arrived_from[new] = -1
-        # Some share a cell: the reference rules on cell lists, as the loop step runs them.
-        m = self.n_oagents
-        new_l, old_l = [0] * m, [0] * m
-        at: dict[int, list[int]] = {}
-        for k, n_k, o_k in zip(movers, new.tolist(), old.tolist()):  # noqa: B905
-            new_l[k], old_l[k] = n_k, o_k
-            at.setdefault(n_k, []).append(k)
-        met = oagent_meetings(movers, new_l, old_l, at, self.oagent_conflicts)
-        return np.array([met.get(k, 0) for k in movers], dtype=np.intp) if met else None
+        # Some share a cell. Others on k's new cell: all of them (every_step), or those that
+        # came from another cell than k (meet: same (old, new) pair is no new meeting).
+        _, on_cell, per_cell = np.unique(new, return_inverse=True, return_counts=True)
+        pair = old * (self.size * self.size) + new
+        pairs, on_pair, per_pair = np.unique(pair, return_inverse=True, return_counts=True)
+        if self.oagent_conflicts == "every_step":
+            met = per_cell[on_cell] - 1
+        else:
+            met = per_cell[on_cell] - per_pair[on_pair]
+        # Swaps: the movers that went from k's new cell to k's old one (k moved).
+        back = new * (self.size * self.size) + old
+        at = np.minimum(np.searchsorted(pairs, back), len(pairs) - 1)
+        swapped = (pairs[at] == back) & (old != new)
+        met += np.where(swapped, per_pair[at], 0)
+        return met if met.any() else None
 
     def _set_movers(self) -> None:
         """The o-agents on the grid: a list, an index array, and their rows' starts in the
