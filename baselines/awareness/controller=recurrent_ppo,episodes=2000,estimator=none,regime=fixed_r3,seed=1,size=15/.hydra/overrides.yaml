@@ -1,0 +1,8 @@
+- controller=recurrent_ppo
+- estimator=none
+- episodes=2000
+- seed=1
+- compress=True
+- progress=False
+- regime=fixed_r3
+- size=15

@@ -1,0 +1,8 @@
+- controller=recurrent_ppo
+- estimator=none
+- episodes=2000
+- seed=1
+- compress=True
+- progress=False
+- regime=periodic_k2
+- size=30
