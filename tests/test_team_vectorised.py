@@ -55,6 +55,9 @@ CASES = [
     dict(size=12, radius=4, obstacle_density=0.2, n_xagents=4, n_oagents=3, max_steps=40,
          xagent_policy="random_walk"),
     dict(size=12, radius=5, obstacle_density=0.3, n_xagents=5, n_oagents=1),
+    # lines of sight of 6 and 9 cells (read as one and as two 8-byte words)
+    dict(size=16, radius=7, obstacle_density=0.2, n_xagents=3, n_oagents=10, max_steps=30),
+    dict(size=22, radius=10, obstacle_density=0.2, n_xagents=3, n_oagents=10, max_steps=30),
 ]  # fmt: skip
 
 

@@ -20,6 +20,12 @@ are those of the single-agent env, applied to each o-agent, plus the o-agents' m
 
 Imperfect sensors (``detect_prob``, ``position_noise``, ``sensing_delay``) are the single-agent
 env's only; this world senses perfectly.
+
+Cost: with fewer than :attr:`TeamGridWorld.vector_observe_min` (24) o-agents the step and the
+observation go agent by agent in Python; from 24 the observation, and from
+:attr:`TeamGridWorld.vector_step_min` (96) the step too, work on numpy arrays of every agent
+(or every pair of o-agent and agent) at once. Both ways give the same episodes seed for seed.
+``python -m sabench.bench.pogema`` times the world against POGEMA.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium.utils import seeding
+from numpy.lib.stride_tricks import sliding_window_view
 
 from sabench.envs.grid import check_env_args, check_stay_action
 from sabench.envs.maps import GridMap, MapGenerationError, NextHopField, World, draw_world
@@ -199,6 +206,7 @@ class TeamGridWorld:
         self._t = 0
         self._blocked = b""
         self._occ = np.zeros(0, dtype=np.float32)
+        self._occ_windows = self._occ
         # numpy mirrors of the lists above for the vectorised step and observation (sync() and
         # step() keep them): the o-agents' flat cells, their cells on the padded map, their
         # goals; the x-agents' flat cells; the padded map as bools.
@@ -251,17 +259,15 @@ class TeamGridWorld:
         frame[1:-1, 1:-1] = 0
         self._frame = frame.ravel()
         self._place = self._frame
-        # The vectorised step's scratch: who arrived at each cell, from where (-1: nobody).
-        self._arrived_from = np.full(n_cells, -1, dtype=np.intp)
         # Its distances to each o-agent's goal asked so far this episode (-2: not yet).
         self._dist_seen = np.full((self.n_oagents if self._vector else 0) * n_cells, -2, np.intp)
-        self._order = np.arange(self.n_oagents, dtype=np.intp)
         # The loop's table of goal offsets per o-agent and cell (the vectorised step computes
         # them for the o-agents' cells alone).
         cells = 0 if self._vector_observe else self.size * self.size
         self._drel_of = np.zeros((self.n_oagents, cells, 2), dtype=np.float32)
         self._karange = np.arange(self.n_oagents)
         self._sight = _sight_table(self.radius, self.size + 2)
+        self._sight_word = np.uint32 if self._sight.shape[1] == 4 else np.uint64
         # Percept indices: x-agent i is i, o-agent j is n_xagents + j.
         self._ids_all = np.arange(self.n_xagents + self.n_oagents, dtype=np.intp)
 
@@ -369,6 +375,8 @@ class TeamGridWorld:
         occ = np.ones((size + 2 * pad, size + 2 * pad), dtype=np.float32)
         occ[pad : pad + size, pad : pad + size] = world.map.obstacles
         self._occ = occ.ravel()
+        # Every cell's window as a view (no copy): (size, size, 2r + 1, 2r + 1).
+        self._occ_windows = sliding_window_view(occ, (2 * pad + 1, 2 * pad + 1))
         self.sync()
 
     def sync(self) -> None:
@@ -553,7 +561,7 @@ class TeamGridWorld:
             n_col += x_met
             code += x_met * K
         if len(movers) > 1:
-            o_met = self._oagents_met(movers, new, old)
+            o_met = self._oagents_met(new, old, go, a)
             if o_met is not None:
                 n_col += o_met
                 code += o_met
@@ -603,38 +611,26 @@ class TeamGridWorld:
         return rewards, collisions, arrived, truncated
 
     def _oagents_met(
-        self, movers: list[int], new: np.ndarray, old: np.ndarray
+        self, new: np.ndarray, old: np.ndarray, go: np.ndarray, a: np.ndarray
     ) -> np.ndarray | None:
         """Per mover, the o-agents it met at this step (:mod:`sabench.envs.meetings`' rules);
         None if nobody met.
 
-        When no two movers end on one cell the only meetings are swaps, found by one look-up of
-        who arrived where; otherwise counts of movers per cell and per (old, new) pair.
+        A mover's step is its new cell and its direction (its action, or stay if it did not
+        move): two movers on one new cell came from one old cell exactly when their directions
+        are equal, and j swapped with k exactly when j is on k's old cell with the opposite
+        direction. So two counts, of movers per cell and per (cell, direction), say it all.
         """
-        arrived_from = self._arrived_from
-        order = self._order[: len(new)]
-        arrived_from[new] = order  # the last mover to a cell wins the entry
-        distinct = (arrived_from[new] == order).all()
-        if distinct:
-            arrived_from[new] = old
-            swap = (arrived_from[old] == new) & (old != new)
-            arrived_from[new] = -1
-            return swap.astype(np.intp) if swap.any() else None
-        arrived_from[new] = -1
-        # Some share a cell. Others on k's new cell: all of them (every_step), or those that
-        # came from another cell than k (meet: same (old, new) pair is no new meeting).
-        _, on_cell, per_cell = np.unique(new, return_inverse=True, return_counts=True)
-        pair = old * (self.size * self.size) + new
-        pairs, on_pair, per_pair = np.unique(pair, return_inverse=True, return_counts=True)
+        cells = self.size * self.size
+        way = np.where(go, a, 4)  # 0 up, 1 left, 2 down, 3 right, 4 stayed
+        per_cell = np.bincount(new, minlength=cells)
+        per_step = np.bincount(new * 5 + way, minlength=5 * cells)
         if self.oagent_conflicts == "every_step":
-            met = per_cell[on_cell] - 1
-        else:
-            met = per_cell[on_cell] - per_pair[on_pair]
-        # Swaps: the movers that went from k's new cell to k's old one (k moved).
-        back = new * (self.size * self.size) + old
-        at = np.minimum(np.searchsorted(pairs, back), len(pairs) - 1)
-        swapped = (pairs[at] == back) & (old != new)
-        met += np.where(swapped, per_pair[at], 0)
+            met = per_cell[new] - 1  # k itself
+        else:  # meet: not those that came from k's old cell (they share its direction)
+            met = per_cell[new] - per_step[new * 5 + way]
+        back = old * 5 + (way + 2) % 4
+        met += np.where(way < 4, per_step[back], 0)
         return met if met.any() else None
 
     def _set_movers(self) -> None:
@@ -719,10 +715,9 @@ class TeamGridWorld:
         ww = w * w
         obs = np.empty((m, self.obs_len), dtype=np.float32)
         o_flat = self._oa
-        corner = self._corner_of[o_flat]
-        obs[:, :ww] = self._occ[self._win[None, :] + corner[:, None]]
-        # goal offset / size as float64, then float32 (the single-agent env's rounding)
         rows_now, cols_now = np.divmod(o_flat, size)
+        obs[:, :ww].reshape(m, w, w)[...] = self._occ_windows[rows_now, cols_now]
+        # goal offset / size as float64, then float32 (the single-agent env's rounding)
         goal_rows, goal_cols = self._goal_rc
         obs[:, ww] = (goal_rows - rows_now) / size
         obs[:, ww + 1] = (goal_cols - cols_now) / size
@@ -747,17 +742,21 @@ class TeamGridWorld:
         look = np.array(lookers, dtype=np.intp) if len(lookers) < m else self._karange
         # Offsets in the window's padded layout say at once whether a pair is within the
         # window and which window cell it is (-1: outside).
-        cells = self._window_cell[self._corner_of[flat] - corner[look][:, None] + self._wc_zero]
-        li, aj = np.nonzero(cells >= 0)
+        to = self._corner_of[flat] + self._wc_zero
+        cells = self._window_cell[to - self._corner_of[o_flat[look]][:, None]].ravel()
+        pairs = np.flatnonzero(cells >= 0)
+        li, aj = np.divmod(pairs, len(flat))
         not_me = ids[aj] != look[li] + n
-        li, aj = li[not_me], aj[not_me]
+        li, aj, pairs = li[not_me], aj[not_me], pairs[not_me]
         if not len(li):
             return obs, seen
         # The line of sight of each pair: free unless a cell strictly between the two
-        # (Bresenham, sabench.envs.sight) is a wall or an obstacle.
-        cell = cells[li, aj]
+        # (Bresenham, sabench.envs.sight) is a wall or an obstacle; the cells' bools are read
+        # as whole words (the table's rows are padded to a word).
+        cell = cells[pairs]
         here = (rows_now[look[li]] + 1) * (size + 2) + cols_now[look[li]] + 1
-        clear = ~self._blk[here[:, None] + self._sight[cell]].any(axis=1)
+        on_line = self._blk[here[:, None] + self._sight[cell]].view(self._sight_word)
+        clear = ~on_line.any(axis=1)
         li, aj, cell = li[clear], aj[clear], cell[clear]
         k_of = look[li]
         obs[k_of, cell] = 1.0
@@ -773,9 +772,11 @@ class TeamGridWorld:
 def _sight_table(radius: int, width: int) -> np.ndarray:
     """Per window cell ``(dr + r) * (2r + 1) + dc + r``: the flat offsets (row width ``width``)
     of the cells strictly between the centre and it (:func:`sight_offsets`), padded with 0 (the
-    observer's own cell, always free) to one length: ``(window cells, max(r - 1, 1))``."""
+    observer's own cell, always free) to one length, ``max(r - 1, 1)`` rounded up to 4 or to a
+    multiple of 8 (their bools read as 4- or 8-byte words): ``(window cells, length)``."""
     w = 2 * radius + 1
-    table = np.zeros((w * w, max(radius - 1, 1)), dtype=np.intp)
+    longest = max(radius - 1, 1)
+    table = np.zeros((w * w, 4 if longest <= 4 else -(-longest // 8) * 8), dtype=np.intp)
     for dr in range(-radius, radius + 1):
         for dc in range(-radius, radius + 1):
             offsets = sight_offsets(dr, dc, width)
