@@ -21,6 +21,7 @@ from sabench.controllers.ppo_team import (
     NumpyPolicy,
     PPOTeamConfig,
     PPOTeamController,
+    feature_dim,
     feature_env,
     load_policy,
     train_ppo_team,
@@ -328,3 +329,16 @@ def _overrides(cfg: PPOTeamConfig) -> dict[str, object]:
             if getattr(getattr(base, part), key) != value:
                 out[f"{part}.{key}"] = value
     return out
+
+
+def test_the_committed_model_is_the_default_configs() -> None:
+    """``controller=ppo_team`` at the default radius finds baselines/models' model, and it
+    loads (sidecar, checksum, shapes): a change of the defaults without retraining fails here."""
+    cfg = PPOTeamConfig(train_if_missing=False)
+    path = cfg.model_path(3)
+    assert path.parent == models.BASELINE_MODELS, path
+    controller = cfg.build(3, FlowSettings(NoneConfig(), 7))
+    assert controller.net.obs_dim == feature_dim(3, True, True) and controller.net.n_actions == 4
+    sidecar = json.loads(path.with_suffix(".json").read_text())
+    assert sidecar["training"]["wall_s"] < 30 * 60  # trained within 30 minutes
+    assert path.stat().st_size < 2**20  # under a megabyte
