@@ -255,6 +255,10 @@ def test_the_awareness_report_pairs_it_with_the_game_controllers_none(tmp_path: 
         ("g9", {"name": "game", "max_risk": None}, "gru", "fixed", [0, 1, 0, 0], [10] * 4),
         ("np", {"name": "game", "max_risk": None}, "none", "periodic", [2, 2, 2, 2], [9] * 4),
         ("r", {"name": "recurrent_ppo"}, "none", "fixed", [0, 0, 0, 1], [11, 12, 11, 12]),
+        # A second seed with budgets only (as the confirmation runs): the loosest one pairs.
+        ("n1", {"name": "game", "max_risk": 0.01}, "none", "fixed", [1, 1, 1, 1], [10] * 4),
+        ("n1b", {"name": "game", "max_risk": 0.05}, "none", "fixed", [0, 0, 0, 0], [10] * 4),
+        ("r1", {"name": "recurrent_ppo"}, "none", "fixed", [1, 0, 0, 0], [10] * 4),
     ]
     for name, controller, est, sensing, col, steps in cells:
         path = tmp_path / name
@@ -271,7 +275,7 @@ def test_the_awareness_report_pairs_it_with_the_game_controllers_none(tmp_path: 
                     "detect_prob": 1.0,
                     "sensing_delay": 0,
                     "size": 15,
-                    "seed": 0,
+                    "seed": int(name.startswith(("n1", "r1"))),
                     "controller": controller["name"],
                     "job": name,
                     "estimator": est,
@@ -284,6 +288,9 @@ def test_the_awareness_report_pairs_it_with_the_game_controllers_none(tmp_path: 
         )
     episodes = pd.concat(frames, ignore_index=True)
     out = awareness.table(episodes, jobs, seed=0, n_boot=100)
+    second = out[(out["seed"] == 1) & (out["controller"] == "recurrent_ppo")].iloc[0]
+    assert second.collisions_diff == pytest.approx(0.25) and second.paired == 4  # minus 0.05's
+    out = out[out["seed"] == 0]
     fixed = out[out["regime"] == "fixed, r=3"].set_index(["controller", "estimator", "budget"])
     ours = fixed.loc[("recurrent_ppo", "none", "-")]
     assert ours.collisions == 0.25 and ours.paired == 4 and ours.belief == "-"

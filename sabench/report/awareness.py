@@ -12,7 +12,8 @@ An end-to-end policy (a controller that runs only with ``estimator=none``, such 
 ``controller=recurrent_ppo``, whose memory is its own) is a cell of its own controller, budget
 ``-`` (it has none); its paired difference is from the study's controller (the one run with the
 estimators, ``game``) with ``estimator=none`` and no budget (``eq. 9``) on the same episodes
-(same seed, episode and world).
+(same seed, episode and world); on a seed where that was not run (the confirmation runs only the
+budgets), with the loosest budget run.
 
 ``awareness.csv`` has one row per cell:
 
@@ -200,10 +201,16 @@ def table(episodes: pd.DataFrame, jobs: list[Job], seed: int, n_boot: int = 1000
             slots.append((row, name))
         end_to_end = row["estimator"] == "none" and row["controller"] not in studied
         if row["estimator"] != "none" or (end_to_end and reference is not None):
-            ctrl, budget = (reference, UNBUDGETED) if end_to_end else (row["controller"], None)
-            twin = twins.get(
-                (ctrl, row["regime"], row["size"], budget or row["budget"], row["seed"])
-            )
+            if end_to_end:  # the study's none without a budget, else at its loosest budget
+                same = (row["regime"], row["size"])
+                runs = [k for k in twins if k[0] == reference and k[1:3] == same]
+                runs = [k for k in runs if k[4] == row["seed"]]
+                runs.sort(key=lambda k: -1.0 if k[3] == UNBUDGETED else -float(k[3]))
+                twin = twins[runs[0]] if runs else None
+            else:
+                twin = twins.get(
+                    (row["controller"], row["regime"], row["size"], row["budget"], row["seed"])
+                )
             both = g.merge(
                 twin if twin is not None else none.iloc[:0],
                 on=pair,
@@ -470,8 +477,8 @@ def markdown(out: pd.DataFrame) -> str:
         "where the oracle's own benefit has a CI that includes 0). A controller other than "
         "`game` with `estimator=none` and budget `-` is an end-to-end policy with no "
         "estimator (`recurrent_ppo`: an LSTM policy on the o-agent's own observations); its "
-        "`minus none` is from `game` with `estimator=none` and no budget (eq. 9) on the same "
-        "episodes.\n\n"
+        "`minus none` is from `game` with `estimator=none` and no budget (eq. 9; on a seed "
+        "without it, the loosest budget run) on the same episodes.\n\n"
     )
     found = checks(out)
     if found:
