@@ -23,7 +23,7 @@ env's only; this world senses perfectly.
 
 Cost: with fewer than :attr:`TeamGridWorld.vector_observe_min` (24) o-agents the step and the
 observation go agent by agent in Python; from 24 the observation, and from
-:attr:`TeamGridWorld.vector_step_min` (96) the step too, work on numpy arrays of every agent
+:attr:`TeamGridWorld.vector_step_min` (64) the step too, work on numpy arrays of every agent
 (or every pair of o-agent and agent) at once. Both ways give the same episodes seed for seed.
 ``python -m sabench.bench.pogema`` times the world against POGEMA.
 """
@@ -150,7 +150,7 @@ class TeamGridWorld:
     #: call has a fixed cost of a microsecond or so). Both ways give the same episodes. Read at
     #: construction.
     vector_observe_min: ClassVar[int] = 24
-    vector_step_min: ClassVar[int] = 96
+    vector_step_min: ClassVar[int] = 64
 
     def __init__(
         self,
