@@ -11,12 +11,17 @@ Description:
 
 Observation, actions:
     Each o-agent's own observation, the single-agent env's ``Box((2r+1)**2 + 2,)`` (its window,
-    1 where a wall, an obstacle or an agent it sees is, then its goal offset / size); the
-    actions ``Discrete(4)`` (``Discrete(5)`` with ``env.stay_action``). In a run the controller is
-    handed every step (:attr:`~sabench.controllers.base.Controller.every_step`), the
-    shortest-path branch's too: it never leaves the decision to the flow. It uses no belief, so
-    it runs with ``estimator=none`` only (:meth:`PPOTeamConfig.check_estimator`, before any
-    job). What ``sensing`` and ``perception=shared`` change of the window it sees as it is.
+    1 where a wall, an obstacle or an agent it sees is, then its goal offset / size), followed
+    by what it knows besides (:class:`Features`): its window of the step before
+    (``previous_window``: two frames show which way the agents in sight move) and the one-hot
+    of the shortest path's next move on the static map (``planned_move``: the route its
+    briefing holds; the window and the goal offset alone leave it to find its way around
+    obstacles). The actions ``Discrete(4)`` (``Discrete(5)`` with ``env.stay_action``). In a
+    run the controller is handed every step
+    (:attr:`~sabench.controllers.base.Controller.every_step`), the shortest-path branch's too:
+    it never leaves the decision to the flow. It uses no belief, so it runs with
+    ``estimator=none`` only (:meth:`PPOTeamConfig.check_estimator`, before any job). What
+    ``sensing`` and ``perception=shared`` change of the window it sees as it is.
 
 Rewards:
     The training world's rewards (``controller.env.reward_*``), the single-agent env's per
@@ -25,10 +30,12 @@ Rewards:
 
 Model:
     One per observation radius and training setting: its key is a hash of ``train_seed``,
-    ``net_arch``, ``env``, ``train`` and the radius (and ``stay_action`` when true), saved as a
-    ``.pt`` state dict of the whole SB3 policy with a JSON sidecar (:mod:`sabench.models`) that
-    holds the evaluation curve and the wall time of training. Found in ``model_dir``,
-    ``baselines/models``, then ``outputs/models``; trained on demand when missing.
+    ``net_arch``, the input's parts, ``env``, ``train`` and the radius (and ``stay_action``
+    when true), saved as a ``.pt`` state dict of the whole SB3 policy with a JSON sidecar
+    (:mod:`sabench.models`) that holds the evaluation curve (csr, isr, collisions per o-agent
+    on held-out team episodes of the training world), which evaluation was kept and the wall
+    time of training. Found in ``model_dir``, ``baselines/models``, then ``outputs/models``;
+    trained on demand when missing.
 
 Cost:
     Inference is on the hot path of every sweep, so the actor's weights are multiplied out in
@@ -222,7 +229,8 @@ class PPOTeamEnvFamily:
     reward_step: float = 0.1
     #: Cost of every collision (x-agent, o-agent, wall, obstacle).
     reward_collision: float = 20.0
-    #: Bonus for reaching the goal.
+    #: Bonus for reaching the goal: twice the single-agent env's (with 10 the held-out csr of
+    #: training fell from 0.95 to 0.91 over 1M agent-steps, its episodes from 22 to 28 steps).
     reward_goal: float = 20.0
 
 
