@@ -49,8 +49,9 @@ def _tiny_team(n_oagents: int = 2) -> DQNConfig:
 def test_the_default_keys_are_those_of_the_committed_models() -> None:
     """With n_oagents = 1 (and the other new keys at their defaults) every committed DQN is
     found, and loads, under the key the config asks for: no new key reaches the spec."""
-    committed = {json.loads(p.read_text())["key"] for p in BASELINE_MODELS.glob("dqn-*.json")}
-    assert len(committed) == 8
+    sidecars = [json.loads(p.read_text()) for p in BASELINE_MODELS.glob("dqn-*.json")]
+    committed = {s["key"] for s in sidecars if "n_oagents" not in s["spec"]["env"]}
+    assert len(committed) == 8  # radius 0..7, trained among x-agents only
     cfg = replace(DQNConfig(), train_if_missing=False)
     asked = {models.model_key("dqn", cfg.spec(r, COMMITTED_FLOW)) for r in range(8)}
     assert asked == committed
@@ -82,6 +83,16 @@ def test_the_team_key_holds_the_team_world() -> None:
     }
     assert len(keys) == 6
     assert "reward_timeout" not in spec["env"]
+
+
+def test_the_team_preset_s_model_is_committed() -> None:
+    """The model of ``controller.env.n_oagents=8 controller.env.n_xagents=4`` (the team
+    preset's world) at radius 3 is found and loads without training."""
+    cfg = replace(DQNConfig(), train_if_missing=False)
+    cfg.env = replace(cfg.env, n_oagents=8, n_xagents=4)
+    path = cfg.model_path(3, COMMITTED_FLOW)
+    assert path.parent == BASELINE_MODELS
+    assert cfg.build(3, COMMITTED_FLOW).net.obs_dim == 51
 
 
 # ----------------------------------------------------------------------------- refusals
@@ -256,3 +267,51 @@ def test_the_training_is_still_importable_from_the_controller_module() -> None:
     assert dqn.TeamFlowTrainingEnv is dqn_train.TeamFlowTrainingEnv
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         dqn.nothing  # noqa: B018
+
+
+# ----------------------------------------------------------------------------- revisit cost
+class _Loop:
+    """A stand-in q-network that sends the o-agent down from row 5 and up from row 6 (a
+    two-step loop), with 0.5 for moving right either way."""
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        up_row = obs[-2] > 0  # the goal offset: below the goal row -> prefers down
+        return np.array([0.0, 0.0, 1.0, 0.5] if up_row else [1.0, 0.0, 0.0, 0.5], np.float32)
+
+    def act(self, obs: np.ndarray) -> int:
+        return int(np.argmax(self.q_values(obs)))
+
+    def nbytes(self) -> int:
+        return 0
+
+
+def _walk(revisit_cost: float, decisions: int = 8) -> list[tuple[int, int]]:
+    from sabench.controllers.dqn import DQNController
+    from sabench.envs.maps import GridMap
+    from sabench.percept import Briefing, Percept
+    from sabench.types import MOVES
+
+    world = GridMap(np.zeros((10, 10), dtype=bool))
+    ctl = DQNController(_Loop(), 2, revisit_cost=revisit_cost)  # type: ignore[arg-type]
+    ctl.reset(Briefing(world, (5, 5), (9, 9), 2), world.field_to(99))
+    pos, cells = (5, 5), []
+    for t in range(decisions):
+        obs = np.zeros(27, dtype=np.float32)
+        obs[-2] = 1.0 if pos[0] == 5 else -1.0
+        action = ctl.act(Percept(t, obs, pos, {}), [])
+        pos = (pos[0] + MOVES[action][0], pos[1] + MOVES[action][1])
+        cells.append(pos)
+    return cells
+
+
+def test_the_revisit_cost_leaves_a_loop_and_is_off_by_default() -> None:
+    assert _walk(0.0) == [(6, 5), (5, 5)] * 4  # the network's argmax: the loop, for ever
+    # 0.3 per earlier decision on the cell: down (1), up (1 - 0.3), down (1 - 0.3), then right
+    # (0.5 beats 1 - 2 * 0.3), out of the loop.
+    assert _walk(0.3)[:4] == [(6, 5), (5, 5), (6, 5), (6, 6)]
+    cfg = DQNConfig()
+    spec = cfg.spec(3, COMMITTED_FLOW)
+    assert replace(cfg, revisit_cost=1.0).spec(3, COMMITTED_FLOW) == spec  # not in the key
+    for bad in (-0.1, float("inf"), True, "1"):
+        with pytest.raises(ConfigError, match=r"'controller.revisit_cost' must be a finite"):
+            replace(cfg, revisit_cost=bad).validate()  # type: ignore[arg-type]

@@ -1,7 +1,7 @@
 # stable-baselines3 DQN (MlpPolicy, two hidden layers of 128; paper Sec. IV-A) inside the flow.
 # Schema: sabench.controllers.dqn.DQNConfig. One model per radius, found by a hash of the keys
-# below (all but model_dir, train_if_missing, model, belief and max_risk) and the radius, in
-# baselines/models, then outputs/models; a missing one is trained on demand.
+# below (all but model_dir, train_if_missing, model, belief, max_risk and revisit_cost) and the
+# radius, in baselines/models, then outputs/models; a missing one is trained on demand.
 defaults:
   - base_dqn
 
@@ -82,3 +82,7 @@ belief: distribution
 # Risk budget delta: the argmax over the moves whose predicted collision probability is within
 # it (the least risky move when none is). null: no budget. Not part of the model's key.
 max_risk: null
+# Subtracted from a move's q-value per decision of the episode already taken on the cell it leads
+# to, so that a loop in front of an agent (two steps back and forth) is left; 0: off, the
+# network's argmax. Not part of the model's key.
+revisit_cost: 0.0

@@ -55,6 +55,7 @@ from sabench.controllers.base import (
 from sabench.controllers.shield import RiskShield, collision_probs
 from sabench.envs.maps import GridMap, NextHopField
 from sabench.errors import ConfigError, ModelError
+from sabench.types import oagent_moves
 
 #: The paper's network: two hidden layers of 128 (Sec. IV-A).
 NET_ARCH: tuple[int, ...] = (128, 128)
@@ -142,7 +143,16 @@ def mark_beliefs(
 
 
 class DQNController(Controller):
-    """Greedy actions of a trained q-network, computed in numpy."""
+    """Greedy actions of a trained q-network, computed in numpy.
+
+    With ``revisit_cost`` > 0 the argmax is over ``q[a] - revisit_cost * visits(a)``, where
+    ``visits(a)`` counts the decisions of this episode taken on the cell that action ``a`` leads
+    to (the o-agent's own cell for a move into a wall or an obstacle, or for stay). A memoryless
+    greedy policy that steps back and forth in front of an agent it fears repeats itself as long
+    as the observation does; the count grows by one per pass, so the loop is left once its
+    penalty outweighs the q-gap to another move. Moves to cells not yet decided on are not
+    touched, and at 0 (the default) the actions are the network's.
+    """
 
     name = "dqn"
 
@@ -153,35 +163,61 @@ class DQNController(Controller):
         belief: str = "distribution",
         max_risk: float | None = None,
         stay_action: bool = False,
+        revisit_cost: float = 0.0,
     ) -> None:
         self.net = net
         self.radius = radius
         self.stay_action = stay_action
         self.region = belief == "region"
         self.shield = RiskShield.of(max_risk)
+        self.revisit_cost = float(revisit_cost)
+        self._moves = oagent_moves(stay_action)
+        self._visits: dict[tuple[int, int], int] = {}
         self._world: GridMap | None = None
         self._path: NextHopField | None = None
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
         """Nothing to plan: the network decides from the observation (the map and the path are
-        kept for the risk budget's moves)."""
+        kept for the risk budget's moves and the revisit counts)."""
         self._world, self._path = briefing.map, path
+        self._visits = {}
         if self.shield is not None:
             self.shield.reset()
 
+    def _q(self, obs: npt.NDArray[np.float32], pos: tuple[int, int]) -> npt.NDArray[np.float32]:
+        """The q-values, less ``revisit_cost`` per earlier decision on each move's cell."""
+        q = self.net.q_values(obs)
+        visits = self._visits
+        visits[pos] = visits.get(pos, 0) + 1
+        world = self._world
+        if world is None:
+            raise RuntimeError("reset() the controller before act()")
+        size, blocked = world.size, world.blocked
+        r, c = pos
+        q = q.copy()
+        for a, (dr, dc) in enumerate(self._moves):
+            nr, nc = r + dr, c + dc
+            inside = 0 <= nr < size and 0 <= nc < size
+            cell = (nr, nc) if inside and not blocked[(nr + 1) * (size + 2) + nc + 1] else pos
+            q[a] -= self.revisit_cost * visits.get(cell, 0)
+        return q
+
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
-        """argmax of the q-values of the (belief-marked) observation, over the moves within the
-        risk budget when there is one."""
+        """argmax of the q-values of the (belief-marked) observation (less the revisit cost),
+        over the moves within the risk budget when there is one."""
         obs = mark_beliefs(percept.obs, percept.pos, self.radius, beliefs, self.region)
+        revisits = self.revisit_cost > 0
         if self.shield is None or not beliefs:
-            return self.net.act(obs)
+            if not revisits:
+                return self.net.act(obs)
+            return int(np.argmax(self._q(obs, percept.pos)))
         world, path = self._world, self._path
         if world is None or path is None:
             raise RuntimeError("reset() the controller before act()")
         planned = path.next_action(percept.pos[0] * world.size + percept.pos[1])
         risks = collision_probs(world, percept.pos, beliefs, self.stay_action)
         allowed = self.shield.allowed(risks, planned)
-        q = self.net.q_values(obs)
+        q = self._q(obs, percept.pos) if revisits else self.net.q_values(obs)
         return max(allowed, key=lambda a: (q[a], -a))
 
     @property
@@ -190,10 +226,11 @@ class DQNController(Controller):
         return 0 if self.shield is None else self.shield.forced_steps
 
     def memory_bytes(self) -> int:
-        """Bytes of the q-network's weights (and of the shield of a risk budget). The map and
-        the plan kept at reset are borrowed (the world's and the flow's)."""
+        """Bytes of the q-network's weights (and of the shield of a risk budget, and the revisit
+        counts). The map and the plan kept at reset are borrowed (the world's and the flow's)."""
         shield = 0 if self.shield is None else self.shield.memory_bytes()
-        return self.net.nbytes() + shield
+        visits = sys.getsizeof(self._visits) if self.revisit_cost > 0 else 0
+        return self.net.nbytes() + shield + visits
 
 
 @dataclass
@@ -294,6 +331,10 @@ class DQNConfig:
     #: The risk budget delta (sabench.controllers.shield): the argmax over the moves within it;
     #: null: none. Not part of the model's key (a shield at decision time only).
     max_risk: float | None = None
+    #: Subtracted from a move's q-value per decision of this episode already taken on the cell
+    #: it leads to (DQNController): leaves the loops of a memoryless greedy policy; 0: off. Not
+    #: part of the model's key (decision time only).
+    revisit_cost: float = 0.0
 
     def validate(self) -> None:
         """Check ranges."""
@@ -305,6 +346,15 @@ class DQNConfig:
 
         check_belief(self.belief)
         check_max_risk(self.max_risk)
+        rc = self.revisit_cost
+        if (
+            isinstance(rc, bool)
+            or not isinstance(rc, int | float)
+            or not (math.isfinite(rc) and rc >= 0)
+        ):
+            raise ConfigError(
+                f"'controller.revisit_cost' must be a finite number >= 0 (0: off) (got {rc!r})"
+            )
         check_int("controller.train_seed", self.train_seed, 0)
         if not self.net_arch or any(
             isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in self.net_arch
@@ -458,7 +508,12 @@ class DQNConfig:
             train_dqn(self, radius, path, flow=flow)
         stay = flow is not None and flow.stay_action
         return DQNController(
-            load_qnet(self, radius, path, flow), radius, self.belief, self.max_risk, stay
+            load_qnet(self, radius, path, flow),
+            radius,
+            self.belief,
+            self.max_risk,
+            stay,
+            self.revisit_cost,
         )
 
 
