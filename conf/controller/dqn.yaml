@@ -84,5 +84,8 @@ belief: distribution
 max_risk: null
 # Subtracted from a move's q-value per decision of the episode already taken on the cell it leads
 # to, so that a loop in front of an agent (two steps back and forth) is left; 0: off, the
-# network's argmax. Not part of the model's key.
+# network's argmax. Not part of the model's key. With 1 and the model trained among 8 o-agents
+# (n_oagents=8, n_xagents=4), every o-agent arrived in all 500 episodes of the team preset at
+# m = 8 (seed 0; 0.990 on seed 1), against 0.914 (0.938) with 0 and the single-o-agent model;
+# 0.3 gave 0.990 and 3 gave 0.960 (seed 0).
 revisit_cost: 0.0
