@@ -1,0 +1,7 @@
+- controller=recurrent_ppo
+- estimator=none
+- episodes=2000
+- compress=True
+- progress=False
+- regime=delay_1
+- size=30
