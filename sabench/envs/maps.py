@@ -141,13 +141,16 @@ class NextHopField:
     Attributes:
         goal: The flat goal cell.
         pred: Flat next hop of each flat cell, ``NO_PRED`` for the goal and unreachable cells.
+        hop: ``pred`` as a memoryview (an index is a Python int; what the step loops read).
     """
 
-    __slots__ = ("_dist", "goal", "pred", "size")
+    __slots__ = ("_dist", "goal", "hop", "pred", "size")
 
     def __init__(self, goal: int, pred: npt.NDArray[np.int32], size: int) -> None:
         self.goal = goal
         self.pred = pred
+        # An index of the memoryview costs a fifth of a numpy scalar's index and its int().
+        self.hop = memoryview(pred)
         self.size = size
         # A dict, not a list of size**2: most fields (x-agents' goals) never answer a distance.
         self._dist: dict[int, int] = {goal: 0}
@@ -204,12 +207,12 @@ class NextHopField:
         known = dist.get(cell)
         if known is not None:
             return known
-        pred = self.pred
+        hop = self.hop
         chain = []
         node = cell
         while node not in dist:
             chain.append(node)
-            node = int(pred[node])
+            node = hop[node]
             if node < 0:
                 for member in chain:
                     dist[member] = -1

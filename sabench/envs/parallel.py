@@ -147,6 +147,7 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self.agents: list[str] = []
         self._live: set[str] = set()
         self._ks: list[int] = []
+        self._everyone = False
         self._started = False
         self._n_actions = 5 if self.world.stay_action else 4
         size = self.world.size
@@ -234,25 +235,47 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
             return {}, {}, {}, {}, {}
         ks = self._ks
         n = self._n_actions
-        moves: list[int | None] = [None] * world.n_oagents
-        for name, k in zip(live, ks):  # noqa: B905 - equal lengths by construction
-            a = actions[name]
-            if type(a) is not int or not 0 <= a < n:
-                a = self._action(name, a)
-            moves[k] = a
+        everyone = self._everyone
+        if everyone:  # every o-agent live: the world's lists are the dicts' values in order
+            moves: list[int | None] = [actions[name] for name in live]
+            for a in moves:
+                if type(a) is not int or not 0 <= a < n:  # some other type, or refused
+                    moves = [
+                        b if type(b) is int and 0 <= b < n else self._action(name, b)
+                        for name, b in zip(live, moves)  # noqa: B905
+                    ]
+                    break
+        else:
+            moves = [None] * world.n_oagents
+            for name, k in zip(live, ks):  # noqa: B905 - equal lengths by construction
+                a = actions[name]
+                if type(a) is not int or not 0 <= a < n:
+                    a = self._action(name, a)
+                moves[k] = a
         rewards, collisions, arrived, truncated = world.step(moves)
-        pairs = list(zip(live, ks))  # noqa: B905
         # An o-agent that arrived looks once more, from its goal (the single-agent env's last
         # observation); it has left the grid, so nobody sees it.
-        obs, seen = world.observe([k for _, k in pairs if arrived[k]])
-        rows = list(obs)
-        observations = {name: rows[k] for name, k in pairs}
-        rew = {name: rewards[k] for name, k in pairs}
-        terms = {name: arrived[k] for name, k in pairs}
-        truncs = {name: truncated and not arrived[k] for name, k in pairs}
+        gone = [k for k in ks if arrived[k]] if any(arrived) else ()
+        obs, seen = world.observe(gone)
+        if everyone:
+            observations = dict(zip(live, obs))  # noqa: B905 - one row per o-agent
+            rew = dict(zip(live, rewards))  # noqa: B905
+            terms = dict(zip(live, arrived))  # noqa: B905
+            sights = seen
+        else:
+            rows = list(obs)
+            observations = {name: rows[k] for name, k in zip(live, ks)}  # noqa: B905
+            rew = {name: rewards[k] for name, k in zip(live, ks)}  # noqa: B905
+            terms = {name: arrived[k] for name, k in zip(live, ks)}  # noqa: B905
+            collisions = [collisions[k] for k in ks]
+            sights = [seen[k] for k in ks]
+        if not truncated:
+            truncs = dict.fromkeys(live, False)
+        else:
+            truncs = {name: not arrived[k] for name, k in zip(live, ks)}  # noqa: B905
         infos: dict[str, dict[str, Any]] = {
-            name: {"collisions": collisions[k], "observed": tuple(seen[k] or ())}
-            for name, k in pairs
+            name: {"collisions": col, "observed": tuple(vis) if vis else ()}
+            for name, col, vis in zip(live, collisions, sights)  # noqa: B905
         }
         if self.info_truth:
             xagents = tuple(world.xagent_pos)
@@ -260,8 +283,8 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
                 info["xagents"] = xagents
         if truncated:
             self._set_agents([])
-        elif any(arrived):
-            self._set_agents([name for name, k in pairs if not arrived[k]])
+        elif gone:
+            self._set_agents([name for name, k in zip(live, ks) if not arrived[k]])  # noqa: B905
         if self.render_mode == "human":
             self.render()
         return observations, rew, terms, truncs, infos
@@ -282,6 +305,7 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self.agents = agents
         self._live = set(agents)
         self._ks = [self._index[name] for name in agents]
+        self._everyone = len(agents) == len(self.possible_agents)
 
     def state(self) -> np.ndarray:
         """The whole grid: obstacles, active o-agents, x-agents, as ``float32 (3, size, size)``."""

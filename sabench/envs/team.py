@@ -31,7 +31,6 @@ observation go agent by agent in Python; from 24 the observation, and from
 from __future__ import annotations
 
 import copy
-from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -267,6 +266,12 @@ class TeamGridWorld:
         self._drel_of = np.zeros((self.n_oagents, cells, 2), dtype=np.float32)
         self._karange = np.arange(self.n_oagents)
         self._sight = _sight_table(self.radius, self.size + 2)
+        # Per window cell: the flat offsets (padded map) of the cells on its line of sight.
+        self._sight_lists = [
+            sight_offsets(dr, dc, self.size + 2)
+            for dr in range(-self.radius, self.radius + 1)
+            for dc in range(-self.radius, self.radius + 1)
+        ]
         self._sight_word = np.uint32 if self._sight.shape[1] == 4 else np.uint64
         # Percept indices: x-agent i is i, o-agent j is n_xagents + j.
         self._ids_all = np.arange(self.n_xagents + self.n_oagents, dtype=np.intp)
@@ -512,8 +517,8 @@ class TeamGridWorld:
         if self._vector_observe:  # what the vectorised observe reads
             self._oa = np.array(o, dtype=np.intp)
             self._xa = np.array(x, dtype=np.intp)
-            if any(arrived):
-                self._set_movers()
+        if any(arrived):
+            self._set_movers()
         return rewards, collisions, arrived, truncated
 
     def _step_vector(
@@ -663,47 +668,52 @@ class TeamGridWorld:
         obs[:, :ww] = self._occ[self._win[None, :] + self._corner_of[cells_now][:, None]]
         obs[:, ww:] = self._drel_of[self._karange, cells_now]
         active = self._active
-        looks = [a or k in also for k, a in enumerate(active)]
+        looks = [a or k in also for k, a in enumerate(active)] if also else active
         seen: list[dict[int, Cell] | None] = [{} if a else None for a in looks]
         if rad == 0:
             return obs, seen
         size, n = self.size, self.n_xagents
-        rc = self._rc
-        # Every agent that can be seen, by percept index, sorted by cell: each o-agent looks
-        # only at the rows within its radius (bisect), then at the columns.
-        ids = list(range(n))
-        cells = [divmod(c, size) for c in self._x]
-        for j in range(m):
-            if active[j]:
-                ids.append(n + j)
-                cells.append(rc[j])
-        order = sorted(range(len(cells)), key=cells.__getitem__)
-        rows = [cells[i][0] for i in order]
+        # Every agent that can be seen (the x-agents, then the active o-agents: ascending
+        # percept index) against every o-agent that looks: one table look-up of the offsets
+        # of their windows' corners says which pairs are within a window, and where.
+        movers = self._movers
+        o = self._o
+        if len(movers) == m:
+            flat_list = self._x + o
+            ids: Sequence[int] = range(n + m)
+        else:
+            flat_list = self._x + [o[k] for k in movers]
+            ids = [*range(n), *(n + k for k in movers)]
+        lookers = [k for k in range(m) if looks[k]] if also else movers
+        if not lookers:
+            return obs, seen
+        corner = self._corner_of
+        to = corner[np.array(flat_list, dtype=np.intp)] + self._wc_zero
+        look_cells = cells_now if len(lookers) == m else cells_now[lookers]
+        wc = self._window_cell[to - corner[look_cells][:, None]].ravel()
+        hits = np.flatnonzero(wc >= 0)
+        # Each active looker finds itself (an arrived one is not on the grid): nothing else is
+        # within a window if that is all.
+        if len(hits) == len(movers):
+            return obs, seen
+        n_all = len(flat_list)
         blocked = self._blocked
+        sight = self._sight_lists
         width = size + 2
-        left, right = bisect_left, bisect_right
-        for k in range(m):
-            if not looks[k]:
+        for h, cell in zip(hits.tolist(), wc[hits].tolist()):  # noqa: B905 - equal lengths
+            li, aj = divmod(h, n_all)
+            k = lookers[li]
+            i = ids[aj]
+            if i == n + k:
                 continue
-            r, c = rc[k]
-            me = n + k
-            vis = seen[k]
+            r, c = self._rc[k]
             here = (r + 1) * width + c + 1
-            for p in range(left(rows, r - rad), right(rows, r + rad)):
-                j = order[p]
-                cell = cells[j]
-                dc = cell[1] - c
-                if dc > rad or dc < -rad or ids[j] == me:
-                    continue
-                dr = cell[0] - r
-                for off in sight_offsets(dr, dc, width):
-                    if blocked[here + off]:
-                        break
-                else:
-                    vis[ids[j]] = cell  # type: ignore[index]
-                    obs[k, (dr + rad) * w + dc + rad] = 1.0
-            if len(vis) > 1:  # type: ignore[arg-type]
-                seen[k] = dict(sorted(vis.items()))  # type: ignore[union-attr]  # index order
+            for off in sight[cell]:
+                if blocked[here + off]:
+                    break
+            else:
+                seen[k][i] = divmod(flat_list[aj], size)  # type: ignore[index]
+                obs[k, cell] = 1.0
         return obs, seen
 
     def _observe_vector(

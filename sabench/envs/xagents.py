@@ -136,7 +136,7 @@ class EpsilonShortest(XAgentPolicy):
     name = "epsilon_shortest"
 
     def move(self, cell: int) -> int:
-        nxt = self.random_move(cell) if self.stream() < self.epsilon else int(self.path.pred[cell])
+        nxt = self.random_move(cell) if self.stream() < self.epsilon else self.path.hop[cell]
         if nxt == self.goal:
             self._new_goal(nxt)
         self.moves += 1
