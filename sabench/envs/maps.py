@@ -278,6 +278,27 @@ class UniformStream:
         self._i = i + 1
         return buf[i]
 
+    def refill(self) -> list[float]:
+        """Fetch the next block of draws and start it (what a call does at a block's end): the
+        buffer, for a loop that reads it itself and keeps the position in :attr:`pos`."""
+        self._buf = self._rng.random(self._block).tolist()
+        self._i = 0
+        return self._buf
+
+    @property
+    def buffer(self) -> list[float]:
+        """The current block of draws (read up to :attr:`pos`)."""
+        return self._buf
+
+    @property
+    def pos(self) -> int:
+        """Draws of the current block taken so far."""
+        return self._i
+
+    @pos.setter
+    def pos(self, i: int) -> None:
+        self._i = i
+
     def index(self, n: int) -> int:
         """A uniform integer in ``[0, n)``."""
         return min(int(self() * n), n - 1)

@@ -42,7 +42,7 @@ from sabench.envs.grid import check_env_args, check_stay_action
 from sabench.envs.maps import GridMap, MapGenerationError, NextHopField, World, draw_world
 from sabench.envs.meetings import check_conflicts, oagent_meetings
 from sabench.envs.sight import sight_offsets
-from sabench.envs.xagents import XAgentPolicy, spawn_xagents
+from sabench.envs.xagents import XAgentPolicy, move_xagents, spawn_xagents
 from sabench.errors import ConfigError
 from sabench.types import MOVES, MOVES_WITH_STAY, Cell
 
@@ -53,6 +53,9 @@ TEAM_COLLISION_KINDS: tuple[str, ...] = ("agent", "obstacle", "wall", "oagent")
 _DELTAS: dict[int, Cell] = dict(enumerate(MOVES))
 #: With ``stay_action``: the four moves and 4 = stay.
 _DELTAS_STAY: dict[int, Cell] = dict(enumerate(MOVES_WITH_STAY))
+
+#: A blocked move's collision by what blocked it (the padded map's 1 obstacle, 2 off the grid).
+_BUMPED: tuple[tuple[str, ...], ...] = ((), ("obstacle",), ("wall",))
 
 #: Tries per extra o-agent to draw a start and a goal with a static path between them.
 EXTRA_TRIES = 1000
@@ -221,8 +224,16 @@ class TeamGridWorld:
         # Action -> its row in those arrays: the keys of the delta table, so that exactly the
         # actions the table takes are taken (a dict: an id outside them is a KeyError).
         self._action_row = {a: a for a in self._deltas}
+        # Action -> (its offset on the padded map, on the grid): the loop's table (a dict, too).
+        self._step_of = {
+            a: (dr * (self.size + 2) + dc, dr * self.size + dc)
+            for a, (dr, dc) in self._deltas.items()
+        }
         self._kinds: dict[int, tuple[str, ...]] = {}  # collision code -> kinds
-        self._rc: list[Cell] = []
+        # The loop's padded cells of the o-agents (row width size + 2) and the padded map as
+        # bytes (0 free, 1 obstacle, 2 off the grid).
+        self._op: list[int] = []
+        self._place_bytes = b""
         self._goal_rc = (self._oa, self._oa)
         self._movers: list[int] = []
         self._mv = self._oa
@@ -375,6 +386,7 @@ class TeamGridWorld:
         blocked = np.frombuffer(self._blocked, dtype=np.uint8)
         self._blk = blocked.astype(bool)
         self._place = blocked + self._frame
+        self._place_bytes = self._place.astype(np.uint8).tobytes()
         self._xa = np.array(self._x, dtype=np.intp)
         pad = self.radius
         occ = np.ones((size + 2 * pad, size + 2 * pad), dtype=np.float32)
@@ -393,10 +405,10 @@ class TeamGridWorld:
         :attr:`vector_step_min`). Call it after placing o-agents or goals by hand (tests do).
         """
         size = self.size
-        self._rc = [divmod(c, size) for c in self._o]
         self._oa = np.array(self._o, dtype=np.intp)
         rows, cols = np.divmod(self._oa, size)
         self._opad = (rows + 1) * (size + 2) + cols + 1
+        self._op = self._opad.tolist()
         self._goal_arr = np.array(self._goals, dtype=np.intp)
         goal_rows, goal_cols = self._goal_rc = np.divmod(self._goal_arr, size)
         self._set_movers()
@@ -441,58 +453,76 @@ class TeamGridWorld:
         """:meth:`step` agent by agent (fewer than :attr:`vector_step_min` o-agents)."""
         m = self.n_oagents
         active = self._active
-        movers = [k for k in range(m) if active[k]]
-        table = self._deltas
+        movers = self._movers
+        table = self._step_of
         try:  # every action is checked before anyone moves: a bad one leaves the world as it was
-            deltas = [table[actions[k]] for k in movers]  # type: ignore[index]
+            steps = [table[actions[k]] for k in movers]  # type: ignore[index]
         except (KeyError, TypeError):
             k = next(k for k in movers if actions[k] not in table)
             last = ", 3 right or 4 stay" if self.stay_action else " or 3 right"
             raise ValueError(
                 f"o-agent {k}'s action must be 0 up, 1 left, 2 down{last} (got {actions[k]!r})"
             ) from None
-        size = self.size
-        blocked = self._blocked
-        width = size + 2
+        # A move is one look-up of the padded map (0 free, 1 obstacle, 2 off the grid).
+        place = self._place_bytes
+        bumped = _BUMPED
+        pads = self._op
         o = self._o
         old = o[:]
         collisions: list[tuple[str, ...]] = [()] * m
-        at: dict[int, list[int]] = {}
-        rc = self._rc
-        for k, (dr, dc) in zip(movers, deltas):  # noqa: B905 - equal lengths by construction
-            r, c = rc[k]
-            nr, nc = r + dr, c + dc
-            if not (0 <= nr < size and 0 <= nc < size):
-                collisions[k] = ("wall",)
-            elif blocked[(nr + 1) * width + nc + 1]:
-                collisions[k] = ("obstacle",)
+        for k, (dp, df) in zip(movers, steps):  # noqa: B905 - equal lengths by construction
+            p = pads[k] + dp
+            what = place[p]
+            if what:
+                collisions[k] = bumped[what]
             else:
-                o[k] = nr * size + nc
-                rc[k] = (nr, nc)
-            cell = o[k]
-            if cell in at:
-                at[cell].append(k)
-            else:
-                at[cell] = [k]
+                pads[k] = p
+                o[k] += df
+        # The movers by cell (a list only where some share one: rare among few o-agents).
+        at1 = dict(zip([o[k] for k in movers], movers))  # noqa: B905
+        at: dict[int, list[int]] | None = None
+        if len(at1) < len(movers):
+            at = {}
+            for k in movers:
+                cell = o[k]
+                if cell in at:
+                    at[cell].append(k)
+                else:
+                    at[cell] = [k]
         x = self._x
-        for i, policy in enumerate(self._xpolicies):
-            before = x[i]
-            moved = policy.move(before)
-            x[i] = moved
-            hit = at.get(moved)
-            swap = at.get(before)
-            if hit is None and swap is None:
+        before_x = x[:]
+        move_xagents(self._xpolicies, x)
+        for before, moved in zip(before_x, x):  # noqa: B905 - one per x-agent
+            if at is None:
+                hit = at1.get(moved)
+                swap = at1.get(before)
+                if hit is None and swap is None:
+                    continue
+                if swap is not None and old[swap] == moved and swap != hit:
+                    if hit is None:
+                        collisions[swap] += ("agent",)
+                    else:
+                        for k in sorted((hit, swap)):
+                            collisions[k] += ("agent",)
+                else:
+                    if hit is not None:
+                        collisions[hit] += ("agent",)
                 continue
-            met = set(hit or ())
-            for k in swap or ():
+            hits = at.get(moved)
+            swaps = at.get(before)
+            if hits is None and swaps is None:
+                continue
+            met = set(hits or ())
+            for k in swaps or ():
                 if old[k] == moved:
                     met.add(k)
             for k in sorted(met):
                 collisions[k] += ("agent",)
         if len(movers) > 1 and (
-            len(at) < len(movers)
-            or not at.keys().isdisjoint([old[k] for k in movers if o[k] != old[k]])
+            at is not None or not at1.keys().isdisjoint([old[k] for k in movers if o[k] != old[k]])
         ):  # some o-agents share a cell or swapped: who met whom (sabench.envs.meetings)
+            if at is None:
+                at = {cell: [k] for cell, k in at1.items()}
             for k, met in oagent_meetings(movers, o, old, at, self.oagent_conflicts).items():
                 collisions[k] += ("oagent",) * met
         self._t += 1
@@ -706,7 +736,7 @@ class TeamGridWorld:
             i = ids[aj]
             if i == n + k:
                 continue
-            r, c = self._rc[k]
+            r, c = divmod(o[k], size)
             here = (r + 1) * width + c + 1
             for off in sight[cell]:
                 if blocked[here + off]:

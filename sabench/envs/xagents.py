@@ -198,6 +198,43 @@ class RandomWalk(XAgentPolicy):
         return dict.fromkeys(legal, 1.0 / len(legal))
 
 
+def move_xagents(policies: list[XAgentPolicy], cells: list[int]) -> None:
+    """Move every x-agent once, in index order: ``cells[i] = policies[i].move(cells[i])``.
+
+    The same draws in the same order as those calls; when every policy is an
+    :class:`EpsilonShortest` (not a subclass) on one stream, the loop reads the stream's buffer
+    itself (a call less per x-agent and draw).
+    """
+    if not policies:
+        return
+    stream = policies[0].stream
+    if not all(type(p) is EpsilonShortest and p.stream is stream for p in policies):
+        for i, policy in enumerate(policies):
+            cells[i] = policy.move(cells[i])
+        return
+    buf = stream.buffer
+    j = stream.pos
+    for i, policy in enumerate(policies):
+        if j >= len(buf):
+            buf, j = stream.refill(), 0
+        u = buf[j]
+        j += 1
+        cell = cells[i]
+        if u < policy.epsilon:
+            stream.pos = j
+            nxt = policy.random_move(cell)
+            buf, j = stream.buffer, stream.pos
+        else:
+            nxt = policy.path.hop[cell]
+        if nxt == policy.goal:
+            stream.pos = j
+            policy._new_goal(nxt)
+            buf, j = stream.buffer, stream.pos
+        policy.moves += 1
+        cells[i] = nxt
+    stream.pos = j
+
+
 def reachable_from(world: GridMap, cell: int, exclude_self: bool = False) -> npt.NDArray[np.int64]:
     """Flat free cells reachable from flat ``cell``, ascending (``cell`` itself unless excluded).
 
