@@ -31,6 +31,7 @@ observation go agent by agent in Python; from 24 the observation, and from
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -253,6 +254,7 @@ class TeamGridWorld:
         # second is in, seen from the first (-1: outside the window).
         span = (self.size - 1) * (pw + 1)
         self._wc_zero = span
+        self._corner_wc = self._corner_of + span
         self._window_cell = np.full(2 * span + 1, -1, dtype=np.intp)
         for dr in range(-self.radius, self.radius + 1):
             for dc in range(-self.radius, self.radius + 1):
@@ -276,6 +278,14 @@ class TeamGridWorld:
         cells = 0 if self._vector_observe else self.size * self.size
         self._drel_of = np.zeros((self.n_oagents, cells, 2), dtype=np.float32)
         self._karange = np.arange(self.n_oagents)
+        # The loop's observation rows as one gather from the occupancy grid and the goal offsets
+        # laid end to end (``_obs_src``, made at sync): per cell the row's indices (shared by
+        # every world of this size and radius, below :data:`OBS_TABLE_MAX` entries), plus per
+        # o-agent the start of its goal offsets.
+        self._obs_at = _obs_index_table(self.size, self.radius) if cells else None
+        self._obs_koff = np.zeros((self.n_oagents, self.obs_len), dtype=np.intp)
+        self._obs_koff[:, w * w :] = (2 * cells * self._karange)[:, None]
+        self._obs_src = np.zeros(0, dtype=np.float32)
         self._sight = _sight_table(self.radius, self.size + 2)
         # Per window cell: the flat offsets (padded map) of the cells on its line of sight.
         self._sight_lists = [
@@ -422,6 +432,7 @@ class TeamGridWorld:
         # single-agent env's rounding).
         self._drel_of[:, :, 0] = (goal_rows[:, None] - cell_rows[None, :]) / size
         self._drel_of[:, :, 1] = (goal_cols[:, None] - cell_cols[None, :]) / size
+        self._obs_src = np.concatenate((self._occ, self._drel_of.ravel()))
 
     def step(
         self, actions: Sequence[int | None]
@@ -690,13 +701,16 @@ class TeamGridWorld:
 
     def _observe_loop(self, also: Sequence[int]) -> tuple[np.ndarray, list[dict[int, Cell] | None]]:
         """:meth:`observe` looker by looker (fewer than :attr:`vector_observe_min` o-agents)."""
-        rad, w = self.radius, self.window
+        rad = self.radius
         m = self.n_oagents
-        ww = w * w
-        obs = np.empty((m, self.obs_len), dtype=np.float32)
         cells_now = np.array(self._o, dtype=np.intp)
-        obs[:, :ww] = self._occ[self._win[None, :] + self._corner_of[cells_now][:, None]]
-        obs[:, ww:] = self._drel_of[self._karange, cells_now]
+        if self._obs_at is not None:
+            at = self._obs_at[cells_now]
+        else:
+            at = _obs_index_rows(self.size, self.radius, cells_now)
+        look_corners = at[:, 0]  # the window's first cell (its goal-offset start is 0)
+        at += self._obs_koff
+        obs = self._obs_src.take(at)
         active = self._active
         looks = [a or k in also for k, a in enumerate(active)] if also else active
         seen: list[dict[int, Cell] | None] = [{} if a else None for a in looks]
@@ -717,10 +731,10 @@ class TeamGridWorld:
         lookers = [k for k in range(m) if looks[k]] if also else movers
         if not lookers:
             return obs, seen
-        corner = self._corner_of
-        to = corner[np.array(flat_list, dtype=np.intp)] + self._wc_zero
-        look_cells = cells_now if len(lookers) == m else cells_now[lookers]
-        wc = self._window_cell[to - corner[look_cells][:, None]].ravel()
+        to = self._corner_wc[np.array(flat_list, dtype=np.intp)]
+        if len(lookers) < m:
+            look_corners = look_corners[lookers]
+        wc = self._window_cell[to - look_corners[:, None]].ravel()
         hits = np.flatnonzero(wc >= 0)
         # Each active looker finds itself (an arrived one is not on the grid): nothing else is
         # within a window if that is all.
@@ -807,6 +821,38 @@ class TeamGridWorld:
         ):
             seen[k][i] = (rr, cc)  # type: ignore[index]
         return obs, seen
+
+
+#: The most entries (cells x observation length) of the loop's table of observation indices
+#: (:func:`_obs_index_table`, 8 bytes each: 4 MB on 64 x 64 with radius 5); above it, the rows
+#: are computed at each observation.
+OBS_TABLE_MAX = 1 << 22
+
+
+def _obs_index_rows(size: int, radius: int, cells: np.ndarray) -> np.ndarray:
+    """Per flat cell of ``cells``: the indices, in the occupancy grid (padded by ``radius``)
+    followed by one o-agent's goal offsets (two per cell), of the observation from there: its
+    window row-major, then its goal offset. ``(len(cells), (2r+1)**2 + 2)`` intp."""
+    w = 2 * radius + 1
+    pw = size + 2 * radius
+    rows, cols = np.divmod(np.asarray(cells, dtype=np.intp), size)
+    win_r, win_c = np.divmod(np.arange(w * w), w)
+    out = np.empty((len(rows), w * w + 2), dtype=np.intp)
+    out[:, : w * w] = (rows * pw + cols)[:, None] + (win_r * pw + win_c)
+    out[:, w * w] = pw * pw + 2 * np.asarray(cells, dtype=np.intp)
+    out[:, w * w + 1] = out[:, w * w] + 1
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _obs_index_table(size: int, radius: int) -> np.ndarray | None:
+    """:func:`_obs_index_rows` of every cell, read-only (None above :data:`OBS_TABLE_MAX`)."""
+    w = 2 * radius + 1
+    if size * size * (w * w + 2) > OBS_TABLE_MAX:
+        return None
+    table = _obs_index_rows(size, radius, np.arange(size * size))
+    table.setflags(write=False)
+    return table
 
 
 def _sight_table(radius: int, width: int) -> np.ndarray:

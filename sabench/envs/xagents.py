@@ -201,25 +201,26 @@ class RandomWalk(XAgentPolicy):
 def move_xagents(policies: list[XAgentPolicy], cells: list[int]) -> None:
     """Move every x-agent once, in index order: ``cells[i] = policies[i].move(cells[i])``.
 
-    The same draws in the same order as those calls; when every policy is an
-    :class:`EpsilonShortest` (not a subclass) on one stream, the loop reads the stream's buffer
-    itself (a call less per x-agent and draw).
+    The same draws in the same order as those calls: an :class:`EpsilonShortest` (not a
+    subclass) on the first one's stream is moved here, reading the stream's buffer itself (a
+    call less per x-agent and draw); any other policy by its own :meth:`~XAgentPolicy.move`.
     """
     if not policies:
         return
     stream = policies[0].stream
-    if not all(type(p) is EpsilonShortest and p.stream is stream for p in policies):
-        for i, policy in enumerate(policies):
-            cells[i] = policy.move(cells[i])
-        return
     buf = stream.buffer
     j = stream.pos
     for i, policy in enumerate(policies):
+        cell = cells[i]
+        if type(policy) is not EpsilonShortest or policy.stream is not stream:
+            stream.pos = j
+            cells[i] = policy.move(cell)
+            buf, j = stream.buffer, stream.pos
+            continue
         if j >= len(buf):
             buf, j = stream.refill(), 0
         u = buf[j]
         j += 1
-        cell = cells[i]
         if u < policy.epsilon:
             stream.pos = j
             nxt = policy.random_move(cell)
