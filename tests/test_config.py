@@ -25,6 +25,32 @@ def _compose(*overrides: str) -> RunConfig:
         return to_run_config(compose("config", overrides=list(overrides)))
 
 
+#: The end-to-end learned policies (estimator=none only) and a tiny training of each.
+END_TO_END: dict[str, list[str]] = {
+    "ppo_team": [
+        "controller.train.total_timesteps=256",
+        "controller.train.n_steps=32",
+        "controller.train.batch_size=64",
+        "controller.train.n_envs=2",
+        "controller.train.eval_freq=0",
+        "controller.train.eval_episodes=1",
+        "controller.env.size=8",
+        "controller.env.n_xagents=2",
+        "controller.env.n_oagents=2",
+    ],
+    "recurrent_ppo": [
+        "controller.train.total_timesteps=128",
+        "controller.train.n_envs=2",
+        "controller.train.n_steps=32",
+        "controller.train.batch_size=32",
+        "controller.train.n_epochs=1",
+        "controller.train.eval_freq=64",
+        "controller.train.eval_episodes=1",
+        "controller.env.size=8",
+    ],
+}
+
+
 @pytest.mark.parametrize("controller", sorted(CONTROLLERS))
 @pytest.mark.parametrize("estimator", sorted(ESTIMATORS))
 def test_every_option_composes_and_builds(
@@ -42,6 +68,13 @@ def test_every_option_composes_and_builds(
             "controller.train.eval_episodes=1",
             "controller.env.size=8",
         ]
+    if controller in END_TO_END:
+        if estimator != "none":  # it uses no beliefs: refused before anything is built
+            with pytest.raises(ConfigError, match="estimator"):
+                _compose(f"controller={controller}", f"estimator={estimator}", "size=8", "radius=2")
+            return
+        # No committed model at radius 2: a tiny one is trained, so that building is tested too.
+        extra = END_TO_END[controller]
     cfg = _compose(
         f"controller={controller}", f"estimator={estimator}", "size=8", "radius=2", *extra
     )
@@ -82,7 +115,11 @@ def test_defaults_are_the_spec_defaults() -> None:
         (["episodes=0"], "'episodes' must be >= 1 (got 0)"),
         (["env.obstacle_density=1.5"], "'env.obstacle_density' must be in [0, 1) (got 1.5)"),
         (["obstacle_density=1.5"], "did you mean 'env.obstacle_density'"),
-        (["controller=foo"], "'controller' must be one of ['dijkstra', 'dqn', 'game'] (got 'foo')"),
+        (
+            ["controller=foo"],
+            "'controller' must be one of ['dijkstra', 'dqn', 'game', 'ppo_team', "
+            "'recurrent_ppo'] (got 'foo')",
+        ),
         (["radiuss=3"], "unknown key 'radiuss'"),
         (["radius=abc"], "bad value for 'radius'"),
         (["-m", "radius=0,3,-1"], "'radius' must be >= 0 (got -1) (job radius=-1)"),
@@ -218,13 +255,15 @@ def test_a_reused_sweep_folder_is_noted(tmp_path: Path) -> None:
         ),
         (
             ["controller=gam"],
-            "'controller' must be one of ['dijkstra', 'dqn', 'game'] (got 'gam'); "
+            "'controller' must be one of ['dijkstra', 'dqn', 'game', 'ppo_team', "
+            "'recurrent_ppo'] (got 'gam'); "
             "did you mean 'game'?",
         ),
         (["experiment=fig5"], "(got 'fig5'); did you mean 'paper_fig5'?"),
         (
             ["controller=mine"],
-            "'controller' must be one of ['dijkstra', 'dqn', 'game'] (got "
+            "'controller' must be one of ['dijkstra', 'dqn', 'game', 'ppo_team', "
+            "'recurrent_ppo'] (got "
             "'mine'); an option of your own needs its config folder on the search path, "
             "hydra.searchpath=[file://$PWD/myconf] with myconf/controller/mine.yaml (docs/guide.md "
             '"Your own method")',
