@@ -35,7 +35,7 @@ CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
 endif
 
 .DEFAULT_GOAL := help
-.PHONY: help install run horizon paper trust awareness frontier team team-share train test test-slow test-cluster lint \
+.PHONY: help install run horizon paper trust awareness frontier team team-share bench-pogema train test test-slow test-cluster lint \
 	format bench \
 	report baseline baseline-check clean
 
@@ -142,7 +142,6 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tables; about 25 min)
 	$(PY) -m sabench.bench $(BENCH_ARGS)
 
-.PHONY: bench-pogema
 bench-pogema: $(STAMP) ## Measure sabench.parallel_env against POGEMA 1.4.0, alternating in one run (m = 8-128; creates .venv-pogema; about 2 min)
 	@.venv-pogema/bin/python -c 'import pogema' 2>/dev/null || { $(PYTHON) -m venv .venv-pogema && \
 	  .venv-pogema/bin/python -m pip install --quiet pogema==1.4.0; }
@@ -153,11 +152,13 @@ report: $(STAMP) ## Regenerate reports/ from the reference runs in baselines/ (n
 	  baselines/trust/alpha baselines/frontier baselines/frontier_noise --out reports \
 	  --then baselines/controllers --out reports/controllers \
 	  --then baselines/team --out reports/team \
+	  --then baselines/team_share --out reports/team_share \
 	  --then baselines/awareness --out reports/awareness
 
 baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference runs in baselines/, then reports/
 	rm -rf $(foreach e,$(PAPER),baselines/$(e)) baselines/smoke baselines/controllers \
-	  baselines/trust baselines/frontier baselines/frontier_noise baselines/team baselines/awareness
+	  baselines/trust baselines/frontier baselines/frontier_noise baselines/team \
+	  baselines/team_share baselines/awareness
 	status=0; for e in $(PAPER); do \
 	  $(PY) -m sabench.run experiment=$$e $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/$$e || status=1; done; exit $$status
@@ -189,6 +190,10 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	@# Many o-agents.
 	$(PY) -m sabench.run experiment=team $(LAUNCHER) compress=true progress=false \
 	  hydra.sweep.dir=baselines/team
+	@# The paired effect of sharing: independent, then both things shared, same episodes.
+	for args in "" "perception=shared perception.range=8 perception.share=detections,tracks"; do \
+	  $(PY) -m sabench.run experiment=team_share $$args $(LAUNCHER) compress=true progress=false \
+	    hydra.sweep.dir=baselines/team_share || exit 1; done
 	@# The value of awareness, with its confirmation on a second seed.
 	for args in "experiment=awareness" "experiment=awareness_region" \
 	  "experiment=awareness $(AWARENESS_CONFIRM)" \

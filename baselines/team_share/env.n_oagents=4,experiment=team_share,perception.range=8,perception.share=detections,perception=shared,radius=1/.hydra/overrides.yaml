@@ -1,0 +1,8 @@
+- radius=1
+- env.n_oagents=4
+- experiment=team_share
+- perception=shared
+- perception.range=8
+- perception.share=detections
+- compress=True
+- progress=False

@@ -1,0 +1,5 @@
+- radius=1
+- env.n_oagents=4
+- experiment=team_share
+- compress=True
+- progress=False

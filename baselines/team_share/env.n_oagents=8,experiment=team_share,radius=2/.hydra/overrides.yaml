@@ -1,0 +1,5 @@
+- radius=2
+- env.n_oagents=8
+- experiment=team_share
+- compress=True
+- progress=False
