@@ -21,9 +21,9 @@ are those of the single-agent env, applied to each o-agent, plus the o-agents' m
 Imperfect sensors (``detect_prob``, ``position_noise``, ``sensing_delay``) are the single-agent
 env's only; this world senses perfectly.
 
-Cost: with fewer than :attr:`TeamGridWorld.vector_observe_min` (24) o-agents the step and the
-observation go agent by agent in Python; from 24 the observation, and from
-:attr:`TeamGridWorld.vector_step_min` (64) the step too, work on numpy arrays of every agent
+Cost: with fewer than :attr:`TeamGridWorld.vector_observe_min` (40) o-agents the step and the
+observation go agent by agent in Python; from 40 the observation, and from
+:attr:`TeamGridWorld.vector_step_min` (96) the step too, work on numpy arrays of every agent
 (or every pair of o-agent and agent) at once. Both ways give the same episodes seed for seed.
 ``python -m sabench.bench.pogema`` times the world against POGEMA.
 """
@@ -152,8 +152,8 @@ class TeamGridWorld:
     #: every mover; below, agent by agent in Python, which costs less for a few agents (a numpy
     #: call has a fixed cost of a microsecond or so). Both ways give the same episodes. Read at
     #: construction.
-    vector_observe_min: ClassVar[int] = 24
-    vector_step_min: ClassVar[int] = 64
+    vector_observe_min: ClassVar[int] = 40
+    vector_step_min: ClassVar[int] = 96
 
     def __init__(
         self,
@@ -450,7 +450,7 @@ class TeamGridWorld:
         """
         if self._world is None:
             raise RuntimeError("call reset() before step()")
-        if self._t >= self.max_steps or not any(self._active):
+        if self._t >= self.max_steps or not self._movers:
             raise RuntimeError("the episode has ended (every o-agent arrived, or the step limit)")
         if len(actions) != self.n_oagents:
             raise ValueError(f"{len(actions)} actions for {self.n_oagents} o-agents")
@@ -503,6 +503,9 @@ class TeamGridWorld:
         x = self._x
         before_x = x[:]
         move_xagents(self._xpolicies, x)
+        near = at1.keys()
+        if near.isdisjoint(x) and near.isdisjoint(before_x):
+            before_x = ()  # no x-agent on a mover's cell before or after: none met
         for before, moved in zip(before_x, x):  # noqa: B905 - one per x-agent
             if at is None:
                 hit = at1.get(moved)
@@ -734,18 +737,18 @@ class TeamGridWorld:
         to = self._corner_wc[np.array(flat_list, dtype=np.intp)]
         if len(lookers) < m:
             look_corners = look_corners[lookers]
-        wc = self._window_cell[to - look_corners[:, None]].ravel()
-        hits = np.flatnonzero(wc >= 0)
+        wc = self._window_cell[to - look_corners[:, None]]
+        hit_l, hit_a = (wc >= 0).nonzero()
         # Each active looker finds itself (an arrived one is not on the grid): nothing else is
         # within a window if that is all.
-        if len(hits) == len(movers):
+        if len(hit_l) == len(movers):
             return obs, seen
-        n_all = len(flat_list)
         blocked = self._blocked
         sight = self._sight_lists
         width = size + 2
-        for h, cell in zip(hits.tolist(), wc[hits].tolist()):  # noqa: B905 - equal lengths
-            li, aj = divmod(h, n_all)
+        for li, aj, cell in zip(  # noqa: B905 - equal lengths
+            hit_l.tolist(), hit_a.tolist(), wc[hit_l, hit_a].tolist()
+        ):
             k = lookers[li]
             i = ids[aj]
             if i == n + k:
