@@ -548,12 +548,15 @@ class TeamGridWorld:
         for k in movers:
             d_before = dist[k]
             cell = o[k]
-            d_after = fields[k]._dist.get(cell)  # the field's memo; distance() fills it
-            if d_after is None:
-                d_after = fields[k].distance(cell)
-            dist[k] = d_after
+            if cell == old[k]:  # it stayed: its distance too
+                d_after = d_before
+            else:
+                d_after = fields[k]._dist.get(cell)  # the field's memo; distance() fills it
+                if d_after is None:
+                    d_after = fields[k].distance(cell)
+                dist[k] = d_after
             reward = w_prog * (d_before - d_after) - w_step - w_col * len(collisions[k])
-            if o[k] == goals[k]:
+            if cell == goals[k]:
                 reward += w_goal
                 arrived[k] = True
                 active[k] = False  # it leaves the grid

@@ -210,27 +210,32 @@ def move_xagents(policies: list[XAgentPolicy], cells: list[int]) -> None:
     stream = policies[0].stream
     buf = stream.buffer
     j = stream.pos
+    end = len(buf)
     for i, policy in enumerate(policies):
         cell = cells[i]
         if type(policy) is not EpsilonShortest or policy.stream is not stream:
             stream.pos = j
             cells[i] = policy.move(cell)
             buf, j = stream.buffer, stream.pos
+            end = len(buf)
             continue
-        if j >= len(buf):
+        if j >= end:
             buf, j = stream.refill(), 0
+            end = len(buf)
         u = buf[j]
         j += 1
         if u < policy.epsilon:
             stream.pos = j
             nxt = policy.random_move(cell)
             buf, j = stream.buffer, stream.pos
+            end = len(buf)
         else:
             nxt = policy.path.hop[cell]
         if nxt == policy.goal:
             stream.pos = j
             policy._new_goal(nxt)
             buf, j = stream.buffer, stream.pos
+            end = len(buf)
         policy.moves += 1
         cells[i] = nxt
     stream.pos = j
