@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import operator
 from typing import Any, ClassVar
 
 import numpy as np
@@ -148,6 +149,7 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self._live: set[str] = set()
         self._ks: list[int] = []
         self._everyone = False
+        self._pick: Any = tuple
         self._started = False
         self._n_actions = 5 if self.world.stay_action else 4
         size = self.world.size
@@ -263,12 +265,12 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
             terms = dict(zip(live, arrived))  # noqa: B905
             sights = seen
         else:
-            rows = list(obs)
-            observations = {name: rows[k] for name, k in zip(live, ks)}  # noqa: B905
-            rew = {name: rewards[k] for name, k in zip(live, ks)}  # noqa: B905
-            terms = {name: arrived[k] for name, k in zip(live, ks)}  # noqa: B905
-            collisions = [collisions[k] for k in ks]
-            sights = [seen[k] for k in ks]
+            pick = self._pick  # the live o-agents' entries of a list, in order
+            observations = dict(zip(live, pick(list(obs))))  # noqa: B905
+            rew = dict(zip(live, pick(rewards)))  # noqa: B905
+            terms = dict(zip(live, pick(arrived)))  # noqa: B905
+            collisions = pick(collisions)
+            sights = pick(seen)
         if not truncated:
             truncs = dict.fromkeys(live, False)
         else:
@@ -306,6 +308,11 @@ class GridWorldParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self._live = set(agents)
         self._ks = [self._index[name] for name in agents]
         self._everyone = len(agents) == len(self.possible_agents)
+        ks = self._ks
+        if len(ks) > 1:
+            self._pick = operator.itemgetter(*ks)
+        else:  # itemgetter of one index returns the item, not a tuple of it
+            self._pick = lambda values: tuple(values[k] for k in ks)
 
     def state(self) -> np.ndarray:
         """The whole grid: obstacles, active o-agents, x-agents, as ``float32 (3, size, size)``."""
