@@ -29,6 +29,13 @@ FRONTIER_CONFIRM_SEED := 1
 # second seed (a choice made on seed 0 is confirmed on fresh episodes).
 AWARENESS_CONFIRM := seed=1 regime=fixed_r3,periodic_k2 controller.max_risk=0.05,0.01
 AWARENESS_CONFIRM_REGION := $(AWARENESS_CONFIRM) size=15
+# The passes of `make team` and `make baseline` into one folder, one quoted group each: the
+# preset (the flow's controllers with the GRU); the DQN trained as one of 8 o-agents among the
+# preset's 4 x-agents, its loops broken at decision time (controller.revisit_cost); the
+# end-to-end learned policies, which use no estimator.
+TEAM_PASSES := "" \
+  "controller=dqn controller.env.n_xagents=4 controller.env.n_oagents=8 controller.revisit_cost=1" \
+  "controller=ppo_team estimator=none" "controller=recurrent_ppo estimator=none"
 # Where `make baseline-check` re-runs the smoke presets (a new folder each time).
 ifndef CHECK_DIR
 CHECK_DIR := outputs/baseline-check/$(shell date +%Y-%m-%d_%H-%M-%S)
@@ -104,7 +111,9 @@ frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and nois
 	$(PY) -m sabench.report outputs/frontier/frontier outputs/frontier/frontier_noise \
 	  --out outputs/frontier/report
 team: $(STAMP) ## Run many o-agents (m = 1, 2, 4, 8, each perception setting, every controller), then its report
-	$(PY) -m sabench.run experiment=team $(LAUNCHER) progress=false hydra.sweep.dir=outputs/team
+	for args in $(TEAM_PASSES); do \
+	  $(PY) -m sabench.run experiment=team $$args $(LAUNCHER) progress=false \
+	    hydra.sweep.dir=outputs/team || exit 1; done
 	$(PY) -m sabench.report outputs/team --out outputs/team/report
 team-share: $(STAMP) ## Run the paired effect of sharing (radius 1-2, 30% obstacles, m = 4 and 8, independent against detections and tracks sent within 8 cells; 2,000 episodes), then its report
 	$(PY) -m sabench.run experiment=team_share $(LAUNCHER) progress=false \
@@ -188,8 +197,9 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	      progress=false hydra.sweep.dir=baselines/$$e < /dev/null || exit 1; \
 	  done < baselines/$$e.confirm; rm baselines/$$e.confirm; done
 	@# Many o-agents.
-	$(PY) -m sabench.run experiment=team $(LAUNCHER) compress=true progress=false \
-	  hydra.sweep.dir=baselines/team
+	for args in $(TEAM_PASSES); do \
+	  $(PY) -m sabench.run experiment=team $$args $(LAUNCHER) compress=true progress=false \
+	    hydra.sweep.dir=baselines/team || exit 1; done
 	@# The paired effect of sharing: independent, then both things shared, same episodes.
 	for args in "" "perception=shared perception.range=8 perception.share=detections,tracks"; do \
 	  $(PY) -m sabench.run experiment=team_share $$args $(LAUNCHER) compress=true progress=false \
