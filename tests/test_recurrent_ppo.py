@@ -1,6 +1,8 @@
-"""controller=recurrent_ppo: its config checks, numpy inference against sb3-contrib's predict
-over episodes, reproducible training with its sidecar, runs in the runner, and the runs it
-refuses (an estimator, a sensing option it was not trained under)."""
+"""controller=recurrent_ppo: its config checks, the same input (planned move) in the training
+env and in the controller, numpy inference against sb3-contrib's predict over episodes,
+reproducible training with its sidecar, runs in the runner with one and two o-agents (each its
+own LSTM state), and the runs it refuses (an estimator, a sensing option it was not trained
+under)."""
 
 from __future__ import annotations
 
@@ -15,8 +17,8 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from sabench import models
-from sabench.config import register_configs, to_run_config
-from sabench.controllers import FlowSettings
+from sabench.config import flow_settings, register_configs, to_run_config
+from sabench.controllers import Briefing, FlowSettings
 from sabench.controllers.recurrent_ppo import (
     ACTOR_PREFIXES,
     NumpyLstmPolicy,
@@ -30,9 +32,14 @@ from sabench.controllers.recurrent_ppo import (
 )
 from sabench.errors import ConfigError, ModelError
 from sabench.estimators import GRUConfig
+from sabench.monitor import EpisodeMonitor
 from sabench.percept import Percept
 from sabench.preflight import CONF_DIR
 from sabench.runner import run_job
+from sabench.runner.job import episode_parts
+from sabench.runner.parts import WARMUP_EPISODE
+from sabench.runner.team import run_team_episode
+from sabench.runner.team_job import team_agents
 from sabench.sensing.config import PeriodicSensingConfig
 from tests.helpers import tiny_config
 
@@ -160,23 +167,71 @@ def test_numpy_actions_equal_sb3s_predict_over_episodes(
         for k, v in model.policy.state_dict().items()
         if k.startswith(ACTOR_PREFIXES)  # type: ignore[attr-defined]
     }
-    controller = RecurrentPPOController(NumpyLstmPolicy.from_state(state), 2)
-    env = SensedWorldEnv(cfg.env.env_kwargs(2), cfg.env.sensing_k)
-    steps = changed = 0
+    features = cfg.features(2)
+    assert features.planned_move and features.dim == 27 + 4
+    controller = RecurrentPPOController(NumpyLstmPolicy.from_state(state), 2, features)
+    seen: list[np.ndarray] = []
+    step = controller.net.step
+
+    def recorded(x: np.ndarray, h: np.ndarray, c: np.ndarray) -> object:
+        seen.append(x.copy())
+        return step(x, h, c)
+
+    controller.net.step = recorded  # type: ignore[method-assign]
+    # The training env (the policy's input) and, in lockstep, the same world's observation as
+    # the runner hands it to the controller (no input parts added).
+    env = SensedWorldEnv(cfg.env.env_kwargs(2), cfg.env.sensing_k, features)
+    plain = SensedWorldEnv(cfg.env.env_kwargs(2), cfg.env.sensing_k)
+    steps = changed = planned = 0
     for seed in range(6):
-        obs, _ = env.reset(seed=seed)
-        controller.reset(None, None)  # type: ignore[arg-type]
+        x, _ = env.reset(seed=seed)
+        obs, _ = plain.reset(seed=seed)
+        world = plain.env
+        controller.reset(
+            Briefing(world.grid_map, world.agent_pos, world.goal, world.radius), world.goal_field
+        )
         lstm, start, done, t = None, np.ones(1, dtype=bool), False, 0
         while not done:
-            theirs, lstm = model.predict(obs, state=lstm, episode_start=start, deterministic=True)  # type: ignore[attr-defined]
+            theirs, lstm = model.predict(x, state=lstm, episode_start=start, deterministic=True)  # type: ignore[attr-defined]
             start = np.zeros(1, dtype=bool)
-            ours = controller.act(Percept(t, obs, env.env.agent_pos, {}), [])
+            ours = controller.act(Percept(t, obs, world.agent_pos, {}), [])
+            np.testing.assert_array_equal(seen[-1], x)  # the input it was trained on
+            np.testing.assert_array_equal(x[:27], obs)
+            assert x[27:].sum() == 1.0  # the planned move, one-hot (the goal ends the episode)
+            planned += int(x[27 + world.goal_field.next_action(_flat(world))] == 1.0)
             assert ours == int(theirs), (seed, t)
             np.testing.assert_allclose(controller.h, lstm[0].ravel(), rtol=1e-4, atol=1e-5)
-            obs, _, terminated, truncated, _ = env.step(ours)
+            x, _, terminated, truncated, _ = env.step(ours)
+            obs, *_ = plain.step(ours)
             done, t, steps = terminated or truncated, t + 1, steps + 1
         changed += int(np.any(controller.h))
     assert steps > 30 and changed  # the state is carried along and reset at each episode
+    assert planned == steps  # the one-hot is the shortest path's next move
+
+
+def _flat(world: object) -> int:
+    pos = world.agent_pos  # type: ignore[attr-defined]
+    return int(pos[0] * world.size + pos[1])  # type: ignore[attr-defined]
+
+
+def test_the_previous_window_is_the_inputs_window_of_the_step_before() -> None:
+    cfg = replace(_tiny(), previous_window=True)
+    features = cfg.features(2)
+    assert features.dim == 27 + 25 + 4
+    env = SensedWorldEnv(cfg.env.env_kwargs(2), 1, features)
+    x, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(x[27:52], x[:25])  # the first step: the current one
+    for _ in range(5):
+        before = x
+        x, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            break
+        np.testing.assert_array_equal(x[27:52], before[:25])
+    keys = {
+        models.model_key("recurrent_ppo", c.spec(2))
+        for c in (_tiny(), cfg, replace(_tiny(), planned_move=False))
+    }
+    assert len(keys) == 3  # the input's parts are part of the model's key
 
 
 def test_training_repeats_exactly_and_the_sidecar_holds_curve_and_wall_time(
@@ -197,7 +252,8 @@ def test_training_repeats_exactly_and_the_sidecar_holds_curve_and_wall_time(
     assert training["eval_curve"] and training["rollout_curve"]
     assert training["timesteps"] >= cfg.train.total_timesteps
     assert training["wall_s"] > 0
-    assert sides[0]["obs_dim"] == 27 and sides[0]["spec"]["env"]["sensing_k"] == 2
+    assert sides[0]["obs_dim"] == 31 and sides[0]["spec"]["env"]["sensing_k"] == 2
+    assert sides[0]["spec"]["planned_move"] and not sides[0]["spec"]["previous_window"]
     # An untrained model differs: the training changed the weights.
     fresh = make_model(cfg, 2).policy.state_dict()
     assert not torch.equal(fresh["lstm_actor.weight_ih_l0"], a["lstm_actor.weight_ih_l0"])
@@ -208,12 +264,12 @@ def test_build_finds_the_model_and_refuses_what_does_not_fit(
 ) -> None:
     cfg, path, _ = trained
     found = replace(cfg, model_dir=str(path.parent), train_if_missing=False)
-    assert found.build(2).net.obs_dim == 27
+    assert found.build(2).net.obs_dim == 31
     with pytest.raises(ModelError, match="no RecurrentPPO model for radius 4"):
         found.build(4)
     state = torch.load(path, weights_only=True)
     wrong = tmp_path / f"{models.model_key('recurrent_ppo', cfg.spec(3))}.pt"
-    models.save(wrong, state, "recurrent_ppo", cfg.spec(3), {"obs_dim": 27})
+    models.save(wrong, state, "recurrent_ppo", cfg.spec(3), {"obs_dim": 31})
     with pytest.raises(ModelError, match="does not fit radius 3"):
         load_policy(cfg, 3, wrong)
 
@@ -239,6 +295,34 @@ def test_it_decides_every_step_of_a_runners_episodes(
     assert (branches == table["steps"]).all() and table["steps_estimating"].sum() == 0
     steps = pd.read_csv(tmp_path / "run" / "steps.csv")
     assert len(steps) == table["steps"].sum()
+
+
+def test_two_oagents_each_carry_their_own_lstm_state(
+    tmp_path: Path, trained: tuple[RecurrentPPOConfig, Path, object]
+) -> None:
+    cfg, path, _ = trained
+    rppo = replace(cfg, model_dir=str(path.parent), train_if_missing=False)
+    run = tiny_config(
+        radius=2,
+        episodes=4,
+        env={"n_xagents": 2, "n_oagents": 2},
+        sensing=PeriodicSensingConfig(k=2),
+        controller=rppo,
+    )
+    run_job(run, tmp_path / "m2")
+    table = pd.read_csv(tmp_path / "m2" / "episodes.csv")
+    assert len(table) == 4 and (table["n_oagents"] == 2).all()
+    assert (table["controller"] == "recurrent_ppo").all()
+    # The team runner's flows: one controller each, each with its own LSTM state.
+    parts = episode_parts(run)
+    agents, _ = team_agents(run, parts)
+    first, second = (a.controller for a in agents)
+    assert isinstance(second, RecurrentPPOController) and first is not second
+    assert flow_settings(run).active is False
+    env = run.env.build_team(run.size, parts.labels.radius)
+    run_team_episode(env, agents, run.seed, WARMUP_EPISODE, parts.labels, EpisodeMonitor())
+    assert first.h is not second.h and np.any(first.h) and np.any(second.h)
+    assert not np.allclose(first.h, second.h)  # different windows, different memories
 
 
 def test_the_awareness_report_pairs_it_with_the_game_controllers_none(tmp_path: Path) -> None:

@@ -14,6 +14,10 @@ train_seed: 0
 lstm_hidden_size: 64
 # Hidden layers (tanh) of the actor and of the critic after their LSTMs.
 net_arch: [64]
+# Add the input's window of the step before (ppo_team's previous_window; the LSTM remembers).
+previous_window: false
+# Add the one-hot of the shortest path's next move on the static map (ppo_team's planned_move).
+planned_move: true
 # The world the policy is trained in (the radius is the run's). The sensor keys are the run's,
 # so that a regime's run (conf/regime/) asks for the model trained under that regime.
 env:
@@ -46,7 +50,7 @@ env:
 # sb3-contrib RecurrentPPO hyper-parameters (SB3's names; timesteps are env steps over all envs).
 train:
   # Env steps of training.
-  total_timesteps: 200000
+  total_timesteps: 300000
   # Parallel envs (DummyVecEnv, one process).
   n_envs: 16
   # Steps per env per rollout.

@@ -8,11 +8,17 @@ explicit pipeline (an estimator's prediction acted on by the game controller) is
 against: it runs only with ``estimator=none`` (:meth:`RecurrentPPOConfig.check_run` refuses
 any other before any work).
 
-What it sees each step (:func:`policy_input`): the observation vector the runner hands over
-(``Percept.obs``: the window with the x-agents delivered at this step, then ``d_rel``), with the
-reported cell of every late detection (``env.sensing_delay``) marked too: the window marks only
-detections sensed now, so without the mark a policy under a sensing delay would never see an
-x-agent. Under every other regime the input is ``Percept.obs`` itself.
+What it sees each step (:meth:`RecurrentPPOConfig.features`, ppo_team's
+:class:`~sabench.controllers.ppo_team.Features` on :func:`policy_input`): the observation vector
+the runner hands over (``Percept.obs``: the window with the x-agents delivered at this step, then
+``d_rel``), with the reported cell of every late detection (``env.sensing_delay``) marked too
+(the window marks only detections sensed now, so without the mark a policy under a sensing delay
+would never see an x-agent); then, with ``planned_move`` (the default), the one-hot of the
+shortest path's next move on the static map (the ``path`` handed to
+:meth:`RecurrentPPOController.reset`; zeros at the goal), and with ``previous_window`` that
+input's window of the step before. Without the planned move the window and the goal offset
+leave it to find its way around obstacles: models trained 200,000 steps so reached the goal in
+6-44% of episodes.
 
 It is trained in the world it runs in (:class:`SensedWorldEnv`): the grid world of
 ``controller.env`` (size, obstacles, x-agents, rewards) at the run's radius, with the run's
@@ -23,6 +29,12 @@ sensors), each step's observation filtered by the runner's own
 sensor keys from the run's (``env.detect_prob``, ``sensing.k``...), so a regime's run asks for
 the model trained in that regime. The model's key holds every one of these settings and the
 radius: one model per radius and world.
+
+Many o-agents (``env.n_oagents > 1``): the team runner builds one controller per o-agent
+(:func:`sabench.runner.team_job.team_agents` calls :meth:`RecurrentPPOConfig.build` for each),
+so each has its own LSTM state, zeroed at its reset and carried along its own steps. The model
+is the one trained alone (a single o-agent among the training world's x-agents): the other
+o-agents are obstacles in its window it has never been trained beside.
 
 The LSTM state is zero at :meth:`RecurrentPPOController.reset` and carried from one
 :meth:`~RecurrentPPOController.act` to the next. Inference is numpy (float32): one LSTM cell
@@ -46,6 +58,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sabench.controllers.base import Briefing, Controller, FlowSettings, Percept, XAgentBelief
+from sabench.controllers.ppo_team import Features
 from sabench.envs.maps import NextHopField
 from sabench.errors import ConfigError, ModelError
 from sabench.progress import ProgressLines
@@ -171,23 +184,47 @@ class NumpyLstmPolicy:
 
 
 class RecurrentPPOController(Controller):
-    """The trained LSTM policy's deterministic action every step, its memory carried along."""
+    """The trained LSTM policy's deterministic action every step, its memory carried along.
+
+    Args:
+        net: The policy.
+        radius: The run's observation radius.
+        features: The input's parts after the observation (None: the observation alone).
+    """
 
     name = "recurrent_ppo"
     every_step = True
 
-    def __init__(self, net: NumpyLstmPolicy, radius: int) -> None:
+    def __init__(self, net: NumpyLstmPolicy, radius: int, features: Features | None = None) -> None:
         self.net = net
         self.radius = radius
+        self.features = features or Features(radius, False, False)
         self.h, self.c = net.zero_state()
+        self._path: NextHopField | None = None
+        self._goal = -1
+        self._size = 0
+        self._previous: Array | None = None
 
     def reset(self, briefing: Briefing, path: NextHopField) -> None:
-        """Zero the LSTM's state (the map and the plan are not used: it sees what it sees)."""
+        """Zero the LSTM's state, keep the shortest-path field (the planned move), forget the
+        previous window."""
         self.h, self.c = self.net.zero_state()
+        self._path = path
+        self._previous = None
+        if briefing is not None:
+            self._size = briefing.size
+            self._goal = briefing.goal[0] * briefing.size + briefing.goal[1]
 
     def act(self, percept: Percept, beliefs: Sequence[XAgentBelief]) -> int:
-        """argmax of the policy's logits on this step's input (:func:`policy_input`)."""
-        x = policy_input(percept.obs, percept.pos, percept.visible, percept.ages, self.radius)
+        """argmax of the policy's logits on this step's input (:func:`policy_input`, then
+        :class:`~sabench.controllers.ppo_team.Features`)."""
+        obs = policy_input(percept.obs, percept.pos, percept.visible, percept.ages, self.radius)
+        planned = None
+        if self.features.planned_move and self._path is not None:
+            cell = percept.pos[0] * self._size + percept.pos[1]
+            planned = None if cell == self._goal else self._path.next_action(cell)
+        x = self.features.of(obs, self._previous, planned)
+        self._previous = obs
         logits, self.h, self.c = self.net.step(x, self.h, self.c)
         return int(np.argmax(logits))
 
@@ -201,25 +238,35 @@ class SensedWorldEnv(gym.Env[Array, np.int64]):
 
     Each step the window paid for (the square of the radius, at every ``sensing_k``-th step
     only) filters the env's detections through :class:`~sabench.runner.scan.ScanFilter`, as the
-    runner does, and the policy gets :func:`policy_input` of the result. Rewards and episode
-    ends are the env's (:class:`~sabench.envs.grid.GridWorldEnv`).
+    runner does, and the policy gets :func:`policy_input` of the result, then ``features``
+    (:class:`~sabench.controllers.ppo_team.Features`: the planned move from the env's
+    shortest-path field, the one a run hands the controller at reset, and the previous window),
+    as :class:`RecurrentPPOController` builds it. Rewards and episode ends are the env's
+    (:class:`~sabench.envs.grid.GridWorldEnv`).
 
     Args:
         env_kwargs: Keyword arguments of :class:`~sabench.envs.grid.GridWorldEnv`.
         sensing_k: Steps between two scans (1: every step).
+        features: The input's parts after the observation (None: the observation alone).
     """
 
     metadata = {"render_modes": []}  # noqa: RUF012
 
-    def __init__(self, env_kwargs: dict[str, Any], sensing_k: int = 1) -> None:
+    def __init__(
+        self, env_kwargs: dict[str, Any], sensing_k: int = 1, features: Features | None = None
+    ) -> None:
+        from gymnasium import spaces
+
         from sabench.envs import GridWorldEnv
         from sabench.sensing import FixedSensing
         from sabench.sensing.policies import PeriodicSensing
 
         self.env = GridWorldEnv(**env_kwargs)
-        self.observation_space = self.env.observation_space
-        self.action_space = self.env.action_space
         r = self.env.radius
+        self.features = features or Features(r, False, False)
+        self.observation_space = spaces.Box(-1.0, 1.0, (self.features.dim,), np.float32)
+        self.action_space = self.env.action_space
+        self._previous: Array | None = None
         self.sensing = FixedSensing(r) if sensing_k == 1 else PeriodicSensing(r, sensing_k)
         self._scan: Any = None
         self._t = 0
@@ -234,7 +281,15 @@ class SensedWorldEnv(gym.Env[Array, np.int64]):
         pos = env.agent_pos
         window = self.sensing.window(self._t, pos, 0, [], None).within(env.radius)
         visible, ages, obs = self._scan.deliver(self._t, pos, window, obs)
-        return policy_input(obs, pos, visible, ages, env.radius)
+        obs = policy_input(obs, pos, visible, ages, env.radius)
+        if self._t == 0:
+            self._previous = None
+        planned = None
+        if self.features.planned_move and pos != env.goal:
+            planned = env.goal_field.next_action(pos[0] * env.size + pos[1])
+        x = self.features.of(obs, self._previous, planned)
+        self._previous = obs
+        return x
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -256,7 +311,7 @@ class RecurrentPPOTraining:
     """sb3-contrib RecurrentPPO hyper-parameters (SB3's names)."""
 
     #: Env steps of training (over all parallel envs).
-    total_timesteps: int = 200000
+    total_timesteps: int = 300000
     #: Parallel envs (DummyVecEnv, one process).
     n_envs: int = 16
     #: Steps per env per rollout.
@@ -338,6 +393,10 @@ class RecurrentPPOConfig:
     lstm_hidden_size: int = 64
     #: Hidden layers of the actor and of the critic after the LSTM (tanh).
     net_arch: list[int] = field(default_factory=lambda: [64])
+    #: Add the input's window of the step before (ppo_team's ``previous_window``).
+    previous_window: bool = False
+    #: Add the one-hot of the shortest path's next move on the static map (ppo_team's).
+    planned_move: bool = True
     #: Training world.
     env: RecurrentPPOWorld = field(default_factory=RecurrentPPOWorld)
     #: SB3 hyper-parameters.
@@ -358,6 +417,11 @@ class RecurrentPPOConfig:
 
         check_int("controller.train_seed", self.train_seed, 0)
         check_int("controller.lstm_hidden_size", self.lstm_hidden_size, 1)
+        for key in ("previous_window", "planned_move"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(
+                    f"'controller.{key}' must be true or false (got {getattr(self, key)!r})"
+                )
         if not self.net_arch or any(
             isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in self.net_arch
         ):
@@ -409,7 +473,8 @@ class RecurrentPPOConfig:
 
         Raises:
             ConfigError: with ``estimator`` other than none (it has no estimator: its memory is
-                its own), a sensing option other than :data:`SENSINGS`, or more than one o-agent.
+                its own) or a sensing option other than :data:`SENSINGS`. Many o-agents are
+                allowed: each gets a controller and an LSTM state of its own.
         """
         if cfg.estimator.name != "none":
             raise ConfigError(
@@ -421,11 +486,6 @@ class RecurrentPPOConfig:
                 f"'sensing={cfg.sensing.name}': controller=recurrent_ppo is trained under "
                 f"{' or '.join(SENSINGS)} sensing only (its scan schedule is part of its world)"
             )
-        if getattr(cfg.env, "n_oagents", 1) != 1:
-            raise ConfigError(
-                f"'env.n_oagents'={cfg.env.n_oagents}: controller=recurrent_ppo is a single "
-                "o-agent's policy; set env.n_oagents=1"
-            )
 
     def spec(self, radius: int, flow: FlowSettings | None = None) -> dict[str, Any]:
         """Everything that changes the model for ``radius`` (its key is a hash of it)."""
@@ -434,6 +494,8 @@ class RecurrentPPOConfig:
             "train_seed": self.train_seed,
             "lstm_hidden_size": self.lstm_hidden_size,
             "net_arch": list(self.net_arch),
+            "previous_window": self.previous_window,
+            "planned_move": self.planned_move,
             "env": asdict(self.env),
             "train": asdict(self.train),
         }
@@ -495,7 +557,12 @@ class RecurrentPPOConfig:
                 flush=True,
             )
             train_recurrent_ppo(self, radius, path, flow=flow)
-        return RecurrentPPOController(load_policy(self, radius, path, flow), radius)
+        net = load_policy(self, radius, path, flow)
+        return RecurrentPPOController(net, radius, self.features(radius))
+
+    def features(self, radius: int) -> Features:
+        """The input's parts at ``radius`` (the training env's and the controller's)."""
+        return Features(radius, self.previous_window, self.planned_move)
 
 
 def _refuse_estimator(flow: FlowSettings | None) -> None:
@@ -518,7 +585,7 @@ def load_policy(
 
     state, sidecar = models.load(path, "recurrent_ppo", cfg.spec(radius, flow))
     net = NumpyLstmPolicy.from_state(state)
-    want = (2 * radius + 1) ** 2 + 2
+    want = cfg.features(radius).dim
     if net.obs_dim != want or sidecar.get("obs_dim") != want:
         raise ModelError(
             f"{path}: observation size {net.obs_dim} does not fit radius {radius} (needs {want})"
@@ -546,8 +613,10 @@ def make_model(cfg: RecurrentPPOConfig, radius: int, flow: FlowSettings | None =
     stay = flow is not None and flow.stay_action
     kwargs = e.env_kwargs(radius, stay)
 
+    features = cfg.features(radius)
+
     def one() -> gym.Env[Any, Any]:
-        return Monitor(SensedWorldEnv(kwargs, e.sensing_k), info_keywords=())
+        return Monitor(SensedWorldEnv(kwargs, e.sensing_k, features), info_keywords=())
 
     env = DummyVecEnv([one for _ in range(t.n_envs)])
     return RecurrentPPO(
@@ -601,7 +670,8 @@ def train_recurrent_ppo(
     model = make_model(cfg, radius, flow)
     stay = flow is not None and flow.stay_action
     kwargs = cfg.env.env_kwargs(radius, stay)
-    eval_env = DummyVecEnv([lambda: Monitor(SensedWorldEnv(kwargs, cfg.env.sensing_k))])
+    features = cfg.features(radius)
+    eval_env = DummyVecEnv([lambda: Monitor(SensedWorldEnv(kwargs, cfg.env.sensing_k, features))])
     eval_env.seed(int(np.random.SeedSequence([cfg.train_seed, 1]).generate_state(1)[0]))
     rollouts: list[dict[str, float]] = []
     lines = ProgressLines(
@@ -664,7 +734,7 @@ def train_recurrent_ppo(
             "recurrent_ppo",
             cfg.spec(radius, flow),
             {
-                "obs_dim": (2 * radius + 1) ** 2 + 2,
+                "obs_dim": features.dim,
                 "training": {
                     "eval_curve": curve,
                     "rollout_curve": rollouts,
