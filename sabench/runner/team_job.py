@@ -2,9 +2,11 @@
 
 Each o-agent runs its own decision flow: its own controller, estimator, calibrated regions and
 sensing policy, built from the job's config like o-agent 0's (:func:`team_agents`). A learned
-controller shares one model: the DQN's q-network, trained in the single-o-agent flow
-(``python -m sabench.train``), is loaded once and used by every o-agent, which reads the other
-o-agents in its window as it reads x-agents.
+controller shares one model: the DQN's q-network (trained alone or, with
+``controller.env.n_oagents``, among o-agents: ``python -m sabench.train``) is loaded once and
+used by every o-agent, which reads the other o-agents in its window as it reads x-agents; every
+other controller is built per o-agent (``ppo_team``'s shared policy, ``recurrent_ppo``'s own
+memory).
 """
 
 from __future__ import annotations
