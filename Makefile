@@ -127,6 +127,11 @@ train: $(STAMP) ## MAINTAINERS: retrain the models into baselines/models, replac
 	@# The DQN trains inside the flow it decides in: the GRU live, trust_horizon 7 (the defaults).
 	$(PY) -m sabench.train controller=dqn estimator=gru -m radius=0,1,2,3,4,5,6,7 \
 	  --out baselines/models --force
+	@# The team preset's DQN: one of 8 o-agents among 4 x-agents, teammates on the same network.
+	$(PY) -m sabench.train controller=dqn estimator=gru controller.env.n_xagents=4 \
+	  controller.env.n_oagents=8 --out baselines/models --force
+	@# The team policy shared by every o-agent (PPO through SuperSuit, m = 8 among 4 x-agents).
+	$(PY) -m sabench.train controller=ppo_team estimator=none --out baselines/models --force
 	@# Each estimator's calibration of prediction regions at the Fig. 6 and smoke sizes.
 	$(PY) -m sabench.train -m estimator=gru,goal,kalman,last_action,stationary,oracle size=10,15 \
 	  --out baselines/models
