@@ -63,6 +63,8 @@ controller:
   lstm_hidden_size: 64
   net_arch:
   - 64
+  previous_window: false
+  planned_move: true
   env:
     size: 15
     obstacle_density: 0.1
@@ -78,7 +80,7 @@ controller:
     reward_collision: 20.0
     reward_goal: 10.0
   train:
-    total_timesteps: 200000
+    total_timesteps: 300000
     n_envs: 16
     n_steps: 64
     batch_size: 256

@@ -1,7 +1,0 @@
-- controller=recurrent_ppo
-- estimator=none
-- episodes=2000
-- compress=True
-- progress=False
-- regime=delay_1
-- size=30

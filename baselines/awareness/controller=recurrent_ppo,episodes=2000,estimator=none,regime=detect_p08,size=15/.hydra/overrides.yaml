@@ -1,7 +1,0 @@
-- controller=recurrent_ppo
-- estimator=none
-- episodes=2000
-- compress=True
-- progress=False
-- regime=detect_p08
-- size=15
