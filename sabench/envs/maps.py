@@ -12,7 +12,7 @@ import hashlib
 import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -127,6 +127,44 @@ class GridMap:
         return NextHopField.bfs(self, goal)
 
 
+def _bfs_pred(world: GridMap, goal: int) -> npt.NDArray[np.int32]:
+    """scipy's ``breadth_first_order(world.graph, goal, directed=True)`` predecessors.
+
+    Its compiled search is called on the CSR arrays themselves where this scipy has it (the
+    public function re-validates and converts the graph on every call: a sixth of its time);
+    the same search, so the same predecessors.
+    """
+    global _BFS_DIRECTED
+    if _BFS_DIRECTED is None:
+        _BFS_DIRECTED = _bfs_directed()
+    graph = world.graph
+    n = graph.shape[0]
+    if _BFS_DIRECTED and graph.indices.dtype == np.int32 and graph.indptr.dtype == np.int32:
+        scratch = world.__dict__.get("_bfs_order")
+        if scratch is None:
+            scratch = world.__dict__["_bfs_order"] = np.empty(n, dtype=np.int32)
+        pred = np.full(n, NO_PRED, dtype=np.int32)
+        _BFS_DIRECTED(goal, graph.indices, graph.indptr, scratch, pred)
+        return pred
+    from scipy.sparse.csgraph import breadth_first_order
+
+    _, pred = breadth_first_order(graph, goal, directed=True, return_predecessors=True)
+    return pred
+
+
+def _bfs_directed() -> Any:
+    """scipy's compiled directed BFS (``_breadth_first_directed``), or False if it has none."""
+    try:
+        from scipy.sparse.csgraph import _traversal
+    except ImportError:  # pragma: no cover - a scipy that moved it
+        return False
+    return getattr(_traversal, "_breadth_first_directed", False)
+
+
+#: :func:`_bfs_directed`, looked up on the first search (None before it).
+_BFS_DIRECTED: Any = None
+
+
 class NextHopField:
     """Every cell's next hop on a shortest path to one goal, from one breadth-first search.
 
@@ -158,11 +196,9 @@ class NextHopField:
     @classmethod
     def bfs(cls, world: GridMap, goal: int) -> NextHopField:
         """Run the BFS from ``goal`` on ``world``'s movement graph."""
-        from scipy.sparse.csgraph import breadth_first_order
-
         if world.obstacles.flat[goal]:
             raise ValueError(f"goal {divmod(goal, world.size)} is an obstacle")
-        _, pred = breadth_first_order(world.graph, goal, directed=True, return_predecessors=True)
+        pred = _bfs_pred(world, goal)
         # The graph lets the search step into obstacles (never out of them); undo that so an
         # obstacle reads as unreachable like any cell without a path.
         pred[world.obstacle_cells] = NO_PRED
