@@ -208,6 +208,9 @@ def move_xagents(policies: list[XAgentPolicy], cells: list[int]) -> None:
     if not policies:
         return
     stream = policies[0].stream
+    world = policies[0].world
+    # Each cell's legal cells (XAgentPolicy.legal_cells), kept on the map: the same every call.
+    legal_of: dict[int, list[int]] = world.__dict__.setdefault("_legal_flat", {})
     buf = stream.buffer
     j = stream.pos
     end = len(buf)
@@ -224,11 +227,18 @@ def move_xagents(policies: list[XAgentPolicy], cells: list[int]) -> None:
             end = len(buf)
         u = buf[j]
         j += 1
-        if u < policy.epsilon:
-            stream.pos = j
-            nxt = policy.random_move(cell)
-            buf, j = stream.buffer, stream.pos
-            end = len(buf)
+        if u < policy.epsilon:  # random_move(cell), its one draw read here
+            legal = legal_of.get(cell) if policy.world is world else None
+            if legal is None:
+                legal = policy.legal_cells(cell)
+                if policy.world is world:
+                    legal_of[cell] = legal
+            if j >= end:
+                buf, j = stream.refill(), 0
+                end = len(buf)
+            n = len(legal)
+            nxt = legal[min(int(buf[j] * n), n - 1)]
+            j += 1
         else:
             nxt = policy.path.hop[cell]
         if nxt == policy.goal:
