@@ -685,6 +685,14 @@ class TeamGridWorld:
         met += np.where(way < 4, per_step[back], 0)
         return met if met.any() else None
 
+    @staticmethod
+    @functools.lru_cache(maxsize=256)
+    def _self_pairs(n_movers: int, n_xagents: int) -> np.ndarray:
+        """Flat indices, in the ``(movers, x-agents + movers)`` table of looker and agent pairs,
+        of each mover's pair with itself."""
+        rank = np.arange(n_movers, dtype=np.intp)
+        return rank * (n_xagents + n_movers) + n_xagents + rank
+
     def _set_movers(self) -> None:
         """The o-agents on the grid: a list, an index array, and their rows' starts in the
         flat table of distances."""
@@ -740,18 +748,19 @@ class TeamGridWorld:
         to = self._corner_wc[np.array(flat_list, dtype=np.intp)]
         if len(lookers) < m:
             look_corners = look_corners[lookers]
-        wc = self._window_cell[to - look_corners[:, None]]
-        hit_l, hit_a = (wc >= 0).nonzero()
-        # Each active looker finds itself (an arrived one is not on the grid): nothing else is
-        # within a window if that is all.
-        if len(hit_l) == len(movers):
+        wc = self._window_cell[to - look_corners[:, None]].ravel()
+        cols = len(flat_list)
+        if lookers is movers:
+            # Each looker finds itself (agent n + its rank among the movers): not a hit.
+            wc[self._self_pairs(len(movers), n)] = -1
+        hits = np.flatnonzero(wc >= 0)
+        if not len(hits):
             return obs, seen
         blocked = self._blocked
         sight = self._sight_lists
         width = size + 2
-        for li, aj, cell in zip(  # noqa: B905 - equal lengths
-            hit_l.tolist(), hit_a.tolist(), wc[hit_l, hit_a].tolist()
-        ):
+        for at_pair, cell in zip(hits.tolist(), wc.take(hits).tolist()):  # noqa: B905
+            li, aj = divmod(at_pair, cols)
             k = lookers[li]
             i = ids[aj]
             if i == n + k:
