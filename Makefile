@@ -29,6 +29,9 @@ FRONTIER_CONFIRM_SEED := 1
 # second seed (a choice made on seed 0 is confirmed on fresh episodes).
 AWARENESS_CONFIRM := seed=1 regime=fixed_r3,periodic_k2 controller.max_risk=0.05,0.01
 AWARENESS_CONFIRM_REGION := $(AWARENESS_CONFIRM) size=15
+# The end-to-end LSTM policy in the value of awareness: the two regimes its checks read, sizes 15
+# and 30, on seed 0 and on seed 1 (paired with the game controller on the same episodes).
+AWARENESS_RPPO := controller=recurrent_ppo estimator=none regime=fixed_r3,periodic_k2 size=15,30
 # The passes of `make team` and `make baseline` into one folder, one quoted group each: the
 # preset (the flow's controllers with the GRU); the DQN trained as one of 8 o-agents among the
 # preset's 4 x-agents, its loops broken at decision time (controller.revisit_cost); the
@@ -95,6 +98,9 @@ awareness: $(STAMP) ## Run the value of awareness (5 sensing regimes, sizes 15 a
 	  hydra.sweep.dir=outputs/awareness
 	$(PY) -m sabench.run experiment=awareness_region $(AWARENESS_CONFIRM_REGION) $(LAUNCHER) \
 	  progress=false hydra.sweep.dir=outputs/awareness
+	for s in "" seed=1; do \
+	  $(PY) -m sabench.run -m $(AWARENESS_RPPO) episodes=2000 $$s $(LAUNCHER) progress=false \
+	    hydra.sweep.dir=outputs/awareness || exit 1; done
 	$(PY) -m sabench.report outputs/awareness --out outputs/awareness/report
 frontier: $(STAMP) ## Run the safety-versus-sensing frontier, noiseless and noisy (sizes 15-60; selection on seed 0, then its choices confirmed on seed 1), then its report
 	for e in frontier frontier_noise; do \
@@ -132,6 +138,9 @@ train: $(STAMP) ## MAINTAINERS: retrain the models into baselines/models, replac
 	  controller.env.n_oagents=8 --out baselines/models --force
 	@# The team policy shared by every o-agent (PPO through SuperSuit, m = 8 among 4 x-agents).
 	$(PY) -m sabench.train controller=ppo_team estimator=none --out baselines/models --force
+	@# The end-to-end LSTM policy: one model per sensing regime it runs in (about 5.5 min each).
+	$(PY) -m sabench.train controller=recurrent_ppo estimator=none -m regime=fixed_r3,periodic_k2 \
+	  --out baselines/models --force
 	@# Each estimator's calibration of prediction regions at the Fig. 6 and smoke sizes.
 	$(PY) -m sabench.train -m estimator=gru,goal,kalman,last_action,stationary,oracle size=10,15 \
 	  --out baselines/models
@@ -212,7 +221,8 @@ baseline: $(STAMP) ## MAINTAINERS: delete and re-run the committed reference run
 	@# The value of awareness, with its confirmation on a second seed.
 	for args in "experiment=awareness" "experiment=awareness_region" \
 	  "experiment=awareness $(AWARENESS_CONFIRM)" \
-	  "experiment=awareness_region $(AWARENESS_CONFIRM_REGION)"; do \
+	  "experiment=awareness_region $(AWARENESS_CONFIRM_REGION)" \
+	  "-m $(AWARENESS_RPPO) episodes=2000" "-m $(AWARENESS_RPPO) episodes=2000 seed=1"; do \
 	  $(PY) -m sabench.run $$args $(LAUNCHER) compress=true progress=false \
 	    hydra.sweep.dir=baselines/awareness || exit 1; done
 	@# GIFs of episodes chosen by rule from the controllers' sweep (make report keeps them).

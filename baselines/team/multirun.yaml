@@ -2,7 +2,7 @@ hydra:
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: baselines/team
+    dir: /tmp/team_run/team
     subdir: ${sabench_job_dir:${hydra.job.override_dirname}}
   launcher:
     _target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
@@ -23,7 +23,7 @@ hydra:
     params:
       env.n_oagents: 1,2,4,8
       perception: independent,shared
-      controller: game,dijkstra,dqn
+      controller: game,dijkstra
   help:
     app_name: ${hydra.job.name}
     header: '${hydra.help.app_name} is powered by Hydra.
@@ -125,15 +125,17 @@ hydra:
   overrides:
     hydra:
     - hydra/launcher=joblib
-    - hydra.sweep.dir='baselines/team'
+    - hydra.sweep.dir='/tmp/team_run/team'
     task:
     - experiment=team
+    - controller=recurrent_ppo
+    - estimator=none
     - compress=true
     - progress=false
   job:
     name: run
     chdir: false
-    override_dirname: experiment=team
+    override_dirname: controller=recurrent_ppo,estimator=none,experiment=team
     id: ???
     num: ???
     config_name: config
@@ -150,12 +152,12 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/wt_bl
+    cwd: /tmp/team_run
     config_sources:
     - path: hydra.conf
       schema: pkg
       provider: hydra
-    - path: /tmp/wt_bl/conf
+    - path: /tmp/wt_team2/conf
       schema: file
       provider: main
     - path: ''
@@ -167,8 +169,8 @@ hydra:
       regime: null
       perception: independent
       sensing: fixed
-      estimator: gru
-      controller: game
+      estimator: none
+      controller: recurrent_ppo
       env: grid
       hydra/env: default
       hydra/callbacks: null
@@ -205,6 +207,8 @@ env:
   position_noise: 0.0
   sensing_delay: 0
   n_oagents: 1
+  stay_action: false
+  oagent_conflicts: meet
 horizon_study:
   episodes: 100
   length: null
@@ -238,47 +242,50 @@ conformal:
     epsilon: 0.1
     xagent_policy: epsilon_shortest
 controller:
-  name: game
-  chi: 10.0
-  belief: distribution
-  max_risk: null
+  name: recurrent_ppo
+  train_seed: 0
+  lstm_hidden_size: 64
+  net_arch:
+  - 64
+  previous_window: false
+  planned_move: true
+  env:
+    size: 15
+    obstacle_density: 0.1
+    n_xagents: 1
+    epsilon: 0.1
+    xagent_policy: epsilon_shortest
+    detect_prob: ${env.detect_prob}
+    position_noise: ${env.position_noise}
+    sensing_delay: ${env.sensing_delay}
+    sensing_k: ${oc.select:sensing.k,1}
+    reward_progress: 1.0
+    reward_step: 0.1
+    reward_collision: 20.0
+    reward_goal: 10.0
+  train:
+    total_timesteps: 300000
+    n_envs: 16
+    n_steps: 64
+    batch_size: 256
+    n_epochs: 4
+    learning_rate: 0.0003
+    gamma: 0.95
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.01
+    vf_coef: 0.5
+    max_grad_norm: 0.5
+    eval_freq: 20000
+    eval_episodes: 50
+  model_dir: null
+  train_if_missing: true
 estimator:
-  name: gru
+  name: none
   horizon: 10
   update_every: 1
   track_oagents: true
   max_gap: null
-  hidden: 64
-  history: 16
-  loss: mse
-  zeta: 0.0
-  delta: 1.0
-  lr: 0.003
-  batch_size: 128
-  max_epochs: 40
-  patience: 5
-  train_seed: 0
-  data:
-    size: 15
-    obstacle_density: 0.1
-    epsilon: 0.1
-    xagent_policy: epsilon_shortest
-    n_train: 2000
-    n_val: 300
-    length: 96
-    scan_every:
-    - 1
-    - 2
-    - 3
-    detect_prob:
-    - 1.0
-    - 0.8
-    - 0.5
-    hide_prob: 0.05
-    hide_max: 10
-  model_dir: null
-  train_if_missing: true
-  model: null
 sensing:
   name: fixed
   r_max: null

@@ -23,6 +23,8 @@ env:
   position_noise: 0.0
   sensing_delay: 0
   n_oagents: 2
+  stay_action: false
+  oagent_conflicts: meet
 horizon_study:
   episodes: 100
   length: null

@@ -1,0 +1,9 @@
+- env.n_oagents=4
+- perception=shared
+- controller=dqn
+- experiment=team
+- controller.env.n_xagents=4
+- controller.env.n_oagents=8
+- controller.revisit_cost=1
+- compress=True
+- progress=False

@@ -1,6 +1,0 @@
-- env.n_oagents=1
-- perception=independent
-- controller=dqn
-- experiment=team
-- compress=True
-- progress=False

@@ -1,0 +1,7 @@
+- env.n_oagents=1
+- perception=independent
+- controller=ppo_team
+- experiment=team
+- estimator=none
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- env.n_oagents=4
+- perception=shared
+- controller=ppo_team
+- experiment=team
+- estimator=none
+- compress=True
+- progress=False

@@ -1,0 +1,7 @@
+- env.n_oagents=4
+- perception=independent
+- controller=recurrent_ppo
+- experiment=team
+- estimator=none
+- compress=True
+- progress=False
