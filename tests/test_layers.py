@@ -135,6 +135,10 @@ ALLOWED_CIRCLES: dict[tuple[str, str], str] = {
     ("sabench.estimators.gru", "sabench.estimators.training"): (
         "training's type hint of GRUConfig (gru imports train_gru in functions)"
     ),
+    ("sabench.controllers.dqn", "sabench.controllers.dqn_train"): (
+        "the training env plays teammates with DQNController; dqn imports train_dqn only in "
+        "DQNConfig.train_model and its module __getattr__ (the names that moved)"
+    ),
 }
 
 
