@@ -165,7 +165,7 @@ format: $(STAMP) ## Apply ruff's formatting and safe fixes
 bench: $(STAMP) ## Measure speed: env, runner, the paper presets, training (tables; about 25 min)
 	$(PY) -m sabench.bench $(BENCH_ARGS)
 
-bench-pogema: $(STAMP) ## Measure sabench.parallel_env against POGEMA 1.4.0, alternating in one run (m = 8-128; creates .venv-pogema; about 2 min)
+bench-pogema: $(STAMP) ## Measure sabench.parallel_env against POGEMA 1.4.0, alternating in one run (m = 8-128; creates .venv-pogema; about 1.5 min)
 	@.venv-pogema/bin/python -c 'import pogema' 2>/dev/null || { $(PYTHON) -m venv .venv-pogema && \
 	  .venv-pogema/bin/python -m pip install --quiet pogema==1.4.0; }
 	$(PY) -m sabench.bench.pogema --pogema-python .venv-pogema/bin/python $(BENCH_POGEMA_ARGS)

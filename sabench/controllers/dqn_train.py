@@ -8,7 +8,8 @@ between (a semi-MDP: SB3 discounts once per decision).
 Training worlds (``controller.env.n_oagents``):
 
 - ``1`` (default): :class:`FlowTrainingEnv`, the single o-agent among x-agents only
-  (:class:`~sabench.envs.grid.GridWorldEnv`), the world every committed model was trained in.
+  (:class:`~sabench.envs.grid.GridWorldEnv`), the world of every committed model but the team
+  preset's.
 - ``m > 1``: :class:`TeamFlowTrainingEnv`, the many-o-agent world
   (:class:`~sabench.envs.team.TeamGridWorld`) of ``m`` o-agents among the x-agents. The learner
   is o-agent 0; each of the other ``m - 1`` o-agents runs the run's decision flow with its own
@@ -32,7 +33,7 @@ forth, a few tenths per pair) cheaper than any risk of a collision.
 What the team world changes, and what it does not: the DQN trained among 8 o-agents and
 4 x-agents (the team preset's world) loses about as many arrivals in a team run of 8 as the one
 trained among x-agents only (every o-agent arrived in 0.918 against 0.914 of the team preset's
-500 episodes, seed 0). The arrivals are lost to loops, not to collisions: an o-agent that fears an
+500 episodes, seed 0, in development runs). The arrivals are lost to loops, not to collisions: an o-agent that fears an
 agent in its window (an x-agent, or another o-agent doing the same) steps back and forth, or
 round a few cells, until the step limit, and a greedy memoryless policy repeats what it did as
 long as the observation repeats. ``controller.revisit_cost`` (:class:`~sabench.controllers.dqn.

@@ -20,8 +20,8 @@ Observation, actions:
     run the controller is handed every step
     (:attr:`~sabench.controllers.base.Controller.every_step`), the shortest-path branch's too:
     it never leaves the decision to the flow. It uses no belief, so it runs with
-    ``estimator=none`` only (:meth:`PPOTeamConfig.check_estimator`, before any job). What
-    ``sensing`` and ``perception=shared`` change of the window it sees as it is.
+    ``estimator=none`` only (:meth:`PPOTeamConfig.check_estimator`, before any job). It sees
+    the window as ``sensing`` and ``perception=shared`` leave it.
 
 Rewards:
     The training world's rewards (``controller.env.reward_*``), the single-agent env's per

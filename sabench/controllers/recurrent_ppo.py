@@ -1,7 +1,8 @@
 """``controller=recurrent_ppo``: an end-to-end memory policy, sb3-contrib's RecurrentPPO.
 
 ``MlpLstmPolicy`` (an LSTM over the observation, then an actor MLP) on the o-agent's own
-observations and nothing else: no estimator, no beliefs, no shortest-path fallback. The flow
+observations and nothing else: no estimator, no beliefs, no fallback to the flow's shortest-path
+branch (the planned move is one of its inputs). The flow
 hands it every step (:attr:`~sabench.controllers.base.Controller.every_step`), so its memory is
 what carries a hidden x-agent across blind, missed or late steps. It is the baseline the
 explicit pipeline (an estimator's prediction acted on by the game controller) is measured
@@ -17,8 +18,8 @@ would never see an x-agent); then, with ``planned_move`` (the default), the one-
 shortest path's next move on the static map (the ``path`` handed to
 :meth:`RecurrentPPOController.reset`; zeros at the goal), and with ``previous_window`` that
 input's window of the step before. Without the planned move the window and the goal offset
-leave it to find its way around obstacles: models trained 200,000 steps so reached the goal in
-6-44% of episodes.
+leave it to find its way around obstacles alone: trained 200,000 steps on those, it reached the
+goal in 6-44% of episodes (a first training, its models and runs not kept).
 
 It is trained in the world it runs in (:class:`SensedWorldEnv`): the grid world of
 ``controller.env`` (size, obstacles, x-agents, rewards) at the run's radius, with the run's
