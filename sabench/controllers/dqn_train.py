@@ -33,11 +33,12 @@ forth, a few tenths per pair) cheaper than any risk of a collision.
 What the team world changes, and what it does not: the DQN trained among 8 o-agents and
 4 x-agents (the team preset's world) loses about as many arrivals in a team run of 8 as the one
 trained among x-agents only (every o-agent arrived in 0.918 against 0.914 of the team preset's
-500 episodes, seed 0, in development runs). The arrivals are lost to loops, not to collisions: an o-agent that fears an
-agent in its window (an x-agent, or another o-agent doing the same) steps back and forth, or
-round a few cells, until the step limit, and a greedy memoryless policy repeats what it did as
-long as the observation repeats. ``controller.revisit_cost`` (:class:`~sabench.controllers.dqn.
-DQNController`, at decision time) is what leaves those loops.
+500 episodes, seed 0, in development runs). The arrivals are lost to loops, not to
+collisions: an o-agent that fears an agent in its window (an x-agent, or another o-agent
+doing the same) steps back and forth, or round a few cells, until the step limit, and a greedy
+memoryless policy repeats what it did as long as the observation repeats.
+``controller.revisit_cost`` (:class:`~sabench.controllers.dqn.DQNController`, at decision
+time) is what leaves those loops.
 
 The evaluation env of SB3's ``EvalCallback`` is the same world, seeded from ``train_seed`` (a
 stream of its own); with teammates it plays them with the same network as the training env.
