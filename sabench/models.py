@@ -49,6 +49,19 @@ def find(key: str, dirs: list[Path]) -> Path | None:
     return None
 
 
+def model_path(
+    kind: str, spec: dict[str, Any], model_dir: str | None = None, out: Path | None = None
+) -> Path:
+    """Where the model of ``kind`` and ``spec`` is: ``<out>/<key>.pt`` when ``out`` is given (a
+    training's folder), else the first of :func:`search_dirs` that has it, else where it would be
+    trained on demand (:data:`TRAINED_MODELS`)."""
+    key = model_key(kind, spec)
+    if out is not None:
+        return Path(out) / f"{key}.pt"
+    found = find(key, search_dirs(model_dir))
+    return found if found is not None else TRAINED_MODELS / f"{key}.pt"
+
+
 def save(
     path: Path, state: dict[str, Any], kind: str, spec: dict[str, Any], extra: dict[str, Any]
 ) -> None:

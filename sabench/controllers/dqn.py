@@ -456,11 +456,7 @@ class DQNConfig:
         """Where the model of ``radius`` is, or would be saved (``out`` or outputs/models)."""
         from sabench import models
 
-        key = models.model_key("dqn", self.spec(radius, flow))
-        if out is not None:
-            return Path(out) / f"{key}.pt"
-        found = models.find(key, models.search_dirs(self.model_dir))
-        return found if found is not None else models.TRAINED_MODELS / f"{key}.pt"
+        return models.model_path("dqn", self.spec(radius, flow), self.model_dir, out)
 
     def train_model(
         self,

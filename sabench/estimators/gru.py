@@ -364,9 +364,7 @@ class GRUConfig(EstimatorSettings):
         """Where this config's model is (the first folder that has it), or would be trained to."""
         from sabench import models
 
-        key = models.model_key("gru", self.spec())
-        found = models.find(key, models.search_dirs(self.model_dir))
-        return found if found is not None else models.TRAINED_MODELS / f"{key}.pt"
+        return models.model_path("gru", self.spec(), self.model_dir)
 
     def train_model(self, out: Any, force: bool = False) -> Any:
         """Train the model of this config into folder ``out`` unless a valid one exists there.
